@@ -1,0 +1,77 @@
+"""Shared test helpers: independent plain-Python references and small map builders."""
+
+from __future__ import annotations
+
+import collections
+import os
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np
+import pytest
+import torch
+
+torch.set_num_threads(1)
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_MAPS = REPO.parent / "shared" / "maps"
+
+BIG = 1 << 30
+DR = (-1, 0, 1, 0)
+DC = (0, 1, 0, -1)
+
+
+def py_state_bfs(occ, goal):
+    """Plain queue BFS: {(r, c, h): actions to reach the goal cell}. Independent of torchnav.kernels."""
+    H, W = len(occ), len(occ[0])
+    dist = {}
+    q = collections.deque()
+    for h in range(4):
+        dist[(goal[0], goal[1], h)] = 0
+        q.append((goal[0], goal[1], h))
+    while q:
+        r, c, h = q.popleft()
+        d = dist[(r, c, h)] + 1
+        preds = [(r, c, (h + 1) % 4), (r, c, (h + 3) % 4)]
+        pr, pc = r - DR[h], c - DC[h]
+        if 0 <= pr < H and 0 <= pc < W and not occ[pr][pc]:
+            preds.append((pr, pc, h))
+        for s in preds:
+            if s not in dist:
+                dist[s] = d
+                q.append(s)
+    return dist
+
+
+def py_dist_array(occ, goal):
+    """``[H, W, 4]`` int64 array from :func:`py_state_bfs` (BIG where unreachable or occupied)."""
+    occ = np.asarray(occ, dtype=bool)
+    out = np.full(occ.shape + (4,), BIG, dtype=np.int64)
+    for (r, c, h), d in py_state_bfs(occ.tolist(), goal).items():
+        out[r, c, h] = d
+    return out
+
+
+def random_domain(rng: np.random.Generator, H: int, W: int, p: float, name="rand"):
+    """A random map with start on row 0 and goal on row H-1, re-drawn until connected."""
+    from torchnav.domain import make_domain
+    from torchnav.errors import MapFormatError
+
+    for _ in range(1000):
+        occ = rng.random((H, W)) < p
+        s = (0, int(rng.integers(W)))
+        g = (H - 1, int(rng.integers(W)))
+        occ[s] = occ[g] = False
+        if s == g:
+            continue
+        try:
+            return make_domain(occ, s, g, name=name)
+        except MapFormatError:
+            continue
+    raise RuntimeError("could not draw a connected map")
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

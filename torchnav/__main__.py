@@ -1,0 +1,5 @@
+import sys
+
+from torchnav.cli import main
+
+sys.exit(main())

@@ -1,0 +1,353 @@
+"""Compiled (numba) graph kernels on the ``(row, col, heading)`` state space.
+
+These are the sequential parts of the world model that tensors express badly: queue BFS and the
+incremental repair of a distance field when cells change. Every kernel works on numpy arrays (a CPU
+torch tensor's ``.numpy()`` shares its memory) and has a batched ``prange`` twin.
+
+State space: ``(r, c, h)`` with headings ``0 = N, 1 = E, 2 = S, 3 = W``. From ``(r, c, h)`` the
+actions lead to: forward ``(r + DR[h], c + DC[h], h)`` if that cell is free (else the state itself),
+left ``(r, c, (h + 3) % 4)``, right ``(r, c, (h + 1) % 4)``. Distances count actions to reach *any*
+state on the goal cell; states on occupied cells have distance ``INF``.
+
+Arrays: ``occ [H, W] uint8`` (nonzero = occupied), ``dist [H, W, 4] int32``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+INF = np.int32(1 << 30)
+DR = np.array([-1, 0, 1, 0], dtype=np.int64)
+DC = np.array([0, 1, 0, -1], dtype=np.int64)
+
+_OPTS = dict(cache=True, nogil=True)
+
+
+@njit(**_OPTS)
+def bfs_into(occ, goal_r, goal_c, dist, queue):
+    """Exact state distance to the goal cell, written into ``dist [H, W, 4]``.
+
+    ``queue`` is scratch of at least ``H * W * 4`` int32. An occupied goal leaves everything INF.
+    """
+    H, W = occ.shape
+    dist[:] = INF
+    if occ[goal_r, goal_c]:
+        return
+    tail = 0
+    for h in range(4):
+        dist[goal_r, goal_c, h] = 0
+        queue[tail] = (goal_r * W + goal_c) * 4 + h
+        tail += 1
+    head = 0
+    while head < tail:
+        s = queue[head]
+        head += 1
+        h = s % 4
+        cell = s // 4
+        r = cell // W
+        c = cell % W
+        d = dist[r, c, h] + 1
+        # predecessors by a turn: (h+1) turned left gives h, (h+3) turned right gives h
+        for hp in ((h + 1) % 4, (h + 3) % 4):
+            if dist[r, c, hp] > d:
+                dist[r, c, hp] = d
+                queue[tail] = (r * W + c) * 4 + hp
+                tail += 1
+        pr = r - DR[h]
+        pc = c - DC[h]
+        if 0 <= pr < H and 0 <= pc < W and occ[pr, pc] == 0 and dist[pr, pc, h] > d:
+            dist[pr, pc, h] = d
+            queue[tail] = (pr * W + pc) * 4 + h
+            tail += 1
+
+
+@njit(parallel=True, **_OPTS)
+def bfs_batch(occ, goals, dist):
+    """Batched :func:`bfs_into`: ``occ [B, H, W] uint8``, ``goals [B, 2] int64``, ``dist [B, H, W, 4]``."""
+    B, H, W = occ.shape
+    for b in prange(B):
+        queue = np.empty(H * W * 4, dtype=np.int32)
+        bfs_into(occ[b], goals[b, 0], goals[b, 1], dist[b], queue)
+
+
+@njit(**_OPTS)
+def naive_action(occ, dist, r, c, h):
+    """First action of a shortest plan from ``(r, c, h)``; ties go forward, then left, then right."""
+    H, W = occ.shape
+    fr = r + DR[h]
+    fc = c + DC[h]
+    if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
+        best = dist[fr, fc, h]
+    else:
+        best = dist[r, c, h]  # a blocked forward leaves the state unchanged
+    a = 0
+    dl = dist[r, c, (h + 3) % 4]
+    if dl < best:
+        best = dl
+        a = 1
+    if dist[r, c, (h + 1) % 4] < best:
+        a = 2
+    return a
+
+
+@njit(parallel=True, **_OPTS)
+def naive_actions_batch(occ, dist, pos, heading, out):
+    """``out[b] = naive_action(occ[b], dist[b], *pos[b], heading[b])`` for every robot."""
+    for b in prange(occ.shape[0]):
+        out[b] = naive_action(occ[b], dist[b], pos[b, 0], pos[b, 1], heading[b])
+
+
+@njit(**_OPTS)
+def _has_support(occ, dist, mark, r, c, h, W, H):
+    """True when some unmarked successor of (r, c, h) has distance exactly one less."""
+    want = dist[r, c, h] - 1
+    fr = r + DR[h]
+    fc = c + DC[h]
+    if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
+        if mark[(fr * W + fc) * 4 + h] == 0 and dist[fr, fc, h] == want:
+            return True
+    for hs in ((h + 3) % 4, (h + 1) % 4):
+        if mark[(r * W + c) * 4 + hs] == 0 and dist[r, c, hs] == want:
+            return True
+    return False
+
+
+@njit(**_OPTS)
+def _settle(occ, dist, mark, inv, n_inv, tent, fifo_s, fifo_d):
+    """Dijkstra over the marked states ``inv[:n_inv]`` whose tentative values are already in ``dist``.
+
+    Unit edge costs, so a sorted seed list merged with a FIFO of relaxed states is an exact
+    priority queue. Marks: 1 = pending, 2 = settled. Marks are cleared on return.
+    """
+    H, W = occ.shape
+    for j in range(n_inv):
+        s = inv[j]
+        tent[j] = dist[(s // 4) // W, (s // 4) % W, s % 4]
+    order = np.argsort(tent[:n_inv], kind="mergesort")
+    i_seed = 0
+    f_head = 0
+    f_tail = 0
+    while True:
+        # pop the smaller of the next seed and the FIFO head
+        if i_seed < n_inv and (f_head == f_tail or tent[order[i_seed]] <= fifo_d[f_head]):
+            s = inv[order[i_seed]]
+            val = tent[order[i_seed]]
+            i_seed += 1
+        elif f_head < f_tail:
+            s = fifo_s[f_head]
+            val = fifo_d[f_head]
+            f_head += 1
+        else:
+            break
+        if val >= INF:
+            break
+        h = s % 4
+        cell = s // 4
+        r = cell // W
+        c = cell % W
+        if mark[s] != 1 or dist[r, c, h] != val:
+            continue
+        mark[s] = 2
+        d = val + 1
+        for hp in ((h + 1) % 4, (h + 3) % 4):
+            sp = (r * W + c) * 4 + hp
+            if mark[sp] == 1 and dist[r, c, hp] > d:
+                dist[r, c, hp] = d
+                fifo_s[f_tail] = sp
+                fifo_d[f_tail] = d
+                f_tail += 1
+        pr = r - DR[h]
+        pc = c - DC[h]
+        if 0 <= pr < H and 0 <= pc < W and occ[pr, pc] == 0:
+            sp = (pr * W + pc) * 4 + h
+            if mark[sp] == 1 and dist[pr, pc, h] > d:
+                dist[pr, pc, h] = d
+                fifo_s[f_tail] = sp
+                fifo_d[f_tail] = d
+                f_tail += 1
+    for j in range(n_inv):
+        mark[inv[j]] = 0
+
+
+@njit(**_OPTS)
+def repair_blocked(occ, dist, cells, n_cells, mark, inv, tent, fifo_s, fifo_d):
+    """Repair ``dist`` after the cells ``cells[:n_cells] [k, 2]`` became occupied (already set in ``occ``).
+
+    Distances can only grow. States whose every shortest continuation used a new obstacle are
+    invalidated (in order of propagation), then re-valued by a small Dijkstra from their still valid
+    successors. Returns the number of states re-valued. ``mark`` (``H*W*4`` uint8, all zero) and
+    the ``H*W*4`` int32/int64 buffers are scratch.
+    """
+    H, W = occ.shape
+    n_inv = 0
+    for k in range(n_cells):
+        r = cells[k, 0]
+        c = cells[k, 1]
+        for h in range(4):
+            s = (r * W + c) * 4 + h
+            if mark[s] == 0 and dist[r, c, h] < INF:
+                mark[s] = 1
+                inv[n_inv] = s
+                n_inv += 1
+    i = 0
+    while i < n_inv:
+        v = inv[i]
+        i += 1
+        h = v % 4
+        cell = v // 4
+        r = cell // W
+        c = cell % W
+        dv1 = dist[r, c, h] + 1
+        # predecessors of v by a turn live in the same cell: if the cell is blocked they are marked
+        if occ[r, c] == 0:
+            for hp in ((h + 1) % 4, (h + 3) % 4):
+                sp = (r * W + c) * 4 + hp
+                if mark[sp] == 0 and dist[r, c, hp] == dv1 and not _has_support(occ, dist, mark, r, c, hp, W, H):
+                    mark[sp] = 1
+                    inv[n_inv] = sp
+                    n_inv += 1
+        pr = r - DR[h]
+        pc = c - DC[h]
+        if 0 <= pr < H and 0 <= pc < W and occ[pr, pc] == 0:
+            sp = (pr * W + pc) * 4 + h
+            if mark[sp] == 0 and dist[pr, pc, h] == dv1 and not _has_support(occ, dist, mark, pr, pc, h, W, H):
+                mark[sp] = 1
+                inv[n_inv] = sp
+                n_inv += 1
+    if n_inv == 0:
+        return 0
+    for j in range(n_inv):
+        s = inv[j]
+        dist[(s // 4) // W, (s // 4) % W, s % 4] = INF
+    # tentative value from still valid successors
+    for j in range(n_inv):
+        s = inv[j]
+        h = s % 4
+        cell = s // 4
+        r = cell // W
+        c = cell % W
+        if occ[r, c]:
+            continue
+        best = INF
+        fr = r + DR[h]
+        fc = c + DC[h]
+        if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0 and mark[(fr * W + fc) * 4 + h] == 0:
+            best = min(best, dist[fr, fc, h] + 1)
+        for hs in ((h + 3) % 4, (h + 1) % 4):
+            if mark[(r * W + c) * 4 + hs] == 0:
+                best = min(best, dist[r, c, hs] + 1)
+        dist[r, c, h] = min(best, INF)
+    _settle(occ, dist, mark, inv, n_inv, tent, fifo_s, fifo_d)
+    return n_inv
+
+
+@njit(**_OPTS)
+def repair_freed(occ, dist, cells, n_cells, mark, ring):
+    """Repair ``dist`` after the cells ``cells[:n_cells] [k, 2]`` became free (already cleared in ``occ``).
+
+    Distances can only shrink. Every state of a freed cell is re-valued from its successors, then
+    decreases are pushed to predecessors with a FIFO label-correcting pass (``ring`` is an
+    ``H*W*4`` int32 ring buffer; ``mark``, all zero, flags queued states so none is queued twice).
+    Returns the number of distance decreases.
+    """
+    H, W = occ.shape
+    n = ring.shape[0]
+    head = 0
+    size = 0
+    n_changed = 0
+    for k in range(n_cells):
+        r = cells[k, 0]
+        c = cells[k, 1]
+        for h in range(4):
+            s = (r * W + c) * 4 + h
+            if mark[s] == 0:
+                mark[s] = 1
+                ring[(head + size) % n] = s
+                size += 1
+    while size > 0:
+        s = ring[head]
+        head = (head + 1) % n
+        size -= 1
+        mark[s] = 0
+        h = s % 4
+        cell = s // 4
+        r = cell // W
+        c = cell % W
+        # pull: best value from the successors (needed for freed states, harmless for others)
+        best = dist[r, c, h]
+        fr = r + DR[h]
+        fc = c + DC[h]
+        if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
+            best = min(best, dist[fr, fc, h] + 1)
+        for hs in ((h + 3) % 4, (h + 1) % 4):
+            best = min(best, dist[r, c, hs] + 1)
+        if best < dist[r, c, h]:
+            dist[r, c, h] = best
+            n_changed += 1
+        d = dist[r, c, h]
+        if d >= INF:
+            continue
+        d = d + 1
+        # push: predecessors that improve through this state
+        for hp in ((h + 1) % 4, (h + 3) % 4):
+            if dist[r, c, hp] > d:
+                dist[r, c, hp] = d
+                n_changed += 1
+                sp = (r * W + c) * 4 + hp
+                if mark[sp] == 0:
+                    mark[sp] = 1
+                    ring[(head + size) % n] = sp
+                    size += 1
+        pr = r - DR[h]
+        pc = c - DC[h]
+        if 0 <= pr < H and 0 <= pc < W and occ[pr, pc] == 0 and dist[pr, pc, h] > d:
+            dist[pr, pc, h] = d
+            n_changed += 1
+            sp = (pr * W + pc) * 4 + h
+            if mark[sp] == 0:
+                mark[sp] = 1
+                ring[(head + size) % n] = sp
+                size += 1
+    return n_changed
+
+
+@njit(parallel=True, **_OPTS)
+def update_batch(occ, dist, cells, newmask, value, n_chunks):
+    """Apply newly seen cells to every robot's field and repair it.
+
+    ``occ [B, H, W] uint8`` and ``dist [B, H, W, 4] int32`` are updated in place; ``cells [B, K, 2]``
+    and ``newmask [B, K] bool`` say which stencil cells changed; ``value`` is the new ``occ`` value
+    (1: cells became occupied, distances grow; 0: cells became free, distances shrink). Robots are
+    split into ``n_chunks`` chunks, each with its own scratch. Returns ``[B] int64`` states re-valued.
+    """
+    B, H, W = occ.shape
+    K = cells.shape[1]
+    n = H * W * 4
+    out = np.zeros(B, dtype=np.int64)
+    for ch in prange(n_chunks):
+        lo = ch * B // n_chunks
+        hi = (ch + 1) * B // n_chunks
+        mark = np.zeros(n, dtype=np.uint8)
+        inv = np.empty(n, dtype=np.int32)
+        tent = np.empty(n, dtype=np.int32)
+        fifo_s = np.empty(n, dtype=np.int32)
+        fifo_d = np.empty(n, dtype=np.int32)
+        todo = np.empty((K, 2), dtype=np.int64)
+        for b in range(lo, hi):
+            k = 0
+            for j in range(K):
+                if newmask[b, j]:
+                    r = cells[b, j, 0]
+                    c = cells[b, j, 1]
+                    if occ[b, r, c] != value:
+                        occ[b, r, c] = value
+                        todo[k, 0] = r
+                        todo[k, 1] = c
+                        k += 1
+            if k > 0:
+                if value:
+                    out[b] = repair_blocked(occ[b], dist[b], todo, k, mark, inv, tent, fifo_s, fifo_d)
+                else:
+                    out[b] = repair_freed(occ[b], dist[b], todo, k, mark, fifo_s)
+    return out
