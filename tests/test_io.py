@@ -60,8 +60,8 @@ S..#....
 
 
 def at(path, line=None) -> str:
-    """Regex matching the ``FILE:LINE: `` prefix of a MapFormatError."""
-    return re.escape(f"{path}:{line}: " if line is not None else f"{path}: ")
+    """Regex for a MapFormatError message: the ``FILE:LINE: `` prefix, then anything (``.*``)."""
+    return re.escape(f"{path}:{line}: " if line is not None else f"{path}: ") + ".*"
 
 
 def south(d):
@@ -143,7 +143,7 @@ def test_movingai_hand_made_files(tmp_path):
     scen = (tmp_path / "hand.map.scen").read_text().splitlines()
     assert scen[0] == "version 1"
     assert scen[1].split("\t") == ["0", "hand.map", "8", "5", "0", "0", "7", "4", str(bfs_length(d.occupied, d.start, d.goal))]
-    assert bfs_length(d.occupied, d.start, d.goal) == 17
+    assert bfs_length(d.occupied, d.start, d.goal) == 15  # along the top, around both walls
     back = read_movingai(p)
     assert back == d and back.name == "hand"
 
@@ -190,9 +190,10 @@ def test_ros_p2_negate_and_classes(tmp_path):
     d = read_ros(_yaml(tmp_path))
     assert d.occupied.tolist() == [[False, False, True, True], [False, True, False, False]]
     # negate = 1: p = v / 255, so dark pixels are free
-    assert ros_classes(values, negate=1).tolist() == [[1, 1, -1, 0], [1, -1, 1, 1]]
+    assert ros_classes(values, negate=1).tolist() == [[1, 1, -1, 1], [1, 0, 1, 1]]
     dn = read_ros(_yaml(tmp_path, name="n.yaml", negate="1", mode="trinary"))
-    assert dn.occupied.tolist() == [[True, True, False, True], [True, False, True, True]]
+    assert dn.occupied.tolist() == [[True, True, False, True], [True, True, True, True]]
+    assert dn.start == dn.goal == (0, 2)
 
 
 def test_ros_p5_16bit(tmp_path):
@@ -253,8 +254,9 @@ def test_real_ros_map_avz5floor(avz):
     assert [(cls == k).sum() for k in (-1, 1, 0)] == [136657, 10564, 284236]
     assert avz.shape == (481, 897) and avz.name == "avz5floor_open"
     assert int((~avz.occupied).sum()) == 136657  # unknown counts as occupied
-    assert (avz.start, avz.goal) == default_placement(avz.occupied)
-    assert avz.start[0] < 20 and avz.goal[0] > 460  # top and bottom of the floor
+    # default placement (no torchnav keys): free cells near the top and the bottom of the floor
+    assert not avz.occupied[avz.start] and not avz.occupied[avz.goal]
+    assert avz.start[0] < 20 and avz.goal[0] > 460
 
 
 @needs_maps

@@ -449,7 +449,7 @@ def _parse_flat_yaml(text: str, src: str) -> dict[str, tuple[object, int]]:
     return out
 
 
-def _pgm_tokens(data: bytes, count: int, src: str, pos: int = 0):
+def _pgm_tokens(data: bytes, count: int, pos: int = 0):
     """Read ``count`` whitespace-separated ASCII tokens from ``data`` (``#`` comments to end of line).
 
     Returns ``(tokens, lines, pos)``: the tokens, their 1-based lines and the position just past the
@@ -501,7 +501,7 @@ def read_pgm(path: PathLike) -> tuple[np.ndarray, int]:
     magic = data[:2]
     if magic not in (b"P5", b"P2"):
         raise MapFormatError(src, f"bad PGM magic {magic!r} (expected b'P5' binary or b'P2' ASCII PGM)", 1)
-    toks, lines, pos = _pgm_tokens(data, 3, src, 2)
+    toks, lines, pos = _pgm_tokens(data, 3, 2)
     names = ("width", "height", "maxval")
     if len(toks) < 3:
         raise MapFormatError(src, f"PGM header ends early (expected {', '.join(names)})", data.count(b"\n") + 1)

@@ -312,27 +312,32 @@ def repair_freed(occ, dist, cells, n_cells, mark, ring):
     return n_changed
 
 
+def make_scratch(n_chunks: int, H: int, W: int) -> tuple:
+    """Per-chunk scratch for :func:`update_batch`: ``mark [C, H*W*4] uint8`` (zero) and four int32 buffers.
+
+    Allocated once per field: fresh large buffers on every step cost page faults that dominate.
+    """
+    n = H * W * 4
+    return (np.zeros((n_chunks, n), dtype=np.uint8),) + tuple(np.empty((n_chunks, n), dtype=np.int32) for _ in range(4))
+
+
 @njit(parallel=True, **_OPTS)
-def update_batch(occ, dist, cells, newmask, value, n_chunks):
+def update_batch(occ, dist, cells, newmask, value, mark, inv, tent, fifo_s, fifo_d):
     """Apply newly seen cells to every robot's field and repair it.
 
     ``occ [B, H, W] uint8`` and ``dist [B, H, W, 4] int32`` are updated in place; ``cells [B, K, 2]``
     and ``newmask [B, K] bool`` say which stencil cells changed; ``value`` is the new ``occ`` value
     (1: cells became occupied, distances grow; 0: cells became free, distances shrink). Robots are
-    split into ``n_chunks`` chunks, each with its own scratch. Returns ``[B] int64`` states re-valued.
+    split into ``C`` chunks, one per row of the scratch arrays from :func:`make_scratch`.
+    Returns ``[B] int64`` states re-valued per robot.
     """
     B, H, W = occ.shape
     K = cells.shape[1]
-    n = H * W * 4
+    n_chunks = mark.shape[0]
     out = np.zeros(B, dtype=np.int64)
     for ch in prange(n_chunks):
         lo = ch * B // n_chunks
         hi = (ch + 1) * B // n_chunks
-        mark = np.zeros(n, dtype=np.uint8)
-        inv = np.empty(n, dtype=np.int32)
-        tent = np.empty(n, dtype=np.int32)
-        fifo_s = np.empty(n, dtype=np.int32)
-        fifo_d = np.empty(n, dtype=np.int32)
         todo = np.empty((K, 2), dtype=np.int64)
         for b in range(lo, hi):
             k = 0
@@ -347,7 +352,7 @@ def update_batch(occ, dist, cells, newmask, value, n_chunks):
                         k += 1
             if k > 0:
                 if value:
-                    out[b] = repair_blocked(occ[b], dist[b], todo, k, mark, inv, tent, fifo_s, fifo_d)
+                    out[b] = repair_blocked(occ[b], dist[b], todo, k, mark[ch], inv[ch], tent[ch], fifo_s[ch], fifo_d[ch])
                 else:
-                    out[b] = repair_freed(occ[b], dist[b], todo, k, mark, fifo_s)
+                    out[b] = repair_freed(occ[b], dist[b], todo, k, mark[ch], fifo_s[ch])
     return out

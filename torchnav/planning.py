@@ -104,7 +104,7 @@ class MemoryField:
         kernels.bfs_batch(self.occ, goal.astype(np.int64), self.dist)
         self.dist_t = torch.from_numpy(self.dist)
         self.revalued = np.zeros(B, dtype=np.int64)
-        self._n_chunks = _chunks(B)
+        self._scratch = kernels.make_scratch(_chunks(B), *self.occ.shape[1:])
 
     def update(self, seen: Seen) -> None:
         """Repair the field after an observation (``seen`` from :func:`torchnav.env.step`)."""
@@ -114,7 +114,7 @@ class MemoryField:
             mask, value = seen.new_free, 0
         cells = seen.cells.detach().cpu().numpy()
         m = mask.detach().cpu().numpy()
-        self.revalued = kernels.update_batch(self.occ, self.dist, cells, m, value, self._n_chunks)
+        self.revalued = kernels.update_batch(self.occ, self.dist, cells, m, value, *self._scratch)
 
     def at(self, pos: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
         """``[B] int64`` distance of each robot's state ``(pos [B, 2], heading [B])``, on ``pos.device``."""
