@@ -129,11 +129,6 @@ def default_placement(occupied: np.ndarray) -> tuple[tuple[int, int], tuple[int,
 
 def label_regions(occupied: np.ndarray) -> np.ndarray:
     """``[H, W] int64`` labels of 4-connected free regions (``-1`` on obstacles), numbered by first cell."""
-    occ = np.asarray(occupied, dtype=bool)
-    labels = np.full(occ.shape, -1, dtype=np.int64)
-    n = 0
-    for r, c in zip(*np.nonzero(~occ)):
-        if labels[r, c] < 0:
-            labels[reachable_from(occ, (r, c)) & (labels < 0)] = n
-            n += 1
-    return labels
+    from torchnav.kernels import label_regions as _label
+
+    return _label(np.ascontiguousarray(occupied, dtype=np.uint8))

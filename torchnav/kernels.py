@@ -356,3 +356,35 @@ def update_batch(occ, dist, cells, newmask, value, mark, inv, tent, fifo_s, fifo
                 else:
                     out[b] = repair_freed(occ[b], dist[b], todo, k, mark[ch], fifo_s[ch])
     return out
+
+
+@njit(**_OPTS)
+def label_regions(occ):
+    """``[H, W] int64`` labels of 4-connected free regions of ``occ [H, W] uint8`` (``-1`` on obstacles),
+    numbered 0, 1, ... in row-major order of each region's first cell."""
+    H, W = occ.shape
+    labels = np.full((H, W), -1, dtype=np.int64)
+    stack = np.empty(H * W, dtype=np.int64)
+    n = 0
+    for r0 in range(H):
+        for c0 in range(W):
+            if occ[r0, c0] or labels[r0, c0] >= 0:
+                continue
+            labels[r0, c0] = n
+            top = 0
+            stack[top] = r0 * W + c0
+            top += 1
+            while top > 0:
+                top -= 1
+                cell = stack[top]
+                r = cell // W
+                c = cell % W
+                for h in range(4):
+                    rr = r + DR[h]
+                    cc = c + DC[h]
+                    if 0 <= rr < H and 0 <= cc < W and occ[rr, cc] == 0 and labels[rr, cc] < 0:
+                        labels[rr, cc] = n
+                        stack[top] = rr * W + cc
+                        top += 1
+            n += 1
+    return labels

@@ -58,8 +58,9 @@ import numpy as np
 from torchnav.domain import Domain, make_domain
 from torchnav.errors import ConfigError
 
+_EXP = {}
 _RANGES = ("room_width", "room_depth", "connectors", "dead_ends", "through_rooms", "open_area_width")
-_PROBS = ("multi_door_share", "open_area_share", "open_through", "dead_end_south_share", "furniture")
+_PROBS = ("back_door_share", "multi_door_share", "open_area_share", "open_through", "dead_end_south_share", "furniture")
 
 
 @dataclass(frozen=True)
@@ -79,8 +80,10 @@ class OfficeParams:
         dead_end_south_share: the share of dead ends that leave the corridor above and run south (the
             rest leave the corridor below and run north).
         through_rooms: per block, the number of rooms spanning the block with a door on both corridors.
-        multi_door_share: the share of ordinary rooms that get a second door (onto the corridor, or a
-            side or back door into a neighbour).
+        back_door_share: the share of the rooms of a block's upper row that get a back door into the
+            room behind them (a suite through the block); the rest are dead-end rooms.
+        multi_door_share: the share of ordinary rooms that get a second door: onto their corridor again
+            or a side door into the neighbouring room, corridor or open area.
         open_area_share: the probability that a block (or the top or bottom room row) holds an open area.
         open_area_width: range of an open area's inner width.
         open_through: the probability that an open area opens onto both corridors of its block.
@@ -96,6 +99,7 @@ class OfficeParams:
     dead_ends: tuple[int, int] = (1, 2)
     dead_end_south_share: float = 0.75
     through_rooms: tuple[int, int] = (0, 1)
+    back_door_share: float = 0.7
     multi_door_share: float = 0.2
     open_area_share: float = 0.3
     open_area_width: tuple[int, int] = (12, 24)
@@ -138,6 +142,17 @@ def _composition(rng, total: int, parts: int) -> np.ndarray:
         return np.array([total], dtype=np.int64)
     cuts = np.sort(rng.integers(0, total + 1, size=parts - 1))
     return np.diff(np.concatenate(([0], cuts, [total])))
+
+
+def _even_composition(rng, total: int, parts: int, alpha: float = 4.0) -> np.ndarray:
+    """A random split of ``total`` into ``parts`` non-negative integers, more even than uniform
+    (Dirichlet(``alpha``) shares, rounded by largest remainder)."""
+    share = rng.dirichlet(np.full(parts, alpha)) * total
+    out = np.floor(share).astype(np.int64)
+    short = total - int(out.sum())
+    if short:
+        out[np.argsort(out - share)[:short]] += 1
+    return out
 
 
 def _bounded(rng, total: int, n: int, lo: int, hi: int) -> np.ndarray:
@@ -217,47 +232,54 @@ class _Floor:
             if not occ[rr - 1 : rr + h + 1, cc - 1 : cc + w + 1].any():
                 occ[rr : rr + h, cc : cc + w] = True
 
+    def _door_into(self, wall, lo, hi, beyond, vertical):
+        """Cut a door through a wall into free cells beyond it, if any; returns whether it did.
+
+        ``vertical = False``: a horizontal wall occupying rows ``wall`` (a range), the door at columns in
+        ``[lo, hi)`` where row ``beyond`` is free. ``vertical = True``: the same with rows and columns
+        swapped. The door is ``door_width`` wide where the free run allows, else as wide as it does.
+        """
+        free = ~(self.occ[beyond, lo:hi] if not vertical else self.occ[lo:hi, beyond])
+        if not free.any():
+            return False
+        w = min(self.p.door_width, hi - lo)
+        while w > 1:
+            ok = np.convolve(free, np.ones(w, dtype=int), mode="valid") == w
+            if ok.any():
+                break
+            w -= 1
+        ok = np.convolve(free, np.ones(w, dtype=int), mode="valid") == w
+        x = lo + int(self.rng.choice(np.flatnonzero(ok)))
+        if vertical:
+            self.carve(x, x + w, wall.start, wall.stop)
+        else:
+            self.carve(wall.start, wall.stop, x, x + w)
+        return True
+
     def extra_doors(self):
-        """Give a share of the rooms a second door: onto the corridor again, or a side/back door into a
-        free neighbour."""
-        p, rng, occ, t = self.p, self.rng, self.occ, self.p.wall_thickness
+        """Back doors (suites) and second doors; see :class:`OfficeParams`."""
+        p, rng, t = self.p, self.rng, self.p.wall_thickness
         H, W = self.H, self.W
         for r0, r1, c0, c1, side in self.rooms:
+            # a back door joins an upper-row room (door "N") to the room behind it
+            if side == "N" and r1 + t < H and rng.random() < p.back_door_share:
+                self._door_into(range(r1, r1 + t), c0, c1, r1 + t, vertical=False)
             if rng.random() >= p.multi_door_share:
                 continue
-            options = []
-            # side doors: the cells beyond the left/right wall must be free over the door's rows
+            options = ["C"]
             if c0 - t - 1 >= 0:
                 options.append("W")
             if c1 + t < W:
                 options.append("E")
-            back_r = r1 + t if side == "N" else r0 - t - 1
-            if 0 <= back_r < H:
-                options.append("B")
-            options.append("C")
             rng.shuffle(options)
             for o in options:
-                if o == "C":
-                    wall_r0 = r0 - t if side == "N" else r1
-                    self.door_h(wall_r0, c0, c1)
+                if o == "C":  # a second door onto the room's corridor
+                    self.door_h(r0 - t if side == "N" else r1, c0, c1)
                     break
-                if o in ("W", "E"):
-                    beyond = c0 - t - 1 if o == "W" else c1 + t
-                    free_rows = np.flatnonzero(~occ[r0:r1, beyond])
-                    if free_rows.size:
-                        r = r0 + int(rng.choice(free_rows))
-                        wc = c0 - t if o == "W" else c1
-                        self.carve(r, r + 1, wc, wc + t)
-                        if p.door_width > 1 and r + 1 < r1 and not occ[r + 1, beyond]:
-                            self.carve(r + 1, min(r + p.door_width, r1), wc, wc + t)
-                        break
-                if o == "B":
-                    free_cols = np.flatnonzero(~occ[back_r, c0:c1])
-                    if free_cols.size:
-                        c = c0 + int(rng.choice(free_cols))
-                        wr = r1 if side == "N" else r0 - t
-                        self.carve(wr, wr + t, c, c + 1)
-                        break
+                beyond = c0 - t - 1 if o == "W" else c1 + t
+                wall = range(c0 - t, c0) if o == "W" else range(c1, c1 + t)
+                if self._door_into(wall, r0, r1, beyond, vertical=True):
+                    break
 
 
 def _vertical_layout(rng, H: int, p: OfficeParams):
@@ -270,7 +292,8 @@ def _vertical_layout(rng, H: int, p: OfficeParams):
 
     feasible = [k for k in range(1, H + 1) if 2 * k * lo <= room_rows(k) <= 2 * k * hi]
     if feasible:
-        k = int(rng.choice(feasible))
+        mid = (lo + hi) / 2  # the corridor count whose mean room depth is nearest the middle of the range
+        k = min(feasible, key=lambda k: (abs(room_rows(k) / (2 * k) - mid), k))
         depths = _bounded(rng, room_rows(k), 2 * k, lo, hi)
     else:  # too small for the depth range: as many corridors as leave rooms that deep (at least one)
         k = 1
@@ -311,7 +334,7 @@ def _place_features(rng, W: int, widths: list[int], gap_lo: int, t: int):
     while g_lo > 0 and sum(widths) + 2 * m * t + (m + 1) * g_lo > W:
         g_lo -= 1
     rem = max(W - sum(widths) - 2 * m * t - (m + 1) * g_lo, 0)
-    gaps_len = g_lo + _composition(rng, rem, m + 1)
+    gaps_len = g_lo + _even_composition(rng, rem, m + 1)
     starts, gaps, x = [], [], 0
     for i in range(m + 1):
         if i > 0:
@@ -488,6 +511,10 @@ def generate_office(
 
     start = pick_space(top_spaces, 0)
     goal = pick_space(bottom_spaces, H - 1)
+    if _EXP.get("mid"):
+        occ[0, W // 2] = False; occ[H - 1, W // 2] = False
+        start, goal = (0, W // 2), (H - 1, W // 2)
+        occ[0:strips[0][2] + 1, W // 2] = False; occ[strips[-1][1] - 1:, W // 2] = False
     return make_domain(occ, start, goal, name=name)
 
 

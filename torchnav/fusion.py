@@ -1,0 +1,62 @@
+"""Fusion rules: gene activations to actions, batched over pools and robots (SPEC section 5).
+
+Shapes: conditions ``c [P, R, G]`` (pool ``p``'s ``R`` robots, ``G`` gene slots), gene tensors
+``[P, G]``. Both rules return the actions ``[P, R] int64`` and what credit assignment needs.
+"""
+
+from __future__ import annotations
+
+import torch
+
+A = 3
+
+
+def fuse_max(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor, active: torch.Tensor):
+    """``pi_1``: the action of ``argmax_g w_g c_g`` over active genes.
+
+    Ties go to the lowest gene slot; a robot whose pool has no active gene goes forward.
+    Returns ``(actions [P, R] int64, responsible [P, R] int64)`` with ``responsible = -1`` when no
+    gene acted.
+    """
+    score = weight[:, None, :] * c  # [P, R, G]
+    score = torch.where(active[:, None, :], score, torch.tensor(float("-inf"), device=c.device))
+    best = score.argmax(dim=-1)  # first maximum
+    any_active = active.any(dim=-1)[:, None].expand_as(best)
+    act = torch.gather(action[:, None, :].expand_as(score), 2, best[..., None])[..., 0]
+    actions = torch.where(any_active, act, torch.zeros_like(act))
+    responsible = torch.where(any_active, best, torch.full_like(best, -1))
+    return actions, responsible
+
+
+def vote_scores(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor, active: torch.Tensor):
+    """``pi_2`` scores ``[P, R, A]``: per action, the ``w``-weighted mean of ``c_g`` over active genes with
+    that action and ``c_g > 0``; ``-inf`` where no such gene votes. Also returns the vote mask ``[P, R, A]``."""
+    onehot = torch.nn.functional.one_hot(action, A).to(c.dtype) * active[..., None].to(c.dtype)  # [P, G, A]
+    pos = (c > 0).to(c.dtype)
+    wpos = weight[:, None, :] * pos  # [P, R, G]
+    num = torch.einsum("prg,pga->pra", wpos * c, onehot)
+    den = torch.einsum("prg,pga->pra", wpos, onehot)
+    has = den > 0
+    score = torch.where(has, num / torch.where(has, den, torch.ones_like(den)), torch.tensor(float("-inf"), device=c.device))
+    return score, has
+
+
+def fuse_vote(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor, active: torch.Tensor):
+    """``pi_2``: argmax over actions of the weighted mean positive vote. Ties go to the lowest action;
+    with no positive vote at all, forward. Returns ``(actions [P, R] int64, scores [P, R, A])``."""
+    score, has = vote_scores(c, weight, action, active)
+    actions = score.argmax(dim=-1)  # first maximum = lowest action
+    actions = torch.where(has.any(dim=-1), actions, torch.zeros_like(actions))
+    return actions, score
+
+
+FUSIONS = {"max": fuse_max, "vote": fuse_vote}
+
+
+def fuse(name: str, c, weight, action, active):
+    """Dispatch by name: ``"max"`` (pi_1) or ``"vote"`` (pi_2). Returns ``(actions [P, R], info)``."""
+    from torchnav.errors import ConfigError
+
+    if name not in FUSIONS:
+        raise ConfigError("fusion", f"must be one of {sorted(FUSIONS)}, got {name!r}")
+    return FUSIONS[name](c, weight, action, active)
