@@ -1,4 +1,4 @@
-"""The ``torchnav`` command line: ``naive``, ``maps``, ``render`` (``train``/``eval`` come with learning).
+"""The ``torchnav`` command line: ``naive``, ``maps``, ``render``, ``eval``, ``train``.
 
 Every subcommand takes map files or folders, or, without them, the built-in office set
 (``--n``, ``--seed``). Bad input exits with status 2 and a one-line message, never a traceback.
@@ -129,6 +129,120 @@ def cmd_render(args) -> int:
     return 0
 
 
+def _print_results(results, summary, title, as_json):
+    if not as_json:
+        from torchnav.metrics import format_table
+
+        print(format_table(results, summary, title=title))
+
+
+def cmd_eval(args) -> int:
+    """Evaluate a fixed pool: a pool file, the built-in ``naive``, a run folder or a checkpoint."""
+    from torchnav.env import make_world
+    from torchnav.genes import load_pool, naive_pool
+    from torchnav.metrics import domain_results, summarize
+    from torchnav.policy import rollout_pool
+    from torchnav.predicates import predicate_set
+
+    target = Path(args.pool)
+    if args.pool != "naive" and (target.is_dir() or target.name.endswith("checkpoint.pt")):
+        return _eval_run(args, target)
+    fusion = args.fusion or "vote"
+    domains = _domains(args)
+    config = _env_config(args)
+    world = make_world(domains, config, args.device)
+    H, W = world.occupied.shape[1:]
+    if args.pool == "naive":
+        pset = predicate_set(args.predicates, H, W, radius=config.radius)
+        pool = naive_pool(pset, device=args.device)
+    else:
+        pool = load_pool(target, device=args.device)
+        spec = pool.spec
+        pset = predicate_set(spec.get("preset") or args.predicates, int(spec["H"]), int(spec["W"]), radius=spec["radius"])
+        pset.check_spec(spec, source=str(target))
+        if (H, W) != (pset.H, pset.W):
+            world = make_world(domains, config, args.device, shape=(pset.H, pset.W))
+    P = pool.shape[0]
+    if P > 1:
+        from torchnav.train import pool_major
+
+        world = make_world(pool_major(domains, P), config, args.device, shape=tuple(world.occupied.shape[1:]))
+    state, _ = rollout_pool(world, pset, pool, fusion)
+    res = domain_results(world, state)
+    D = len(domains)
+    pools = []
+    for p in range(P):
+        r = res[p * D : (p + 1) * D]
+        pools.append({"name": f"{args.pool}[{p}]" if P > 1 else args.pool, "fusion": fusion, "summary": summarize(r), "domains": r})
+    if args.json:
+        out = {"domains": pools[0]["domains"], "summary": pools[0]["summary"]} if P == 1 else {"pools": pools}
+        print(json.dumps(out, indent=2))
+    else:
+        for pl in pools:
+            _print_results(pl["domains"], pl["summary"], f"pool {pl['name']}, fusion {fusion}", False)
+    return 0
+
+
+def _eval_run(args, target: Path) -> int:
+    from torchnav.train import Trainer
+
+    tr = Trainer.resume(target, log=False)
+    if args.maps:
+        from torchnav.io import load_many
+
+        domains = load_many(args.maps)
+    elif args.heldout:
+        domains = tr.heldout_domains
+    else:
+        domains = tr.train_domains
+    res = tr.evaluate(domains, fusion=args.fusion)
+    pools = []
+    for spec in tr.cfg.pools:
+        r = res[spec.name]
+        pools.append({"name": spec.name, "potential": spec.potential, "M0": spec.M0, "dM": spec.dM,
+                      "fusion": args.fusion or tr.cfg.learn.fusion, "generation": tr.generation,
+                      "summary": r["summary"], "domains": r["domains"]})
+    if args.json:
+        print(json.dumps({"pools": pools}, indent=2))
+    else:
+        for pl in pools:
+            _print_results(pl["domains"], pl["summary"], f"pool {pl['name']} ({pl['potential']}), generation {pl['generation']}", False)
+    return 0
+
+
+def cmd_train(args) -> int:
+    from torchnav.config import load_config
+    from torchnav.progress import Progress
+    from torchnav.train import Trainer, prepare_run_dir
+
+    overrides = list(args.set or [])
+    if args.device:
+        overrides.append(f'device="{args.device}"')
+    cfg = load_config(args.config, overrides)
+    name = args.name or cfg.name
+    from dataclasses import replace
+
+    cfg = replace(cfg, name=name)
+    run_dir = prepare_run_dir(Path(args.runs) / name, args.resume, args.overwrite)
+    if args.resume and (run_dir / "checkpoint.pt").exists():
+        tr = Trainer.resume(run_dir, cfg)
+    else:
+        tr = Trainer(cfg, run_dir)
+    bar = Progress(cfg.generations, f"train {name}")
+    bar.update(tr.generation, force=True)
+
+    def report(m):
+        costs = "  ".join(f"{k} C {v['mean_cost']:.3f}" for k, v in m["pools"].items())
+        bar.update(m["generation"] + 1, extra=costs, force=True)
+        if not bar.enabled:
+            print(f"generation {m['generation']:3d}  {costs}  ({m['robot_steps_per_s']:.0f} robot-steps/s)", flush=True)
+
+    tr.train(callback=report)
+    bar.close()
+    print(f"run {name}: {tr.generation} generations, checkpoint and TensorBoard events in {run_dir}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="torchnav", description="Evolving LCS navigation policies in partially observable grids.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -152,6 +266,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shortest", action="store_true", help="also draw a shortest path")
     p.add_argument("--memory", action="store_true", help="shade the cells the robot never saw")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("eval", help="evaluate a fixed gene pool (file, 'naive', run folder or checkpoint)")
+    p.add_argument("pool", help="a pool file, 'naive' (the 3 naive genes), a run folder or a checkpoint.pt")
+    _add_world_args(p)
+    p.add_argument("--fusion", choices=["max", "vote"], default=None,
+                   help="fusion rule (default: vote for pool files, the run's own rule for runs)")
+    p.add_argument("--predicates", default="paper", help="predicate preset for the built-in 'naive' pool")
+    p.add_argument("--heldout", action="store_true", help="for a run: evaluate on its held-out domains")
+    p.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("train", help="train gene pools (TensorBoard events and checkpoints in runs/NAME/)")
+    p.add_argument("--config", required=True, help="TOML run file, e.g. configs/paper.toml")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable), e.g. learn.beta=2")
+    p.add_argument("--name", default=None, help="run name (default: the config's name)")
+    p.add_argument("--runs", default="runs", help="folder of runs (default runs/)")
+    p.add_argument("--resume", action="store_true", help="continue an existing run")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run")
+    p.add_argument("--device", default=None, help="torch device (overrides the config)")
+    p.set_defaults(func=cmd_train)
     return ap
 
 

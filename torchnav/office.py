@@ -60,7 +60,8 @@ from torchnav.errors import ConfigError
 
 _EXP = {}
 _RANGES = ("room_width", "room_depth", "connectors", "dead_ends", "through_rooms", "open_area_width")
-_PROBS = ("back_door_share", "multi_door_share", "open_area_share", "open_through", "dead_end_south_share", "furniture")
+_NONNEG = ("furniture", "room_furniture")
+_PROBS = ("back_door_share", "multi_door_share", "open_area_share", "open_through", "dead_end_south_share")
 
 
 @dataclass(frozen=True)
@@ -105,6 +106,7 @@ class OfficeParams:
     open_area_width: tuple[int, int] = (12, 24)
     open_through: float = 0.4
     furniture: float = 0.5
+    room_furniture: float = 0.0
 
     def __post_init__(self):
         for name in ("corridor_width", "wall_thickness", "door_width"):
@@ -127,6 +129,10 @@ class OfficeParams:
             object.__setattr__(self, name, (int(lo), int(hi)))
         if self.connectors[0] < 1:
             raise ConfigError("connectors", f"lower bound must be >= 1 (keeps the floor connected), got {self.connectors!r}")
+        for name in _NONNEG:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0.0 <= float(v) < math.inf):
+                raise ConfigError(name, f"must be a finite number >= 0, got {v!r}")
         for name in _PROBS:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0.0 <= float(v) <= 1.0):
@@ -214,11 +220,11 @@ class _Floor:
         dr = int(self.rng.integers(r0, r1 - w + 1))
         self.carve(dr, dr + w, wall_c0, wall_c0 + t)
 
-    def furnish(self, r0, r1, c0, c1):
-        """Desk clusters inside the open area ``[r0, r1) x [c0, c1)``; each keeps a free ring, so the
+    def furnish(self, r0, r1, c0, c1, density):
+        """Desk clusters inside the space ``[r0, r1) x [c0, c1)``; each keeps a free ring, so the
         free space stays connected."""
         area = (r1 - r0) * (c1 - c0)
-        tries = int(round(self.p.furniture * area / 20))
+        tries = int(self.rng.poisson(density * area / 20)) if density > 0 else 0
         rng, occ = self.rng, self.occ
         for _ in range(tries):
             h = int(rng.integers(1, 3))
@@ -358,6 +364,7 @@ def _room_row(fl: _Floor, r0, r1, gaps, door_side):
         for x, size in _partition(fl.rng, g1 - g0, p.room_width[0], p.room_width[1], t):
             c0, c1 = g0 + x, g0 + x + size
             fl.carve(r0, r1, c0, c1)
+            fl.furnish(r0, r1, c0, c1, p.room_furniture)
             fl.door_h(r0 - t if door_side == "N" else r1, c0, c1)
             fl.rooms.append((r0, r1, c0, c1, door_side))
             rooms.append((r0, r1, c0, c1))
@@ -367,7 +374,7 @@ def _room_row(fl: _Floor, r0, r1, gaps, door_side):
 def _open_area(fl: _Floor, r0, r1, c0, c1, north: bool, south: bool):
     p, t, rng = fl.p, fl.p.wall_thickness, fl.rng
     fl.carve(r0, r1, c0, c1)
-    fl.furnish(r0, r1, c0, c1)
+    fl.furnish(r0, r1, c0, c1, p.furniture)
     wide = 2 * p.door_width
     for is_side, wall_r0 in ((north, r0 - t), (south, r1)):
         if not is_side:

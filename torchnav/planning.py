@@ -124,12 +124,29 @@ class MemoryField:
         return self.dist_t[b, p[:, 0], p[:, 1], h].to(torch.int64).to(pos.device)
 
     def naive_actions(self, state: State) -> torch.Tensor:
-        """``[B] int64`` first action of a shortest plan on this field (ties forward, left, right)."""
-        out = np.empty(self.occ.shape[0], dtype=np.int64)
-        kernels.naive_actions_batch(
-            self.occ, self.dist, state.pos.detach().cpu().numpy(), state.heading.detach().cpu().numpy(), out
-        )
-        return torch.from_numpy(out).to(state.pos.device)
+        """``[B] int64`` first action of a shortest plan on this field (ties forward, left, right).
+
+        Four gathers on the CPU field (cheaper than a parallel kernel launch at any batch size).
+        """
+        pos = state.pos.detach().cpu()
+        h = state.heading.detach().cpu()
+        B = pos.shape[0]
+        H, W = self.occ.shape[1:]
+        b = torch.arange(B)
+        dr = torch.tensor(kernels.DR)[h]
+        dc = torch.tensor(kernels.DC)[h]
+        fr, fc = pos[:, 0] + dr, pos[:, 1] + dc
+        inb = (fr >= 0) & (fr < H) & (fc >= 0) & (fc < W)
+        frc, fcc = fr.clamp(0, H - 1), fc.clamp(0, W - 1)
+        occ_t = torch.from_numpy(self.occ)
+        free = inb & (occ_t[b, frc, fcc] == 0)
+        d = self.dist_t
+        here = d[b, pos[:, 0], pos[:, 1]]  # [B, 4]
+        fwd = torch.where(free, d[b, frc, fcc, h], here[b, h])
+        left = here[b, (h + 3) % 4]
+        right = here[b, (h + 1) % 4]
+        cand = torch.stack([fwd, left, right], dim=1)
+        return cand.argmin(dim=1).to(torch.int64).to(state.pos.device)  # first minimum: F, L, R
 
 
 def naive_rollout(world: World, record: bool = False):
