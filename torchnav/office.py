@@ -61,7 +61,7 @@ from torchnav.errors import ConfigError
 _EXP = {}
 _RANGES = ("room_width", "room_depth", "connectors", "dead_ends", "through_rooms", "open_area_width")
 _NONNEG = ("furniture", "room_furniture")
-_PROBS = ("back_door_share", "multi_door_share", "open_area_share", "open_through", "dead_end_south_share")
+_PROBS = ("back_door_share", "multi_door_share", "open_area_share", "open_through", "dead_end_south_share", "start_goal_span")
 
 
 @dataclass(frozen=True)
@@ -106,6 +106,7 @@ class OfficeParams:
     open_area_width: tuple[int, int] = (12, 24)
     open_through: float = 0.4
     furniture: float = 0.5
+    start_goal_span: float = 0.6
     room_furniture: float = 0.0
 
     def __post_init__(self):
@@ -499,29 +500,18 @@ def generate_office(
     fl.extra_doors()
     occ = fl.occ
 
-    def pick(spaces, row):
-        cells = []
-        for r0, r1, c0, c1 in spaces:
-            cols = np.flatnonzero(~occ[row, c0:c1]) + c0
-            cells.extend(int(c) for c in cols)
-        return row, cells[int(rng.integers(len(cells)))]
+    def pick(row):
+        """A random free cell of ``row`` in the middle ``start_goal_span`` share of the width."""
+        cols = np.flatnonzero(~occ[row])
+        half = params.start_goal_span * (W - 1) / 2
+        mid = (W - 1) / 2
+        inside = cols[(cols >= mid - half - 1e-9) & (cols <= mid + half + 1e-9)]
+        if inside.size == 0:  # only on odd, tiny maps: the free cell nearest the middle
+            inside = cols[[int(np.argmin(np.abs(cols - mid)))]]
+        return row, int(inside[int(rng.integers(inside.size))])
 
-    # pick a space first (so a wide open area is not favoured), then a free cell of it on the edge row
-    def pick_space(spaces, row):
-        order = rng.permutation(len(spaces))
-        for j in order:
-            r0, r1, c0, c1 = spaces[j]
-            cols = np.flatnonzero(~occ[row, c0:c1]) + c0
-            if cols.size:
-                return row, int(cols[int(rng.integers(cols.size))])
-        return pick(spaces, row)
-
-    start = pick_space(top_spaces, 0)
-    goal = pick_space(bottom_spaces, H - 1)
-    if _EXP.get("mid"):
-        occ[0, W // 2] = False; occ[H - 1, W // 2] = False
-        start, goal = (0, W // 2), (H - 1, W // 2)
-        occ[0:strips[0][2] + 1, W // 2] = False; occ[strips[-1][1] - 1:, W // 2] = False
+    start = pick(0)
+    goal = pick(H - 1)
     return make_domain(occ, start, goal, name=name)
 
 
