@@ -1,0 +1,107 @@
+"""The command line, run as a subprocess at a tiny size (as a user would)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import REPO, SHARED_MAPS
+
+ENV = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+
+
+def run(*args, cwd=None, ok=True):
+    p = subprocess.run([sys.executable, "-m", "torchnav", *args], capture_output=True, text=True, env=ENV, cwd=cwd or REPO, timeout=600)
+    if ok:
+        assert p.returncode == 0, p.stderr
+    return p
+
+
+def test_naive_json_and_table():
+    out = json.loads(run("naive", "--n", "3", "--json").stdout)
+    assert [d["name"] for d in out["domains"]] == ["office-s0-00", "office-s0-01", "office-s0-02"]
+    for d in out["domains"]:
+        assert set(d) == {"name", "pstar", "length", "cost", "success"}
+        assert abs(d["cost"] - d["length"] / d["pstar"]) < 1e-12 and d["success"]
+    s = out["summary"]
+    assert set(s) == {"mean_cost", "std_cost", "min_cost", "max_cost", "success_rate"}
+    assert s["min_cost"] <= s["mean_cost"] <= s["max_cost"] and s["success_rate"] == 1.0
+    table = run("naive", "--n", "3").stdout
+    assert "office-s0-01" in table and "mean C" in table
+
+
+def test_maps_written_give_the_same_numbers(tmp_path):
+    run("maps", "--out", str(tmp_path), "--n", "3", "--seed", "4")
+    assert len(list(tmp_path.glob("*.map"))) == 3 and len(list(tmp_path.glob("*.map.scen"))) == 3
+    a = json.loads(run("naive", "--n", "3", "--seed", "4", "--json").stdout)
+    b = json.loads(run("naive", str(tmp_path), "--json").stdout)
+    assert a == b
+
+
+def test_naive_on_real_maps_and_disk_vision():
+    out = json.loads(run("naive", str(SHARED_MAPS / "movingai" / "maze-32-32-4.map"), str(SHARED_MAPS / "office"), "--json", "--vision", "disk", "--radius", "3").stdout)
+    names = [d["name"] for d in out["domains"]]
+    assert names[0] == "maze-32-32-4" and "willow_garage" in names
+    assert out["summary"]["success_rate"] == 1.0
+
+
+def test_render_writes_a_png(tmp_path):
+    png = tmp_path / "fig2.png"
+    run("render", "--n", "2", "--index", "1", "--out", str(png), "--shortest", "--triangles")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_eval_naive_matches_naive():
+    a = json.loads(run("naive", "--n", "2", "--json").stdout)
+    for fusion in ("vote", "max"):
+        b = json.loads(run("eval", "naive", "--n", "2", "--json", "--fusion", fusion).stdout)
+        assert a == b
+
+
+def test_train_then_eval_a_run(tmp_path):
+    runs = tmp_path / "runs"
+    args = ["train", "--config", "configs/quick.toml", "--runs", str(runs), "--name", "t",
+            "--set", "generations=1", "--set", "train_domains.n=2", "--set", "heldout_domains.n=1",
+            "--set", "train_domains.height=40", "--set", "train_domains.width=40",
+            "--set", "heldout_domains.height=40", "--set", "heldout_domains.width=40"]
+    run(*args)
+    assert (runs / "t" / "checkpoint.pt").exists()
+    again = run(*args, ok=False)
+    assert again.returncode == 2 and "already exists" in again.stderr and "Traceback" not in again.stderr
+    out = json.loads(run("eval", str(runs / "t"), "--json").stdout)
+    assert [p["name"] for p in out["pools"]] == ["supervised", "retrospective", "classical"]
+    for p in out["pools"]:
+        assert set(p["summary"]) == {"mean_cost", "std_cost", "min_cost", "max_cost", "success_rate"}
+        assert len(p["domains"]) == 2
+    held = json.loads(run("eval", str(runs / "t"), "--heldout", "--json").stdout)
+    assert len(held["pools"][0]["domains"]) == 1
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["naive", "--radius", "0"], "radius"),
+        (["naive", "--radius", "-1"], "radius"),
+        (["naive", "--cap-factor", "0"], "cap_factor"),
+        (["naive", "--n", "0"], "--n"),
+        (["naive", "does/not/exist.map"], "exist.map"),
+        (["eval", "no-such-pool.pt"], "no such pool file"),
+        (["train", "--config", "nope.toml"], "no such file"),
+        (["train", "--config", "configs/quick.toml", "--set", "learn.capacity=2"], "learn.capacity"),
+    ],
+)
+def test_bad_input_exits_2_with_a_message(args, needle, tmp_path):
+    p = run(*args, ok=False, cwd=REPO)
+    assert p.returncode == 2, p.stderr
+    assert needle in p.stderr and "Traceback" not in p.stderr
+
+
+def test_bad_map_file_names_file_and_line(tmp_path):
+    f = tmp_path / "bad.map"
+    f.write_text("type octile\nheight 2\nwidth 3\nmap\n...\n..\n")
+    p = run("naive", str(f), ok=False)
+    assert p.returncode == 2 and "bad.map:6" in p.stderr and "Traceback" not in p.stderr
