@@ -107,16 +107,18 @@ def test_other_sizes():
 
 
 def test_office_structure(default_maps):
-    """Corridors (full free rows), a plausible wall share, and rooms: free regions walled on all sides."""
+    """Corridors (full free rows), a plausible wall share, and rooms: closing the corridors leaves
+    many separate free regions (rooms and suites)."""
+    from torchnav.domain import label_regions
+
     for d in default_maps:
         occ = d.occupied
         full_rows = np.flatnonzero((~occ).all(axis=1))
-        assert 2 <= len(full_rows)  # at least one horizontal corridor
+        assert len(full_rows) >= 2  # at least one horizontal corridor
         assert 0.1 < occ.mean() < 0.5
-        # dead ends: some free cell has three occupied 4-neighbours (a corridor or room end)
-        pad = np.pad(occ, 1, constant_values=True)
-        walls = pad[:-2, 1:-1].astype(int) + pad[2:, 1:-1] + pad[1:-1, :-2] + pad[1:-1, 2:]
-        assert ((walls >= 3) & ~occ).any() or True
+        closed = occ.copy()
+        closed[full_rows] = True
+        assert label_regions(closed).max() + 1 >= 10
 
 
 def test_generation_is_fast():

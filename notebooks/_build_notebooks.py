@@ -1,0 +1,65 @@
+import nbformat as nbf
+def nb(cells):
+    n = nbf.v4.new_notebook()
+    out = []
+    for kind, src, *tags in cells:
+        c = nbf.v4.new_markdown_cell(src) if kind == "md" else nbf.v4.new_code_cell(src)
+        if tags:
+            c.metadata["tags"] = tags[0]
+        out.append(c)
+    n.cells = out
+    n.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    return n
+
+world = nb([
+("md", "# 01 · The world\n\nOffice domains, map files, vision and memory, exact distances and the naive planner $\\pi_0$.\nEverything is batched: `B` robots, each in its own domain (see the glossary in `torchnav/__init__.py`)."),
+("code", "# parameters (the tests run this notebook with smaller values)\nN_MAPS = 20\nSEED = 0", ["parameters"]),
+("code", "import os\nos.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')\nimport torch\ntorch.set_num_threads(1)  # numba kernels do the heavy lifting; 2-thread torch ops are slow here\nimport numpy as np\nimport matplotlib.pyplot as plt\nfrom pathlib import Path\n\nfrom torchnav.office import office\nfrom torchnav.env import EnvConfig, make_world, reset, step, vision_offsets\nfrom torchnav.planning import naive_rollout, shortest_path, MemoryField\nfrom torchnav.metrics import domain_results, summarize, format_table\nfrom torchnav.render import draw_domain"),
+("md", "## Generated office maps\n`office(n, seed)` is the built-in default domain set: map `i` depends only on `(seed, i)`."),
+("code", "domains = office(n=N_MAPS, seed=SEED)\nd = domains[0]\nprint(d.name, d.shape, 'start', d.start, 'goal', d.goal)\nfig, ax = plt.subplots(figsize=(5, 5))\ndraw_domain(ax, d.occupied, d.start, d.goal, title=d.name)\nplt.show()"),
+("md", "## Real maps from files\nMoving AI `.map` (+ `.map.scen`), plain ASCII and ROS YAML + PGM all load into the same `Domain` record."),
+("code", "from torchnav.io import load, parse_ascii\nshared = Path.cwd().resolve().parents[1] / 'shared' / 'maps'\nif not shared.exists():\n    shared = Path.cwd().resolve().parents[0] / 'shared' / 'maps'\nreal = load(shared / 'office' / 'willow_garage.map') if shared.exists() else None\ntiny = parse_ascii('''S...#\n.##.#\n....G''')\nprint(tiny.shape, tiny.start, tiny.goal)\nif real is not None:\n    print(real.name, real.shape, real.start, real.goal)"),
+("md", "## Vision and memory\nThe default vision is the paper's formula as written, $dr^2 + dc^2 \\le r$ (21 cells at $r = 5$); `vision='disk'` gives $dr^2 + dc^2 \\le r^2$ (81 cells)."),
+("code", "print(len(vision_offsets(5, 'paper')), 'cells (paper rule),', len(vision_offsets(5, 'disk')), 'cells (disk)')\nworld = make_world(domains[:1])\nstate, seen = reset(world)\nfor a in [0] * 15:\n    state, seen = step(world, state, torch.tensor([a]))\nplt.imshow(state.memory[0].numpy(), cmap='coolwarm', vmin=-1, vmax=1)\nplt.title('memory after 15 forwards: -1 free, 0 unknown, +1 occupied'); plt.colorbar(); plt.show()"),
+("md", "## Exact distances and the shortest path\n`world.true_dist [B, H, W, 4]` is the state-space distance to the goal (turns count); `|p*|` is its value at the start state."),
+("code", "p_star = shortest_path(world, 0)\nprint('|p*| =', int(world.pstar[0]), '=', len(p_star) - 1, 'actions')"),
+("md", "## The naive planner on the whole set (the paper's Figure 2)"),
+("code", "world = make_world(domains)\nstate, traj = naive_rollout(world, record=True)\nres = domain_results(world, state)\nprint(format_table(res, summarize(res)))"),
+("code", "b = 0\nfig, ax = plt.subplots(figsize=(6, 6))\ndraw_domain(ax, domains[b].occupied, domains[b].start, domains[b].goal,\n            paths=[{'path': traj[:, b].numpy(), 'label': 'naive', 'color': 'tab:red'},\n                   {'path': shortest_path(world, b), 'label': 'shortest', 'color': 'tab:blue'}],\n            title=f\"{domains[b].name}: C = {res[b]['cost']:.2f}\")\nplt.show()"),
+("md", "## Paper vision vs disk vision"),
+("code", "for vision in ('paper', 'disk'):\n    w = make_world(domains, EnvConfig(radius=5, vision=vision))\n    s, _ = naive_rollout(w)\n    print(vision, {k: round(v, 3) for k, v in summarize(domain_results(w, s)).items()})"),
+])
+
+policy = nb([
+("md", "# 02 · The policy model\n\nPredicates are tensor feature extractors, genes are an alpha matrix plus action indices, fusion rules are batched tensor ops."),
+("code", "# parameters\nN_MAPS = 4\nSEED = 0", ["parameters"]),
+("code", "import os\nos.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')\nimport torch\ntorch.set_num_threads(1)\nfrom dataclasses import replace\nfrom torchnav.office import office\nfrom torchnav.env import make_world\nfrom torchnav.predicates import predicate_set\nfrom torchnav.policy import Rollout, rollout_pool\nfrom torchnav.genes import naive_pool, empty_pool, seed_naive, sample_alpha, describe\nfrom torchnav.fusion import fuse_vote, fuse_max\nfrom torchnav.conditions import dense_conditions\nfrom torchnav.metrics import domain_results, summarize"),
+("md", "## Predicates\nThe `paper` set is the paper's experiment model: B0 (vision per cell, position, heading, goal) plus the naive action, dead end, distance and obstacles ahead/left/right."),
+("code", "domains = office(n=N_MAPS, seed=SEED)\nworld = make_world(domains)\npset = predicate_set('paper', 100, 100, radius=5)\nprint(pset)\nprint(pset.n, 'predicates; families:', {k: (s.stop - s.start) for k, s in pset.slices.items()})\nprint(pset.names[-10:])"),
+("code", "ro = Rollout(world, pset, naive_pool(pset))\nobs = ro.observation()\nb = pset(obs)            # [B, n], every value in [-1, 1]\nheur = slice(pset.slices['naive'].start, pset.n)\nfor name, v in zip(pset.names[heur], b[0, heur].tolist()):\n    print(f'{name:18s} {v:+.2f}')"),
+("md", "## Genes and conditions\nA pool holds `alpha [P, G, n]`, `action [P, G]`, `weight`, `age`, `alive`, `active`. The 3 naive genes make the policy exactly $\\pi_0$."),
+("code", "gen = torch.Generator().manual_seed(0)\npool = seed_naive(empty_pool(1, 8, pset.spec()), pset.names)\nallowed = torch.zeros(pset.n, dtype=torch.bool); allowed[heur] = True\nextra = sample_alpha(gen, 5, pset.n, n_terms=3, allowed=allowed)\npool = replace(pool, alpha=torch.cat([pool.alpha[:, :3], extra[None]], 1),\n               action=torch.tensor([[0, 1, 2, 0, 1, 2, 0, 1]]),\n               weight=torch.tensor([[1.0, 1.0, 1.0, 0.3, 0.2, 0.5, 0.1, 0.4]]),\n               alive=torch.ones(1, 8, dtype=torch.bool), active=torch.ones(1, 8, dtype=torch.bool))\nprint(describe(pool, pset.names, k=8))"),
+("code", "ro = Rollout(world, pset, pool)\nobs = ro.observation()\nc_fast = ro.cond(obs)                      # [P, R, G] incremental / factored\nc_dense = dense_conditions(pset, pool, obs)  # reference: full b @ alpha^T\nprint('max |fast - dense| =', float((c_fast - c_dense).abs().max()))"),
+("md", "## Fusion\n$\\pi_1$ takes the action of the gene with the largest $w_g c_g$; $\\pi_2$ takes the action with the largest weighted mean of positive votes."),
+("code", "a1, responsible = fuse_max(c_fast, pool.weight, pool.action, pool.active)\na2, scores = fuse_vote(c_fast, pool.weight, pool.action, pool.active)\nprint('pi_1 actions', a1.tolist(), 'responsible genes', responsible.tolist())\nprint('pi_2 actions', a2.tolist())\nprint('pi_2 scores (forward, left, right) of robot 0:', scores[0, 0].tolist())"),
+("md", "## Rolling out a fixed pool"),
+("code", "for name, p in (('naive', naive_pool(pset)), ('naive + 5 random genes', pool)):\n    s, _ = rollout_pool(world, pset, p, 'vote')\n    print(f'{name:24s}', {k: round(v, 3) for k, v in summarize(domain_results(world, s)).items()})"),
+])
+
+training = nb([
+("md", "# 03 · Training\n\nA training run of the three potentials side by side, its TensorBoard logs, the learning curves and the learned paths against naive and shortest."),
+("code", "# parameters (the tests use a tiny run)\nCONFIG = '../configs/quick.toml'\nOVERRIDES = []\nRUNS = '../runs'\nRUN_NAME = 'notebook-quick'", ["parameters"]),
+("code", "import os\nos.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')\nimport torch\ntorch.set_num_threads(1)\nimport matplotlib.pyplot as plt\nfrom pathlib import Path\nfrom torchnav.config import load_config\nfrom torchnav.train import Trainer, prepare_run_dir\nfrom torchnav.genes import describe\nfrom torchnav.planning import shortest_path, naive_rollout\nfrom torchnav.env import make_world\nfrom torchnav.render import draw_domain"),
+("code", "cfg = load_config(CONFIG, OVERRIDES)\nrun_dir = prepare_run_dir(Path(RUNS) / RUN_NAME, resume=False, overwrite=True)\ntrainer = Trainer(cfg, run_dir)\nhistory = trainer.train(callback=lambda m: print(m['generation'], {k: round(v['mean_cost'], 3) for k, v in m['pools'].items()}))"),
+("md", "## TensorBoard\nIn Jupyter: `%load_ext tensorboard` then `%tensorboard --logdir ../runs`. Here we read the same event files back."),
+("code", "from tensorboard.backend.event_processing.event_accumulator import EventAccumulator\nea = EventAccumulator(str(run_dir)); ea.Reload()\nprint(sorted(t for t in ea.Tags()['scalars'] if t.startswith('cost/mean')))"),
+("md", "## Learning curves (the paper's Figure 4)"),
+("code", "fig, ax = plt.subplots(figsize=(6, 4))\nfor name in history[0]['pools']:\n    g = [m['generation'] for m in history]\n    mean = [m['pools'][name]['mean_cost'] for m in history]\n    std = [m['pools'][name]['std_cost'] for m in history]\n    ax.errorbar(g, mean, yerr=std, label=name, capsize=3)\nax.set_xlabel('generation'); ax.set_ylabel('cost C'); ax.legend(); plt.show()"),
+("md", "## The evolved genes"),
+("code", "for p, spec in enumerate(cfg.pools):\n    print(spec.name); print(describe(trainer.pool, trainer.pset.names, k=5, p=p)); print()"),
+("md", "## Learned paths against naive and shortest"),
+("code", "doms = trainer.train_domains[:1]\nres = trainer.evaluate(doms, record=True)\nworld = make_world(doms, cfg.env, shape=trainer.shape)\n_, naive_traj = naive_rollout(world, record=True)\nfig, ax = plt.subplots(figsize=(6, 6))\npaths = [{'path': naive_traj[:, 0].numpy(), 'label': 'naive'}, {'path': shortest_path(world, 0), 'label': 'shortest'}]\npaths += [{'path': r['trajectory'][:, 0].numpy(), 'label': name} for name, r in res.items()]\ndraw_domain(ax, doms[0].occupied, doms[0].start, doms[0].goal, paths=paths)\nplt.show()"),
+])
+for name, n in (("01_world", world), ("02_policy", policy), ("03_training", training)):
+    nbf.write(n, f"/work/main/notebooks/{name}.ipynb")
+print("ok")
