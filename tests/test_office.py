@@ -100,6 +100,12 @@ def test_start_goal_columns_vary(default_maps):
     assert any(abs(c - 49.5) > 10 for c in starts | goals)  # not always the middle
 
 
+def test_start_goal_span():
+    for d in office(10, seed=2, params=OfficeParams(start_goal_span=0.5)):
+        for c in (d.start[1], d.goal[1]):
+            assert 24.75 <= c <= 74.25
+
+
 def test_other_sizes():
     for H, W in ((60, 140), (140, 60), (100, 100)):
         for d in office(3, seed=3, height=H, width=W):
@@ -233,4 +239,4 @@ def test_naive_cost_calibrated(default_maps):
         assert bool(state.success.all())
         costs[vision] = episode_cost(w, state).numpy()
     assert 1.7 <= costs["paper"].mean() <= 1.9
-    assert costs["disk"].mean() < costs["paper"].mean()
+    assert 1.3 <= costs["disk"].mean() < costs["paper"].mean()  # the disk sees 81 cells, not 21

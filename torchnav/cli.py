@@ -1,4 +1,4 @@
-"""The ``torchnav`` command line: ``naive``, ``maps``, ``render``, ``eval``, ``train``.
+"""The ``torchnav`` command line: ``naive``, ``maps``, ``render``, ``eval``, ``train``, ``figures``.
 
 Every subcommand takes map files or folders, or, without them, the built-in office set
 (``--n``, ``--seed``). Bad input exits with status 2 and a one-line message, never a traceback.
@@ -243,6 +243,14 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_figures(args) -> int:
+    from torchnav.figures import draw_run_figures
+
+    for f in draw_run_figures(args.run, args.out, pool=args.pool):
+        print(f"wrote {f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="torchnav", description="Evolving LCS navigation policies in partially observable grids.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -286,6 +294,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing run")
     p.add_argument("--device", default=None, help="torch device (overrides the config)")
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("figures", help="draw the paper's figures (PNG) from a finished run")
+    p.add_argument("run", help="a run folder (runs/NAME) or its checkpoint.pt")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--pool", default=None, help="pool whose paths Figure 1 shows (default: the first)")
+    p.set_defaults(func=cmd_figures)
     return ap
 
 

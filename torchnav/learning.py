@@ -57,6 +57,7 @@ class LearnConfig:
     n_crossover: int = 4
     n_terms: int = 2
     gene_families: tuple = ("naive", "deadend", "obstacles", "distance", "heading")
+    step_cost: float = 0.0
 
     def __post_init__(self):
         if self.fusion not in ("vote", "max"):

@@ -2,112 +2,136 @@
 
 The paper trains and tests on "20 office-like domains with size about 100 by 100 cells", start on the
 top row and goal on the bottom row, and reports a naive-planner cost ``C(pi_0) ~ 1.8`` (per domain in
-``[1.7, 2.0]``). The maps themselves were never published; this module generates a seeded stand-in.
-``office(20, seed=0)`` is the default domain set; map ``i`` depends only on ``(seed, i)`` (its
-generator is ``np.random.default_rng(np.random.SeedSequence([seed, i]))``), so every machine builds
-the same maps and ``office(5)`` is a prefix of ``office(20)``.
+``[1.7, 2.0]``). Its maps were never published; this module generates a seeded stand-in.
+``office(20, seed=0)`` is the default domain set. Map ``i`` depends only on ``(seed, i)`` (its generator
+is ``np.random.default_rng(np.random.SeedSequence([seed, i]))``, no global RNG), so every machine builds
+the same maps and ``office(5)`` is a prefix of ``office(20)``. Twenty 100 x 100 maps take about 0.05 s.
 
 How a floor is built
 --------------------
-The grid starts solid (every cell a wall) and free space is carved out of it, so walls are what is
-left between carved rectangles and are ``wall_thickness`` cells thick everywhere.
+The grid starts solid and free space is carved out of it, so every wall is ``wall_thickness`` thick.
 
-1. **Floors of rooms and corridors (rows).** The height is cut into horizontal strips separated by
-   walls: a row of rooms touching row 0, then ``k`` full-width *corridors* (``corridor_width`` rows),
-   each pair of consecutive corridors enclosing a *block* of two rows of rooms back to back, and a last
-   row of rooms touching row ``H - 1``. ``k`` and the room depths are drawn so that every room row is
-   ``room_depth`` deep (at 100 rows: 3 or 4 corridors).
-2. **Block features (columns).** Each block gets, at random columns, ``connectors`` vertical corridors
-   that join the corridor above to the one below (at least one: the floor is connected by
-   construction), ``dead_ends`` blind vertical corridors that leave one corridor and stop at a wall
-   (half of them in the middle of the block, half one wall short of the other corridor; most run
-   south, the way the robot wants to go), ``through_rooms`` rooms that span the whole block with a
-   door on both corridors, and, with probability ``open_area_share``, an *open area*: a wide hall
-   across the block with furniture (desk clusters) and wide openings onto one corridor or, with
-   probability ``open_through``, onto both. The top and bottom room rows can hold an open area too.
-3. **Rooms.** The wall runs left between the features are cut into rooms ``room_width`` wide. A room of
-   the upper row of a block opens with one door onto the corridor above, a room of the lower row onto
-   the corridor below; the top row opens south, the bottom row north. A share ``multi_door_share`` of
-   the rooms gets a second door: another door onto its corridor, or a side or back door into the
-   neighbouring room, corridor or hall.
-4. **Start and goal.** The start is a random cell of row 0 in a random room (or hall) of the top row,
-   heading south; the goal a random cell of row ``H - 1`` in a room of the bottom row. Free space is
-   connected by construction (every room has a door, every block a connector, furniture keeps a free
-   ring around it); :func:`torchnav.domain.make_domain` checks it again.
+1. **Rows: corridors and room rows.** The height is cut into horizontal strips separated by walls: a row
+   of rooms along row 0, then ``k`` full-width *corridors* (``corridor_width`` rows), every two
+   consecutive corridors enclosing a *block* of two rows of rooms back to back, and a last row of rooms
+   along row ``H - 1``. ``k`` is the count that makes the mean room depth nearest the middle of
+   ``room_depth`` (5 corridors at 100 rows with the defaults); the depths vary within the range.
+2. **Block features.** Each block gets, at random columns spread across the width: ``connectors``
+   vertical corridors joining the corridor above to the one below (at least one, so the floor is
+   connected by construction); ``dead_ends`` blind vertical corridors that leave a corridor and stop
+   at a wall, in the middle of the block or one wall short of the next corridor (a share
+   ``dead_end_south_share`` run south, the way the robot heads); ``through_rooms`` rooms spanning the
+   block with a door on each corridor; and, with probability ``open_area_share``, an *open area*, a hall
+   across the block with desks and wide openings onto both corridors (probability ``open_through``)
+   or onto one. The top and bottom room rows can hold an open area too.
+3. **Rooms and doors.** The stretches between the features are cut into rooms ``room_width`` wide. Each
+   room has one door onto its corridor: the upper row of a block opens onto the corridor above, the
+   lower row onto the corridor below, the top row south, the bottom row north. A share
+   ``back_door_share`` of the upper-row rooms also gets a back door into the room behind it, which
+   makes a suite through the block; the others are dead-end rooms, and no two dead-end rooms are
+   neighbours along a corridor. A share ``multi_door_share`` of all rooms gets one more door: a second
+   one onto the corridor, or a side door into the next room, corridor or open area.
+4. **Start and goal.** The start is a random free cell of row 0 and the goal one of row ``H - 1``, both
+   in the middle ``start_goal_span`` share of the width (rooms or halls of the top and bottom rows);
+   the start heading is south. Every room has a door, every block a connector, and desks keep a free
+   ring around them, so all free cells are connected; :func:`torchnav.domain.make_domain` checks the
+   start and goal again.
 
 What sets the difficulty
 ------------------------
-The naive planner ``pi_0`` assumes unknown cells are free, so it walks south until a wall stops it and
-then along the wall towards the goal. What costs it detours is everything that looks like a way south
-but is not: rooms whose far wall has no door (each corridor is lined with them), blind corridors
-(``dead_ends``) and open areas that open onto one corridor only. What saves it is every real way
-south: ``connectors``, ``through_rooms``, through open areas (``open_through``) and back doors
-(``multi_door_share``). With the paper's vision rule (21 cells at r = 5) the defaults give a mean
-naive cost of about 1.8 on ``office(20, seed=0)`` (the module test checks the band [1.7, 1.9]); with
-the disk vision (81 cells) about 1.45. More ``dead_ends``, fewer ``connectors``, deeper rooms or a
-lower ``multi_door_share`` raise the cost; a wider ``corridor_width`` or more through passages lower it.
+The naive planner ``pi_0`` takes unknown cells as free: it heads south until a wall stops it, then
+follows the wall towards the goal and takes the first opening that seems to lead south. It pays for
+everything that looks like a way south but is not, and for searching a wall whose door it cannot see
+(the paper's vision rule sees only about 2 cells): dead-end rooms (``back_door_share`` below 1),
+blind corridors (``dead_ends``), open areas that open onto one corridor (``open_through`` below 1), and
+wide rooms (``room_width``), whose far wall takes long to search. The real ways south (``connectors``,
+``through_rooms``, back doors and side doors, ``multi_door_share``) make it cheaper. Mean naive cost
+(paper's vision) over 200 maps (seeds 0-9): 1.85 with the defaults; ``dead_ends=(0, 1)`` 1.72 and
+``(4, 5)`` 1.92; ``back_door_share=1.0`` 1.68 and ``0.7`` 1.98; ``room_width=(12, 18)`` 1.93;
+``connectors=(2, 3)`` 1.78; ``multi_door_share``, ``corridor_width`` and ``open_area_share`` move it
+by 0.02 or less.
+
+The defaults give, on ``office(20, seed=0)``, a mean naive cost of 1.84 with the paper's vision rule
+(21 cells at r = 5; the tests check the band [1.7, 1.9]) and 1.56 with the disk (81 cells). The spread
+across maps (std about 0.4) is wider than the paper's [1.7, 2.0]: on one fixed map, moving the start
+and goal alone spreads the cost by about 0.3, so that range seems to need hand-picked maps.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from torchnav.domain import Domain, make_domain
 from torchnav.errors import ConfigError
 
-_EXP = {}
 _RANGES = ("room_width", "room_depth", "connectors", "dead_ends", "through_rooms", "open_area_width")
 _NONNEG = ("furniture", "room_furniture")
-_PROBS = ("back_door_share", "multi_door_share", "open_area_share", "open_through", "dead_end_south_share", "start_goal_span")
+_PROBS = (
+    "back_door_share", "multi_door_share", "open_area_share", "open_through", "dead_end_south_share",
+    "start_goal_span",
+)
 
 
 @dataclass(frozen=True)
 class OfficeParams:
-    """Knobs of :func:`generate_office`. Ranges are inclusive ``(lo, hi)`` integer pairs.
+    """Knobs of :func:`generate_office`; ranges are inclusive ``(lo, hi)`` integer pairs, sizes in cells.
+
+    The defaults are calibrated: the naive planner's mean cost on ``office(20, seed=0)`` is about 1.8 with
+    the paper's vision rule (see the module docstring). Every field is validated on construction and a bad
+    value raises :class:`~torchnav.errors.ConfigError` naming the field.
 
     Attributes:
-        corridor_width: corridor width in cells (horizontal and vertical corridors).
-        wall_thickness: thickness of every wall in cells.
-        door_width: width of a room door in cells (open areas get openings twice as wide).
+        corridor_width: width of the corridors, horizontal and vertical.
+        wall_thickness: thickness of every wall.
+        door_width: width of a room door (open areas get openings twice as wide).
         room_width: range of a room's inner width along its corridor.
-        room_depth: range of a room row's inner depth (away from its corridor); sets how many
-            corridors fit in the height.
-        connectors: per block, the number of vertical corridors joining the corridor above to the one
-            below (the lower bound must be >= 1: it keeps the floor connected).
-        dead_ends: per block, the number of blind vertical corridors (dead ends).
-        dead_end_south_share: the share of dead ends that leave the corridor above and run south (the
-            rest leave the corridor below and run north).
-        through_rooms: per block, the number of rooms spanning the block with a door on both corridors.
-        back_door_share: the share of the rooms of a block's upper row that get a back door into the
-            room behind them (a suite through the block); the rest are dead-end rooms.
-        multi_door_share: the share of ordinary rooms that get a second door: onto their corridor again
+        room_depth: range of the inner depth of a row of rooms; it sets how many corridors fit in the
+            height (the count whose mean depth is nearest the middle of the range).
+        connectors: per block, how many vertical corridors join the corridor above to the one below
+            (lower bound >= 1: the floor is connected by construction).
+        dead_ends: per block, how many blind vertical corridors (dead ends) leave a corridor and stop at
+            a wall, half in the middle of the block and half one wall short of the next corridor.
+        dead_end_south_share: share of the dead ends that leave the corridor above and run south, the way
+            the robot wants to go (the others leave the corridor below and run north).
+        through_rooms: per block, how many rooms span the whole block with a door on both corridors.
+        back_door_share: share of the rooms of a block's upper row that get a back door into the room
+            behind them (a suite through the block); the others are dead-end rooms, whose far wall has
+            no door. A dead-end room never follows another one along a corridor.
+        multi_door_share: share of the rooms that get one more door: a second door onto their corridor
             or a side door into the neighbouring room, corridor or open area.
-        open_area_share: the probability that a block (or the top or bottom room row) holds an open area.
+        open_area_share: probability that a block, and each of the top and bottom room rows, holds an
+            open area (an open-plan hall with desks).
         open_area_width: range of an open area's inner width.
-        open_through: the probability that an open area opens onto both corridors of its block.
-        furniture: desk clusters in open areas, roughly the share of the area's cells they cover / 0.1.
+        open_through: probability that a block's open area opens onto both of its corridors (else onto
+            one, chosen at random: a large dead end from the other side).
+        furniture: desk density in open areas: the expected number of desks placed per 20 cells of floor
+            (a desk that would touch a wall or another desk is left out).
+        room_furniture: the same density for ordinary rooms (default none).
+        start_goal_span: the start (goal) is a free cell of row 0 (row ``H - 1``) drawn uniformly from
+            those in the middle share ``start_goal_span`` of the width (1 = anywhere, 0 = the free cell
+            nearest the middle column).
     """
 
     corridor_width: int = 3
     wall_thickness: int = 1
     door_width: int = 2
-    room_width: tuple[int, int] = (6, 12)
-    room_depth: tuple[int, int] = (7, 12)
+    room_width: tuple[int, int] = (9, 15)
+    room_depth: tuple[int, int] = (5, 8)
     connectors: tuple[int, int] = (1, 2)
-    dead_ends: tuple[int, int] = (1, 2)
+    dead_ends: tuple[int, int] = (2, 3)
     dead_end_south_share: float = 0.75
     through_rooms: tuple[int, int] = (0, 1)
-    back_door_share: float = 0.7
-    multi_door_share: float = 0.2
-    open_area_share: float = 0.3
+    back_door_share: float = 0.85
+    multi_door_share: float = 0.3
+    open_area_share: float = 0.25
     open_area_width: tuple[int, int] = (12, 24)
-    open_through: float = 0.4
+    open_through: float = 0.75
     furniture: float = 0.5
-    start_goal_span: float = 0.6
     room_furniture: float = 0.0
+    start_goal_span: float = 0.8
 
     def __post_init__(self):
         for name in ("corridor_width", "wall_thickness", "door_width"):
@@ -129,7 +153,9 @@ class OfficeParams:
                 raise ConfigError(name, f"must satisfy {least} <= lo <= hi, got {tuple(v)!r}")
             object.__setattr__(self, name, (int(lo), int(hi)))
         if self.connectors[0] < 1:
-            raise ConfigError("connectors", f"lower bound must be >= 1 (keeps the floor connected), got {self.connectors!r}")
+            raise ConfigError(
+                "connectors", f"lower bound must be >= 1 (keeps the floor connected), got {self.connectors!r}"
+            )
         for name in _NONNEG:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0.0 <= float(v) < math.inf):
@@ -202,24 +228,19 @@ class _Floor:
     def __init__(self, H, W, p: OfficeParams, rng):
         self.occ = np.ones((H, W), dtype=bool)
         self.H, self.W, self.p, self.rng = H, W, p, rng
-        self.rooms = []  # (r0, r1, c0, c1, door side: "N" | "S") of ordinary rooms
+        self.rooms = []  # (r0, r1, c0, c1, door side "N" | "S", back door?) of ordinary rooms
 
     def carve(self, r0, r1, c0, c1):
+        """Free the rectangle ``[r0, r1) x [c0, c1)`` (clipped to the grid)."""
         self.occ[max(r0, 0) : min(r1, self.H), max(c0, 0) : min(c1, self.W)] = False
 
     def door_h(self, wall_r0, c0, c1, width=None):
-        """A door through the horizontal wall whose rows start at ``wall_r0``, at random columns of ``[c0, c1)``."""
+        """A door through the horizontal wall whose rows start at ``wall_r0``, at random columns in
+        ``[c0, c1)``."""
         t = self.p.wall_thickness
         w = min(width or self.p.door_width, c1 - c0)
         dc = int(self.rng.integers(c0, c1 - w + 1))
         self.carve(wall_r0, wall_r0 + t, dc, dc + w)
-
-    def door_v(self, wall_c0, r0, r1, width=None):
-        """A door through the vertical wall whose columns start at ``wall_c0``, at random rows of ``[r0, r1)``."""
-        t = self.p.wall_thickness
-        w = min(width or self.p.door_width, r1 - r0)
-        dr = int(self.rng.integers(r0, r1 - w + 1))
-        self.carve(dr, dr + w, wall_c0, wall_c0 + t)
 
     def furnish(self, r0, r1, c0, c1, density):
         """Desk clusters inside the space ``[r0, r1) x [c0, c1)``; each keeps a free ring, so the
@@ -267,9 +288,9 @@ class _Floor:
         """Back doors (suites) and second doors; see :class:`OfficeParams`."""
         p, rng, t = self.p, self.rng, self.p.wall_thickness
         H, W = self.H, self.W
-        for r0, r1, c0, c1, side in self.rooms:
+        for r0, r1, c0, c1, side, back in self.rooms:
             # a back door joins an upper-row room (door "N") to the room behind it
-            if side == "N" and r1 + t < H and rng.random() < p.back_door_share:
+            if back and r1 + t < H:
                 self._door_into(range(r1, r1 + t), c0, c1, r1 + t, vertical=False)
             if rng.random() >= p.multi_door_share:
                 continue
@@ -358,21 +379,27 @@ def _place_features(rng, W: int, widths: list[int], gap_lo: int, t: int):
 
 
 def _room_row(fl: _Floor, r0, r1, gaps, door_side):
-    """Cut the wall runs ``gaps`` of the room row ``[r0, r1)`` into rooms, each with a door on ``door_side``."""
+    """Cut the stretches ``gaps`` of the row ``[r0, r1)`` into rooms, each with a door on ``door_side``."""
     p, t = fl.p, fl.p.wall_thickness
     rooms = []
     for g0, g1 in gaps:
+        back_prev = True
         for x, size in _partition(fl.rng, g1 - g0, p.room_width[0], p.room_width[1], t):
             c0, c1 = g0 + x, g0 + x + size
             fl.carve(r0, r1, c0, c1)
             fl.furnish(r0, r1, c0, c1, p.room_furniture)
             fl.door_h(r0 - t if door_side == "N" else r1, c0, c1)
-            fl.rooms.append((r0, r1, c0, c1, door_side))
+            # back doors (upper rows of blocks only): a dead-end room never follows another one
+            back = door_side == "N" and (fl.rng.random() < p.back_door_share or not back_prev)
+            back_prev = back
+            fl.rooms.append((r0, r1, c0, c1, door_side, back))
             rooms.append((r0, r1, c0, c1))
     return rooms
 
 
 def _open_area(fl: _Floor, r0, r1, c0, c1, north: bool, south: bool):
+    """An open-plan hall ``[r0, r1) x [c0, c1)`` with desks and one or two wide openings in its north
+    and/or south wall."""
     p, t, rng = fl.p, fl.p.wall_thickness, fl.rng
     fl.carve(r0, r1, c0, c1)
     fl.furnish(r0, r1, c0, c1, p.furniture)
@@ -389,14 +416,14 @@ def _open_area(fl: _Floor, r0, r1, c0, c1, north: bool, south: bool):
 
 
 def _edge_row(fl: _Floor, r0, r1, door_side):
-    """The top (``door_side = "S"``) or bottom (``"N"``) room row; returns its rooms and open areas."""
+    """The top (``door_side = "S"``) or bottom (``"N"``) room row: rooms and maybe one open area, all
+    opening onto the one corridor beside the row. Returns their rectangles ``(r0, r1, c0, c1)``."""
     p, rng, t = fl.p, fl.rng, fl.p.wall_thickness
-    widths, kinds = [], []
+    widths = []
     if rng.random() < p.open_area_share:
         widths.append(int(rng.integers(p.open_area_width[0], p.open_area_width[1] + 1)))
-        kinds.append("open")
     if widths and widths[0] + 2 * t + 2 * p.room_width[0] > fl.W:
-        widths, kinds = [], []  # no room for an open area on a narrow map
+        widths = []  # no room for an open area on a narrow map
     starts, gaps = _place_features(rng, fl.W, widths, p.room_width[0], t)
     spaces = []
     for s, w in zip(starts, widths):
@@ -461,6 +488,7 @@ def _block(fl: _Floor, ca, up, lo_, cb):
 
 
 def _min_size(p: OfficeParams) -> tuple[int, int]:
+    """The smallest ``(height, width)`` these params can lay out: one corridor between two room rows."""
     t = p.wall_thickness
     return p.corridor_width + 2 * t + 4, p.corridor_width + 2 * t + 2
 
@@ -492,8 +520,8 @@ def generate_office(
     for kind, r0, r1 in strips:
         if kind == "C":
             fl.carve(r0, r1, 0, W)
-    top_spaces = _edge_row(fl, strips[0][1], strips[0][2], "S")
-    bottom_spaces = _edge_row(fl, strips[-1][1], strips[-1][2], "N")
+    _edge_row(fl, strips[0][1], strips[0][2], "S")
+    _edge_row(fl, strips[-1][1], strips[-1][2], "N")
     for i in range(1, len(strips) - 3, 3):
         ca, up, lo_, cb = strips[i : i + 4]
         _block(fl, ca, up, lo_, cb)
@@ -506,7 +534,7 @@ def generate_office(
         half = params.start_goal_span * (W - 1) / 2
         mid = (W - 1) / 2
         inside = cols[(cols >= mid - half - 1e-9) & (cols <= mid + half + 1e-9)]
-        if inside.size == 0:  # only on odd, tiny maps: the free cell nearest the middle
+        if inside.size == 0:  # e.g. span 0 on an even width: the free cell nearest the middle
             inside = cols[[int(np.argmin(np.abs(cols - mid)))]]
         return row, int(inside[int(rng.integers(inside.size))])
 

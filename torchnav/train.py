@@ -93,7 +93,9 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
             sl = slice(p * R, (p + 1) * R)
             if spec.potential == "supervised":
                 td = world.true_dist[sl]
-                dc = delta_cost(field_at(td, s_pos[sl], s_head[sl]), field_at(td, n_pos[sl], n_head[sl]), world.pstar[sl].to(td.device))
+                rho0 = world.pstar[sl].to(td.device)
+                dc = delta_cost(field_at(td, s_pos[sl], s_head[sl]), field_at(td, n_pos[sl], n_head[sl]), rho0)
+                dc = dc - lc.step_cost / rho0.clamp(min=1).double()
                 entries = [(shares[p], dc.to(dev) * was[sl])]
             else:
                 lower = ro.lower.dist_t[sl]
@@ -105,6 +107,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                 entries = []
                 for a_pos, a_head, b_pos, b_head, sh, valid in settle:
                     dc = delta_cost(field_at(lower, a_pos, a_head), field_at(lower, b_pos, b_head), rho0)
+                    dc = dc - lc.step_cost / rho0.clamp(min=1).double()
                     entries.append((sh, dc.to(dev) * valid))
             for sh, dc in entries:
                 r = lc.beta * dc
