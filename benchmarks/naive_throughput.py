@@ -32,30 +32,37 @@ DR = np.array([-1, 0, 1, 0])
 DC = np.array([0, 1, 0, -1])
 
 
+_GEOMETRY: dict = {}
+
+
+def _geometry(H: int, W: int):
+    """Per-shape index arrays of the state graph (computed once): every (state, successor) pair."""
+    if (H, W) not in _GEOMETRY:
+        r, c, h = np.meshgrid(np.arange(H), np.arange(W), np.arange(4), indexing="ij")
+        s = ((r * W + c) * 4 + h).ravel()
+        cell = (r * W + c).ravel()
+        turns = [((r * W + c) * 4 + hs).ravel() for hs in ((h + 3) % 4, (h + 1) % 4)]
+        fr, fc = (r + DR[h]).ravel(), (c + DC[h]).ravel()
+        inb = (fr >= 0) & (fr < H) & (fc >= 0) & (fc < W)
+        fcell = np.where(inb, fr.clip(0, H - 1) * W + fc.clip(0, W - 1), 0)
+        fwd = fcell * 4 + h.ravel()
+        _GEOMETRY[(H, W)] = (s, cell, turns, fwd, fcell, inb)
+    return _GEOMETRY[(H, W)]
+
+
 def scipy_field(occ: np.ndarray, goal) -> np.ndarray:
     """``[H, W, 4]`` state distances via a reverse-graph BFS in scipy.csgraph (one super source)."""
     H, W = occ.shape
     n = H * W * 4
-    r, c, h = np.meshgrid(np.arange(H), np.arange(W), np.arange(4), indexing="ij")
-    s = ((r * W + c) * 4 + h).ravel()
-    free = ~occ[r, c].ravel()
-    src, dst = [], []
-    for hs in ((h + 3) % 4, (h + 1) % 4):  # turns
-        t = ((r * W + c) * 4 + hs).ravel()
-        src.append(t[free])
-        dst.append(s[free])
-    fr, fc = r + DR[h], c + DC[h]
-    ok = (fr >= 0) & (fr < H) & (fc >= 0) & (fc < W)
-    ok &= ~occ[fr.clip(0, H - 1), fc.clip(0, W - 1)]
-    ok = ok.ravel() & free
-    t = ((fr.clip(0, H - 1) * W + fc.clip(0, W - 1)) * 4 + h).ravel()
-    src.append(t[ok])  # reverse edge: successor -> state
-    dst.append(s[ok])
+    s, cell, turns, fwd, fcell, inb = _geometry(H, W)
+    flat = occ.ravel()
+    free = ~flat[cell]
+    ok = free & inb & ~flat[fcell]
     g = (goal[0] * W + goal[1]) * 4
-    src.append(np.full(4, n))
-    dst.append(np.arange(g, g + 4))
-    src, dst = np.concatenate(src), np.concatenate(dst)
-    m = csr_matrix((np.ones(len(src)), (src, dst)), shape=(n + 1, n + 1))
+    # reverse edges: successor -> state (distances to the goal are distances from it in reverse)
+    src = np.concatenate([turns[0][free], turns[1][free], fwd[ok], np.full(4, n)])
+    dst = np.concatenate([s[free], s[free], s[ok], np.arange(g, g + 4)])
+    m = csr_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(n + 1, n + 1))
     d = shortest_path(m, method="D", unweighted=True, indices=n)[:n] - 1
     return d.reshape(H, W, 4)
 

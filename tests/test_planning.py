@@ -98,9 +98,7 @@ def test_incremental_repair_equals_recompute(H, W, seed):
     occ[g] = 0
     dist = np.empty((H, W, 4), dtype=np.int32)
     kernels.bfs_into(occ, g[0], g[1], dist, np.empty(H * W * 4, dtype=np.int32))
-    n = H * W * 4
-    mark = np.zeros(n, dtype=np.uint8)
-    bufs = [np.empty(n, dtype=np.int32) for _ in range(4)]
+    mark, *bufs = kernels.repair_scratch(H, W)
     for _ in range(4):
         free = [tuple(x) for x in np.argwhere(occ == 0) if tuple(x) != g]
         if not free:
@@ -113,7 +111,7 @@ def test_incremental_repair_equals_recompute(H, W, seed):
         blocked = np.argwhere(occ == 1)
         pick = blocked[rng.choice(len(blocked), min(2, len(blocked)), replace=False)].astype(np.int64)
         occ[pick[:, 0], pick[:, 1]] = 0
-        kernels.repair_freed(occ, dist, pick, len(pick), mark, bufs[0])
+        kernels.repair_freed(occ, dist, pick, len(pick), mark, bufs[2])
         ref = py_dist_array(occ.astype(bool), g)
         assert np.array_equal(_np(torch.from_numpy(dist)), ref) and mark.sum() == 0
 
@@ -233,3 +231,28 @@ def test_make_domain_rejects_unreachable_goal():
     occ = _grid(["...", "###", "..."])
     with pytest.raises(MapFormatError, match="unreachable"):
         make_domain(occ, (0, 0), (2, 0), name="walled")
+
+
+@pytest.mark.parametrize("vision, radius", [("paper", 5), ("disk", 3), ("paper", 2)])
+def test_fused_lazy_engine_equals_exact_step_engine(rng, vision, radius):
+    """The fused episode loop (lazy repair) takes exactly the actions of the always-exact step engine."""
+    from torchnav.office import office
+
+    doms = [random_domain(rng, 30, 24, 0.3, name=f"r{i}") for i in range(6)] + office(n=3, seed=7, height=50, width=50)
+    world = make_world(doms, EnvConfig(radius=radius, vision=vision))
+    s1, t1 = naive_rollout(world, record=True, engine="fused")
+    s2, t2 = naive_rollout(world, record=True, engine="step")
+    assert torch.equal(t1, t2)
+    for k in ("pos", "heading", "memory", "steps", "done", "success"):
+        assert torch.equal(getattr(s1, k), getattr(s2, k)), k
+    s3, none = naive_rollout(world)  # unrecorded: same final state
+    assert none is None and torch.equal(s3.steps, s1.steps) and torch.equal(s3.pos, s1.pos)
+
+
+def test_fused_engine_respects_the_cap(rng):
+    d = random_domain(rng, 20, 20, 0.3)
+    world = make_world([d], EnvConfig(cap_factor=0.5))  # cap below |p*|: must fail at the cap
+    s1, t1 = naive_rollout(world, record=True, engine="fused")
+    s2, t2 = naive_rollout(world, record=True, engine="step")
+    assert not bool(s1.success[0]) and int(s1.steps[0]) == int(world.cap[0])
+    assert torch.equal(t1, t2) and torch.equal(s1.memory, s2.memory)

@@ -117,30 +117,57 @@ def _has_support(occ, dist, mark, r, c, h, W, H):
 def _settle(occ, dist, mark, inv, n_inv, tent, fifo_s, fifo_d):
     """Dijkstra over the marked states ``inv[:n_inv]`` whose tentative values are already in ``dist``.
 
-    Unit edge costs, so a sorted seed list merged with a FIFO of relaxed states is an exact
-    priority queue. Marks: 1 = pending, 2 = settled. Marks are cleared on return.
+    Unit edge costs, so seeds sorted by value merged with a FIFO of relaxed states is an exact
+    priority queue. The seeds are counting-sorted (``fifo_d`` holds the counts, then is reused as the
+    FIFO's values; ``tent`` receives the sorted seeds). Marks: 1 = pending, 2 = settled; cleared on return.
     """
     H, W = occ.shape
+    # counting sort of the finite seeds by tentative value
+    lo = INF
+    hi = -1
     for j in range(n_inv):
         s = inv[j]
-        tent[j] = dist[(s // 4) // W, (s // 4) % W, s % 4]
-    order = np.argsort(tent[:n_inv], kind="mergesort")
+        v = dist[(s // 4) // W, (s // 4) % W, s % 4]
+        if v < INF:
+            lo = min(lo, v)
+            hi = max(hi, v)
+    n_seed = 0
+    if hi >= 0:
+        span = hi - lo + 1
+        for i in range(span + 1):
+            fifo_d[i] = 0
+        for j in range(n_inv):
+            s = inv[j]
+            v = dist[(s // 4) // W, (s // 4) % W, s % 4]
+            if v < INF:
+                fifo_d[v - lo + 1] += 1
+                n_seed += 1
+        for i in range(span):
+            fifo_d[i + 1] += fifo_d[i]
+        for j in range(n_inv):
+            s = inv[j]
+            v = dist[(s // 4) // W, (s // 4) % W, s % 4]
+            if v < INF:
+                tent[fifo_d[v - lo]] = s
+                fifo_d[v - lo] += 1
     i_seed = 0
     f_head = 0
     f_tail = 0
     while True:
-        # pop the smaller of the next seed and the FIFO head
-        if i_seed < n_inv and (f_head == f_tail or tent[order[i_seed]] <= fifo_d[f_head]):
-            s = inv[order[i_seed]]
-            val = tent[order[i_seed]]
+        # pop the smaller of the next seed and the FIFO head (seed values are re-read: a seed whose
+        # value dropped through the FIFO is stale and skipped below)
+        if i_seed < n_seed:
+            ss = tent[i_seed]
+            sv = dist[(ss // 4) // W, (ss // 4) % W, ss % 4]
+        if i_seed < n_seed and (f_head == f_tail or sv <= fifo_d[f_head]):
+            s = ss
+            val = sv
             i_seed += 1
         elif f_head < f_tail:
             s = fifo_s[f_head]
             val = fifo_d[f_head]
             f_head += 1
         else:
-            break
-        if val >= INF:
             break
         h = s % 4
         cell = s // 4
@@ -176,8 +203,8 @@ def repair_blocked(occ, dist, cells, n_cells, mark, inv, tent, fifo_s, fifo_d):
 
     Distances can only grow. States whose every shortest continuation used a new obstacle are
     invalidated (in order of propagation), then re-valued by a small Dijkstra from their still valid
-    successors. Returns the number of states re-valued. ``mark`` (``H*W*4`` uint8, all zero) and
-    the ``H*W*4`` int32/int64 buffers are scratch.
+    successors. Returns the number of states re-valued. ``mark, inv, tent, fifo_s, fifo_d`` are
+    scratch from :func:`repair_scratch`.
     """
     H, W = occ.shape
     n_inv = 0
@@ -247,8 +274,8 @@ def repair_freed(occ, dist, cells, n_cells, mark, ring):
     """Repair ``dist`` after the cells ``cells[:n_cells] [k, 2]`` became free (already cleared in ``occ``).
 
     Distances can only shrink. Every state of a freed cell is re-valued from its successors, then
-    decreases are pushed to predecessors with a FIFO label-correcting pass (``ring`` is an
-    ``H*W*4`` int32 ring buffer; ``mark``, all zero, flags queued states so none is queued twice).
+    decreases are pushed to predecessors with a FIFO label-correcting pass (``ring``: an int32 ring
+    buffer of at least ``H*W*4``; ``mark``, all zero, flags queued states so none is queued twice).
     Returns the number of distance decreases.
     """
     H, W = occ.shape
@@ -312,13 +339,24 @@ def repair_freed(occ, dist, cells, n_cells, mark, ring):
     return n_changed
 
 
+def repair_scratch(H: int, W: int) -> tuple:
+    """Scratch for one :func:`repair_blocked` / :func:`repair_freed` caller: ``(mark, inv, tent, fifo_s, fifo_d)``.
+
+    ``mark`` is zero and must stay so between calls (the kernels clear what they set); the FIFO
+    buffers hold up to three relaxations per state.
+    """
+    n = H * W * 4
+    return (np.zeros(n, dtype=np.uint8), np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int32),
+            np.empty(3 * n + 1, dtype=np.int32), np.empty(3 * n + 1, dtype=np.int32))
+
+
 def make_scratch(n_chunks: int, H: int, W: int) -> tuple:
-    """Per-chunk scratch for :func:`update_batch`: ``mark [C, H*W*4] uint8`` (zero) and four int32 buffers.
+    """Per-chunk scratch for :func:`update_batch`: :func:`repair_scratch` with a leading ``[C]`` axis.
 
     Allocated once per field: fresh large buffers on every step cost page faults that dominate.
     """
-    n = H * W * 4
-    return (np.zeros((n_chunks, n), dtype=np.uint8),) + tuple(np.empty((n_chunks, n), dtype=np.int32) for _ in range(4))
+    one = repair_scratch(H, W)
+    return tuple(np.zeros((n_chunks,) + a.shape, dtype=a.dtype) for a in one)
 
 
 @njit(parallel=True, **_OPTS)
@@ -388,3 +426,135 @@ def label_regions(occ):
                         top += 1
             n += 1
     return labels
+
+
+@njit(**_OPTS)
+def _plan_hits(occ, dist, pend, r, c, h, goal_r, goal_c):
+    """Walk the greedy plan from ``(r, c, h)`` on ``dist``; True if it enters a cell flagged in ``pend``."""
+    H, W = occ.shape
+    n = dist[r, c, h]
+    for _ in range(n + 1):
+        if r == goal_r and c == goal_c:
+            return False
+        a = naive_action(occ, dist, r, c, h)
+        if a == 0:
+            fr = r + DR[h]
+            fc = c + DC[h]
+            if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
+                if pend[fr, fc]:
+                    return True
+                r = fr
+                c = fc
+        elif a == 1:
+            h = (h + 3) % 4
+        else:
+            h = (h + 1) % 4
+    return False
+
+
+@njit(**_OPTS)
+def naive_episode(occ_true, goal_r, goal_c, r, c, h, cap, offs, mem, occ, dist, queue, pend, pcells,
+                  mark, inv, tent, fifo_s, fifo_d, traj):
+    """One whole pi_0 episode, fused: vision, memory, lazy field repair and the move, in one loop.
+
+    ``occ_true [H, W] uint8`` is the true map; ``mem [H, W] int8`` (zeros) receives the memory,
+    ``occ``/``dist`` are scratch for the freespace field. The field is repaired only when a newly
+    seen obstacle lies on the current greedy plan (``pend [H, W]`` flags obstacles seen but not yet
+    applied, listed in ``pcells``): that takes exactly the same actions as repairing every step (see
+    the README). ``traj [T, 3] int32`` receives the states when it has rows. Returns
+    ``(steps, success)``.
+    """
+    H, W = occ_true.shape
+    K = offs.shape[0]
+    occ[:] = 0
+    pend[:] = 0
+    rec = traj.shape[0] > 0
+    for k in range(K):
+        rr = r + offs[k, 0]
+        cc = c + offs[k, 1]
+        if 0 <= rr < H and 0 <= cc < W:
+            mem[rr, cc] = 1 if occ_true[rr, cc] else -1
+            occ[rr, cc] = occ_true[rr, cc]
+    bfs_into(occ, goal_r, goal_c, dist, queue)
+    steps = 0
+    if rec:
+        traj[0, 0] = r
+        traj[0, 1] = c
+        traj[0, 2] = h
+    npend = 0
+    while not (r == goal_r and c == goal_c) and steps < cap:
+        a = naive_action(occ, dist, r, c, h)
+        if a == 0:
+            fr = r + DR[h]
+            fc = c + DC[h]
+            if 0 <= fr < H and 0 <= fc < W and occ_true[fr, fc] == 0:
+                r = fr
+                c = fc
+        elif a == 1:
+            h = (h + 3) % 4
+        else:
+            h = (h + 1) % 4
+        steps += 1
+        if rec:
+            traj[steps, 0] = r
+            traj[steps, 1] = c
+            traj[steps, 2] = h
+        new = False
+        for k in range(K):
+            rr = r + offs[k, 0]
+            cc = c + offs[k, 1]
+            if 0 <= rr < H and 0 <= cc < W and mem[rr, cc] == 0:
+                if occ_true[rr, cc]:
+                    mem[rr, cc] = 1
+                    pend[rr, cc] = 1
+                    pcells[npend, 0] = rr
+                    pcells[npend, 1] = cc
+                    npend += 1
+                    new = True
+                else:
+                    mem[rr, cc] = -1
+        if new and _plan_hits(occ, dist, pend, r, c, h, goal_r, goal_c):
+            for j in range(npend):
+                occ[pcells[j, 0], pcells[j, 1]] = 1
+                pend[pcells[j, 0], pcells[j, 1]] = 0
+            repair_blocked(occ, dist, pcells, npend, mark, inv, tent, fifo_s, fifo_d)
+            npend = 0
+    return steps, (r == goal_r and c == goal_c), r, c, h
+
+
+@njit(parallel=True, **_OPTS)
+def naive_episodes(occ_true, goals, starts, headings, caps, offs, mem, n_chunks, traj):
+    """Batched :func:`naive_episode` over ``B`` robots (``prange`` over chunks with their own scratch).
+
+    ``occ_true [B, H, W] uint8``, ``goals, starts [B, 2]``, ``headings, caps [B]``, ``offs [K, 2]``,
+    ``mem [B, H, W] int8`` (zeros, filled), ``traj [B, T, 3] int32`` (``T = 0``: not recorded).
+    Returns ``(steps [B] int64, success [B] bool, final [B, 3] int64)`` (final ``(row, col, heading)``).
+    """
+    B, H, W = occ_true.shape
+    n = H * W * 4
+    steps = np.zeros(B, dtype=np.int64)
+    success = np.zeros(B, dtype=np.bool_)
+    final = np.zeros((B, 3), dtype=np.int64)
+    for ch in prange(n_chunks):
+        lo = ch * B // n_chunks
+        hi = (ch + 1) * B // n_chunks
+        occ = np.empty((H, W), dtype=np.uint8)
+        dist = np.empty((H, W, 4), dtype=np.int32)
+        queue = np.empty(n, dtype=np.int32)
+        pend = np.empty((H, W), dtype=np.uint8)
+        pcells = np.empty((H * W, 2), dtype=np.int64)
+        mark = np.zeros(n, dtype=np.uint8)
+        inv = np.empty(n, dtype=np.int32)
+        tent = np.empty(n, dtype=np.int32)
+        fifo_s = np.empty(3 * n + 1, dtype=np.int32)
+        fifo_d = np.empty(3 * n + 1, dtype=np.int32)
+        for b in range(lo, hi):
+            s, ok, fr, fc, fh = naive_episode(occ_true[b], goals[b, 0], goals[b, 1], starts[b, 0], starts[b, 1], headings[b],
+                                  caps[b], offs, mem[b], occ, dist, queue, pend, pcells, mark, inv, tent, fifo_s,
+                                  fifo_d, traj[b])
+            steps[b] = s
+            success[b] = ok
+            final[b, 0] = fr
+            final[b, 1] = fc
+            final[b, 2] = fh
+    return steps, success, final

@@ -149,14 +149,24 @@ class MemoryField:
         return cand.argmin(dim=1).to(torch.int64).to(state.pos.device)  # first minimum: F, L, R
 
 
-def naive_rollout(world: World, record: bool = False):
+def naive_rollout(world: World, record: bool = False, engine: str = "fused"):
     """Run ``pi_0`` on every robot of ``world`` until all are done.
 
     Returns ``(state, trajectory)``; ``trajectory`` is ``[T + 1, B, 3] int64`` rows of
     ``(row, col, heading)`` (frozen after a robot is done) when ``record``, else None.
+
+    ``engine="fused"`` (default) runs each robot's whole episode in one compiled loop
+    (:func:`torchnav.kernels.naive_episodes`, lazy repair, robots in parallel); ``engine="step"`` drives
+    the batched :func:`~torchnav.env.step` with an always-exact :class:`MemoryField`. Both take the
+    same actions (tested); the fused engine is several times faster, the step engine is the one the
+    policies use.
     """
     from torchnav.env import reset, step
 
+    if engine == "fused":
+        return _naive_fused(world, record)
+    if engine != "step":
+        raise ValueError(f"engine must be 'fused' or 'step', got {engine!r}")
     state, seen = reset(world)
     field = MemoryField(world, state, "free")
     traj = [torch.cat([state.pos, state.heading[:, None]], dim=1)] if record else None
@@ -167,6 +177,41 @@ def naive_rollout(world: World, record: bool = False):
         if record:
             traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
     return state, (torch.stack(traj) if record else None)
+
+
+def _naive_fused(world: World, record: bool):
+    from torchnav.env import State
+
+    occ = np.ascontiguousarray(world.occupied.cpu().numpy().astype(np.uint8))
+    B, H, W = occ.shape
+    cap = world.cap.cpu().numpy().astype(np.int64)
+    T = int(cap.max()) + 1 if record else 0
+    traj = np.zeros((B, T, 3), dtype=np.int32)
+    mem = np.zeros((B, H, W), dtype=np.int8)
+    steps, success, final = kernels.naive_episodes(
+        occ, world.goal.cpu().numpy().astype(np.int64), world.start.cpu().numpy().astype(np.int64),
+        world.start_heading.cpu().numpy().astype(np.int64), cap, world.offsets.cpu().numpy().astype(np.int64),
+        mem, _chunks(B), traj,
+    )
+    dev = world.device
+    out = None
+    if record:
+        L = int(steps.max()) + 1
+        # freeze each robot's last state after its episode ends
+        idx = np.minimum(np.arange(L)[None, :], steps[:, None])  # [B, L]
+        traj = np.take_along_axis(traj[:, :L], idx[..., None], axis=1)
+        out = torch.from_numpy(traj.transpose(1, 0, 2).astype(np.int64)).to(dev)
+    final_t = torch.from_numpy(final).to(dev)
+    pos, heading = final_t[:, :2].contiguous(), final_t[:, 2].contiguous()
+    state = State(
+        pos=pos,
+        heading=heading,
+        memory=torch.from_numpy(mem).to(dev),
+        steps=torch.from_numpy(steps).to(dev),
+        done=torch.ones(B, dtype=torch.bool, device=dev),
+        success=torch.from_numpy(success).to(dev),
+    )
+    return state, out
 
 
 def follow_field(occupied: np.ndarray, dist: np.ndarray, start, heading: int, goal, max_steps: int) -> np.ndarray:
