@@ -106,3 +106,15 @@ def test_describe_format():
     assert lines[0] == "IF 0.60 obstacle[ahead] + 0.30 vision[0,1] - 0.10 naive[right] THEN right   (w = 3.41, age 1,200, incubating)"
     assert lines[1] == "IF 1.00 naive[forward] THEN forward   (w = 1.00, age 5, active)"
     assert "more" in describe(pool, NAMES, k=1, terms=2)
+
+
+def test_pool_from_another_predicate_set_is_refused(tmp_path):
+    from torchnav.genes import naive_pool
+    from torchnav.predicates import predicate_set
+
+    paper = predicate_set("paper", 10, 10)
+    path = save_pool(naive_pool(paper), tmp_path / "paper.pt")
+    assert load_pool(path, paper).shape[2] == paper.n
+    for other in (predicate_set("paper+predictive", 10, 10), predicate_set("paper", 12, 10)):
+        with pytest.raises(ConfigError, match="spec"):
+            load_pool(path, other)

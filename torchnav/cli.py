@@ -54,38 +54,34 @@ def _env_config(args):
     return EnvConfig(radius=r, vision=args.vision, cap_factor=args.cap_factor)
 
 
-def _run_naive(domains, config, device, progress_label="naive"):
-    """Roll out pi_0 with a progress bar; returns (world, state, trajectory)."""
-    import torch
+def _run_naive(domains, config, device, record=False, chunk=128):
+    """Roll out pi_0 (the fused engine) in chunks of domains with a progress bar.
 
-    from torchnav.env import make_world, reset, step
-    from torchnav.planning import MemoryField
+    Returns ``(results, trajectory of the first chunk or None, world of the first chunk, state of it)``.
+    """
+    from torchnav.env import make_world
+    from torchnav.metrics import domain_results
+    from torchnav.planning import naive_rollout
     from torchnav.progress import Progress
 
-    world = make_world(domains, config, device)
-    state, seen = reset(world)
-    field = MemoryField(world, state, "free")
-    bar = Progress(world.batch_size, progress_label)
-    traj = [torch.cat([state.pos, state.heading[:, None]], dim=1)]
-    t = 0
-    while not bool(state.done.all()):
-        state, seen = step(world, state, field.naive_actions(state))
-        field.update(seen)
-        traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
-        t += 1
-        if t % 50 == 0:
-            bar.update(int(state.done.sum()), extra=f"step {t}")
-    bar.update(world.batch_size, extra=f"step {t}", force=True)
+    bar = Progress(len(domains), "naive")
+    results, first = [], None
+    for i in range(0, len(domains), chunk):
+        world = make_world(domains[i : i + chunk], config, device)
+        state, traj = naive_rollout(world, record=record)
+        results += domain_results(world, state)
+        if first is None:
+            first = (world, state, traj)
+        bar.update(len(results), force=True)
     bar.close()
-    return world, state, torch.stack(traj)
+    return results, first
 
 
 def cmd_naive(args) -> int:
-    from torchnav.metrics import domain_results, format_table, summarize
+    from torchnav.metrics import format_table, summarize
 
     domains = _domains(args)
-    world, state, _ = _run_naive(domains, _env_config(args), args.device)
-    results = domain_results(world, state)
+    results, _ = _run_naive(domains, _env_config(args), args.device)
     summary = summarize(results)
     if args.json:
         print(json.dumps({"domains": results, "summary": summary}, indent=2))
@@ -115,7 +111,7 @@ def cmd_render(args) -> int:
     if not 0 <= args.index < len(domains):
         raise ConfigError("--index", f"must be in 0..{len(domains) - 1}, got {args.index}")
     d = domains[args.index]
-    world, state, traj = _run_naive([d], _env_config(args), args.device)
+    _, (world, state, traj) = _run_naive([d], _env_config(args), args.device, record=True)
     paths = [{"path": traj[:, 0].cpu().numpy(), "label": f"naive |p| = {int(state.steps[0])}", "color": "tab:red"}]
     if args.shortest:
         paths.append({"path": shortest_path(world, 0), "label": f"shortest |p*| = {int(world.pstar[0])}", "color": "tab:blue"})
