@@ -118,3 +118,27 @@ def test_pool_from_another_predicate_set_is_refused(tmp_path):
     for other in (predicate_set("paper+predictive", 10, 10), predicate_set("paper", 12, 10)):
         with pytest.raises(ConfigError, match="spec"):
             load_pool(path, other)
+
+
+def test_transfer_pool_keeps_shared_predicates_by_name():
+    from torchnav.genes import transfer_pool
+    from torchnav.predicates import predicate_set
+
+    small, big = predicate_set("paper", 4, 5), predicate_set("paper", 6, 7)
+    pool = seed_naive(empty_pool(1, 5, small.spec()), small.names)
+    alpha = pool.alpha.clone()
+    alpha[0, 3, small.index("vision[3,4]")] = 0.5
+    alpha[0, 3, small.index("obstacle[left]")] = -0.25
+    alpha[0, 4, small.index("position.x[4]")] = 1.0
+    pool = replace(pool, alpha=alpha, alive=torch.ones(1, 5, dtype=torch.bool))
+    out = transfer_pool(pool, small.names, big)
+    assert out.shape == (1, 5, big.n) and out.spec == big.spec()
+    assert float(out.alpha[0, 3, big.index("vision[3,4]")]) == 0.5
+    assert float(out.alpha[0, 3, big.index("obstacle[left]")]) == -0.25
+    assert float(out.alpha[0, 0, big.index("naive[forward]")]) == 1.0
+    # back to the small set: everything it names survives, and nothing else is invented
+    back = transfer_pool(out, big.names, small)
+    assert torch.equal(back.alpha, pool.alpha)
+    tiny = predicate_set("paper", 2, 2)
+    gone = transfer_pool(pool, small.names, tiny)  # vision[3,4] and position.x[4] do not exist there
+    assert bool(gone.alive[0, 3]) and not bool(gone.alive[0, 4])

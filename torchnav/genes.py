@@ -224,6 +224,24 @@ def load_pool(path, pset=None, device="cpu") -> GenePool:
     return pool.to(device)
 
 
+def transfer_pool(pool: GenePool, names_from: list[str], pset_to) -> GenePool:
+    """Re-express ``pool`` over another predicate set by predicate *name* (e.g. a pool trained on
+    100 x 100 maps, evaluated on a 193 x 193 map): coefficients of predicates present in both sets are
+    kept (``vision[12,40]``, ``naive[forward]``, ...), the others dropped. A gene left with
+    ``||alpha||_1 = 0`` dies. Returns a pool whose ``spec`` is ``pset_to.spec()``.
+    """
+    P, G, n = pool.shape
+    if n != len(names_from):
+        raise ConfigError("names_from", f"pool has n = {n}, got {len(names_from)} names")
+    index_to = {name: i for i, name in enumerate(pset_to.names)}
+    src = [j for j, name in enumerate(names_from) if name in index_to]
+    dst = [index_to[names_from[j]] for j in src]
+    alpha = torch.zeros(P, G, pset_to.n, device=pool.device, dtype=pool.alpha.dtype)
+    alpha[:, :, dst] = pool.alpha[:, :, src]
+    alive = pool.alive & (alpha.abs().sum(-1) > 0)
+    return replace(pool, alpha=alpha, alive=alive, active=pool.active & alive, spec=pset_to.spec())
+
+
 def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: int = 4) -> str:
     """The top ``k`` live genes of pool ``p`` by weight, one line each::
 
@@ -259,5 +277,5 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
 
 __all__ = [
     "GenePool", "atomic_save", "check_pool", "check_spec", "describe", "empty_pool", "load_pool", "naive_alpha",
-    "naive_pool", "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive",
+    "naive_pool", "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "transfer_pool",
 ]
