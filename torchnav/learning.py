@@ -56,13 +56,13 @@ class LearnConfig:
     n_action_mutate: int = 2
     n_crossover: int = 4
     n_terms: int = 2
-    gene_families: tuple = ("naive", "deadend", "obstacles", "distance", "heading")
-    step_cost: float = 0.0
+    gene_families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
+    blocked_cost: float = 0.0
 
     def __post_init__(self):
         if self.fusion not in ("vote", "max"):
             raise ConfigError("learn.fusion", f"must be 'vote' or 'max', got {self.fusion!r}")
-        for f in ("beta", "w_seed", "w0", "sigma"):
+        for f in ("beta", "w_seed", "w0", "sigma", "blocked_cost"):
             v = getattr(self, f)
             if not isinstance(v, (int, float)) or not v >= 0:
                 raise ConfigError(f"learn.{f}", f"must be a number >= 0, got {v!r}")
@@ -94,6 +94,19 @@ def delta_cost(rho_s: torch.Tensor, rho_next: torch.Tensor, rho_start: torch.Ten
     ok = (rho_start > 0) & (rho_start < int(INF)) & (rho_s < int(INF)) & (rho_next < int(INF))
     d = (rho_s - rho_next).double() / rho_start.clamp(min=1).double()
     return torch.where(ok, d, torch.zeros_like(d))
+
+
+def blocked_charge(pos, head, pos2, head2, rho_start: torch.Tensor, cost: float) -> torch.Tensor:
+    """``[B] float64`` ``cost / rho(s0)`` where the step ``(pos, head) -> (pos2, head2)`` left the state
+    unchanged (a forward into an obstacle), else 0; 0 everywhere when ``cost`` is 0.
+
+    Every potential gives such a step ``dC = 0`` exactly (``s' = s``); the learner subtracts this charge
+    from ``dC`` (see :attr:`LearnConfig.blocked_cost`).
+    """
+    same = (pos == pos2).all(-1) & (head == head2)
+    if not cost:
+        return torch.zeros(same.shape, dtype=torch.float64, device=same.device)
+    return same.double() * (float(cost) / rho_start.to(same.device).clamp(min=1).double())
 
 
 def field_at(dist: torch.Tensor, pos: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:

@@ -21,7 +21,7 @@ from torchnav.env import World, make_world
 from torchnav.errors import ConfigError
 from torchnav.genes import GenePool, atomic_save, empty_pool, pool_from_state_dict, seed_naive
 from torchnav.learning import (
-    RetroBuffer, apply_death, credit, delta_cost, evolve, field_at, max_shares, select_zones, vote_shares,
+    RetroBuffer, apply_death, blocked_charge, credit, delta_cost, evolve, field_at, max_shares, select_zones, vote_shares,
 )
 from torchnav.metrics import domain_results, summarize
 from torchnav.policy import Rollout, rollout_pool
@@ -95,7 +95,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                 td = world.true_dist[sl]
                 rho0 = world.pstar[sl].to(td.device)
                 dc = delta_cost(field_at(td, s_pos[sl], s_head[sl]), field_at(td, n_pos[sl], n_head[sl]), rho0)
-                dc = dc - lc.step_cost / rho0.clamp(min=1).double()
+                dc = dc - blocked_charge(s_pos[sl], s_head[sl], n_pos[sl], n_head[sl], rho0, lc.blocked_cost).to(dc.device)
                 entries = [(shares[p], dc.to(dev) * was[sl])]
             else:
                 lower = ro.lower.dist_t[sl]
@@ -107,7 +107,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                 entries = []
                 for a_pos, a_head, b_pos, b_head, sh, valid in settle:
                     dc = delta_cost(field_at(lower, a_pos, a_head), field_at(lower, b_pos, b_head), rho0)
-                    dc = dc - lc.step_cost / rho0.clamp(min=1).double()
+                    dc = dc - blocked_charge(a_pos, a_head, b_pos, b_head, rho0, lc.blocked_cost).to(dc.device)
                     entries.append((sh, dc.to(dev) * valid))
             for sh, dc in entries:
                 r = lc.beta * dc
