@@ -429,26 +429,30 @@ def label_regions(occ):
 
 
 @njit(**_OPTS)
+def apply_action(occ, r, c, h, a):
+    """The transition: ``(r, c, h)`` after action ``a`` on ``occ [H, W]`` (a blocked forward stays put)."""
+    H, W = occ.shape
+    if a == 0:
+        fr = r + DR[h]
+        fc = c + DC[h]
+        if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
+            return fr, fc, h
+        return r, c, h
+    if a == 1:
+        return r, c, (h + 3) % 4
+    return r, c, (h + 1) % 4
+
+
+@njit(**_OPTS)
 def _plan_hits(occ, dist, pend, r, c, h, goal_r, goal_c):
     """Walk the greedy plan from ``(r, c, h)`` on ``dist``; True if it enters a cell flagged in ``pend``."""
-    H, W = occ.shape
     n = dist[r, c, h]
     for _ in range(n + 1):
         if r == goal_r and c == goal_c:
             return False
-        a = naive_action(occ, dist, r, c, h)
-        if a == 0:
-            fr = r + DR[h]
-            fc = c + DC[h]
-            if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
-                if pend[fr, fc]:
-                    return True
-                r = fr
-                c = fc
-        elif a == 1:
-            h = (h + 3) % 4
-        else:
-            h = (h + 1) % 4
+        r, c, h = apply_action(occ, r, c, h, naive_action(occ, dist, r, c, h))
+        if pend[r, c]:
+            return True
     return False
 
 
@@ -483,17 +487,7 @@ def naive_episode(occ_true, goal_r, goal_c, r, c, h, cap, offs, mem, occ, dist, 
         traj[0, 2] = h
     npend = 0
     while not (r == goal_r and c == goal_c) and steps < cap:
-        a = naive_action(occ, dist, r, c, h)
-        if a == 0:
-            fr = r + DR[h]
-            fc = c + DC[h]
-            if 0 <= fr < H and 0 <= fc < W and occ_true[fr, fc] == 0:
-                r = fr
-                c = fc
-        elif a == 1:
-            h = (h + 3) % 4
-        else:
-            h = (h + 1) % 4
+        r, c, h = apply_action(occ_true, r, c, h, naive_action(occ, dist, r, c, h))
         steps += 1
         if rec:
             traj[steps, 0] = r

@@ -226,13 +226,7 @@ def follow_field(occupied: np.ndarray, dist: np.ndarray, start, heading: int, go
     for _ in range(max_steps):
         if (r, c) == tuple(goal):
             break
-        a = kernels.naive_action(occ, dist, r, c, h)
-        if a == 0:
-            fr, fc = r + kernels.DR[h], c + kernels.DC[h]
-            if 0 <= fr < occ.shape[0] and 0 <= fc < occ.shape[1] and not occ[fr, fc]:
-                r, c = int(fr), int(fc)
-        else:
-            h = (h + (3 if a == 1 else 1)) % 4
+        r, c, h = (int(x) for x in kernels.apply_action(occ, r, c, h, kernels.naive_action(occ, dist, r, c, h)))
         out.append((r, c, h))
     return np.array(out, dtype=np.int64)
 
