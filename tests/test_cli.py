@@ -79,6 +79,10 @@ def test_train_then_eval_a_run(tmp_path):
         assert len(p["domains"]) == 2
     held = json.loads(run("eval", str(runs / "t"), "--heldout", "--json").stdout)
     assert len(held["pools"][0]["domains"]) == 1
+    figs = tmp_path / "figs"
+    run("figures", str(runs / "t"), "--out", str(figs))
+    for name in ("fig1_convergence", "fig2_domain_naive", "fig3_single_domain_cost", "fig4_mean_std"):
+        assert (figs / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.parametrize(
