@@ -72,7 +72,7 @@ def draw_domain(ax, occupied, start=None, goal=None, memory=None, paths: Sequenc
     if title:
         ax.set_title(title)
     if paths or start is not None:
-        ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, framealpha=0.8, borderaxespad=0)
     return ax
 
 
@@ -80,7 +80,7 @@ def save_domain_png(out, occupied, start=None, goal=None, paths=(), triangles=Fa
     """Draw one domain (see :func:`draw_domain`) into the PNG file ``out``; returns its path."""
     plt = _plt()
     H, W = np.asarray(occupied).shape
-    fig, ax = plt.subplots(figsize=(size * max(W / H, 0.5), size))
+    fig, ax = plt.subplots(figsize=(size * max(W / H, 0.5) + 1.8, size))
     draw_domain(ax, occupied, start, goal, memory=memory, paths=paths, triangles=triangles, title=title)
     fig.tight_layout()
     out = Path(out)
