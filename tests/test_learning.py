@@ -118,3 +118,38 @@ def test_retro_buffer_delays_by_M_and_drains_at_episode_end():
 def test_bad_learn_config(kwargs, field):
     with pytest.raises(ConfigError, match=field):
         LearnConfig(**kwargs)
+
+
+def test_kept_seeds_are_always_active_and_never_die():
+    from torchnav.learning import blocked_charge
+
+    w = torch.tensor([[0.001, 5.0, 4.0, 9.0, 8.0]])
+    age = torch.tensor([[0, 10, 10, 10, 10]])
+    alive = torch.ones(1, 5, dtype=torch.bool)
+    keep = torch.tensor([[True, True, True, False, False]])
+    # N = 4: the 3 kept genes (even the young, light one) plus the best other gene
+    z = select_zones(w, age, alive, N=4, min_life=5, keep=keep)
+    assert z.tolist() == [[True, True, True, True, False]]
+    pool = empty_pool(1, 5, SPEC)
+    pool = replace(pool, alpha=torch.ones(1, 5, 4), alive=alive, active=z, weight=torch.tensor([[-3.0, 1.0, 1.0, -1.0, 1.0]]))
+    out = apply_death(pool, w_min=0.01, keep=keep)
+    assert out.alive.tolist() == [[True, True, True, False, True]]
+    assert torch.isclose(out.weight[0, 0], torch.tensor(0.01))  # held at w_min
+    # blocked forward: charged cost / rho(s0); a move or a turn is not
+    pos = torch.tensor([[3, 3], [3, 3], [3, 3]])
+    head = torch.tensor([0, 0, 0])
+    pos2 = torch.tensor([[3, 3], [2, 3], [3, 3]])
+    head2 = torch.tensor([0, 0, 1])
+    ch = blocked_charge(pos, head, pos2, head2, torch.tensor([50, 50, 50]), 1.0)
+    assert torch.allclose(ch, torch.tensor([0.02, 0.0, 0.0], dtype=torch.float64))
+    assert not bool(blocked_charge(pos, head, pos2, head2, torch.tensor([50, 50, 50]), 0.0).any())
+
+
+def test_unknown_gene_family_is_an_error():
+    from torchnav.predicates import predicate_set
+    from torchnav.train import allowed_mask
+
+    pset = predicate_set("paper", 5, 5)
+    assert bool(allowed_mask(pset, ("obstacle",))[pset.index("obstacle[left]")])
+    with pytest.raises(ConfigError, match="obstacles"):
+        allowed_mask(pset, ("naive", "obstacles"))

@@ -33,12 +33,33 @@ class LearnConfig:
         n_new: random new genes per generation.
         n_mutate: Gaussian alpha mutations per generation (children of weight-chosen parents).
         sigma: standard deviation of the alpha mutation, relative to the gene's mean ``|alpha|``.
-        p_add_term: probability that a mutation also adds one new random term.
+        p_add_term: probability that a mutation also adds one new random term. Note that a condition
+            is invariant to the scale of ``alpha``, so Gaussian noise alone turns a one-term gene (the
+            naive seeds) into an exact clone, or, when the noise flips the sign, into its negation.
         n_action_mutate: action mutations per generation.
         n_crossover: crossovers per generation (two weight-chosen parents, uniform mask).
         n_terms: terms of a new random gene.
         gene_families: predicate families new random genes and added terms draw from
-            (empty = every predicate).
+            (empty = every predicate). Names are family names (``obstacle``, not ``obstacles``); an
+            unknown name is an error.
+        blocked_cost: charge for a step that leaves the state unchanged (a forward into an obstacle):
+            such a step gets ``dC = -blocked_cost / rho(s0)`` instead of the 0 that every potential
+            gives it (``s' = s``). Default 0 is the paper's reward ``R = beta * dC`` exactly. Why it
+            exists: under ``R = beta * dC`` a gene that drives a robot into a wall is never penalised,
+            and a stateless policy that blocks once blocks until the step cap (same state, same
+            decision). Under pi_2 such genes are easy to make (ties go to forward, so any forward gene
+            with ``c = 1`` beats a turning naive gene), and they were what made the untuned learner
+            collapse (almost all of its deviations from the naive action were blocked forwards). The
+            naive policy never walks into a known wall, so the charge never touches the naive genes,
+            and only blocked steps change.
+        keep_seeds: the 3 naive seed genes (slots 0..2 of a seeded pool) never die (their weight is
+            held at ``w_min``) and are always in the active zone (counted in ``N``). Default False (the
+            paper's rule: every gene can die). Why it exists: pi_2 has no fallback but forward, so if the
+            seed for some action dies, or is outranked out of the top ``N`` (weights are sums of credit,
+            and forward genes earn far more of it than turning genes), a state that needs that turn can
+            only be left by forward: the robot blocks until the cap, and with no voter for that step
+            nobody is ever charged for it. Kept seeds still only vote: their votes are averaged with
+            every other gene of their action, so they do not dictate the policy.
     """
 
     fusion: str = "vote"
@@ -58,6 +79,7 @@ class LearnConfig:
     n_terms: int = 2
     gene_families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
     blocked_cost: float = 0.0
+    keep_seeds: bool = False
 
     def __post_init__(self):
         if self.fusion not in ("vote", "max"):
@@ -68,6 +90,10 @@ class LearnConfig:
                 raise ConfigError(f"learn.{f}", f"must be a number >= 0, got {v!r}")
         if not self.w_seed > self.w_min or not self.w0 > self.w_min:
             raise ConfigError("learn.w_min", f"must be below w_seed and w0, got {self.w_min!r}")
+        if not isinstance(self.keep_seeds, bool):
+            raise ConfigError("learn.keep_seeds", f"must be true or false, got {self.keep_seeds!r}")
+        if not isinstance(self.gene_families, tuple) or not all(isinstance(f, str) for f in self.gene_families):
+            raise ConfigError("learn.gene_families", f"must be a list of predicate family names, got {self.gene_families!r}")
         if not 0 <= self.p_add_term <= 1:
             raise ConfigError("learn.p_add_term", f"must be in [0, 1], got {self.p_add_term!r}")
         for f in ("capacity", "active_size", "n_terms"):
@@ -80,6 +106,8 @@ class LearnConfig:
                 raise ConfigError(f"learn.{f}", f"must be an integer >= 0, got {v!r}")
         if self.capacity < 3:
             raise ConfigError("learn.capacity", f"must hold the 3 naive genes (>= 3), got {self.capacity}")
+        if self.keep_seeds and self.active_size < 3:
+            raise ConfigError("learn.active_size", f"must hold the 3 kept naive genes (>= 3) with keep_seeds, got {self.active_size}")
         if self.active_size > self.capacity:
             raise ConfigError("learn.active_size", f"N = {self.active_size} exceeds the capacity {self.capacity}")
 
@@ -191,21 +219,44 @@ def credit(shares: torch.Tensor, reward: torch.Tensor) -> torch.Tensor:
 # --------------------------------------------------------------------------------------------------
 # zones and death
 # --------------------------------------------------------------------------------------------------
-def select_zones(weight: torch.Tensor, age: torch.Tensor, alive: torch.Tensor, N: int, min_life: int) -> torch.Tensor:
+def select_zones(weight: torch.Tensor, age: torch.Tensor, alive: torch.Tensor, N: int, min_life: int,
+                 keep: torch.Tensor | None = None) -> torch.Tensor:
     """``[P, G] bool`` active zone: the top ``N`` by weight among alive genes with ``age >= min_life``
-    (ties: the lower slot)."""
+    (ties: the lower slot).
+
+    ``keep [P, G] bool`` (optional, see :attr:`LearnConfig.keep_seeds`): genes that are always in the
+    zone (when alive); they take their places among the ``N`` first and the rest of the zone is the top
+    ``N - (kept genes)`` of the others.
+    """
     eligible = alive & (age >= min_life)
+    if keep is not None:
+        keep = keep.to(alive.device) & alive
+        eligible = eligible & ~keep
     score = torch.where(eligible, weight, torch.tensor(float("-inf"), device=weight.device))
     # stable descending sort so equal weights keep slot order
     order = torch.sort(score, dim=-1, descending=True, stable=True).indices
     rank = torch.empty_like(order)
     rank.scatter_(1, order, torch.arange(order.shape[1], device=order.device).expand_as(order))
-    return eligible & (rank < N)
+    if keep is None:
+        return eligible & (rank < N)
+    room = (N - keep.sum(-1, keepdim=True)).clamp(min=0)
+    return keep | (eligible & (rank < room))
 
 
-def apply_death(pool: GenePool, w_min: float) -> GenePool:
-    """Genes with ``weight <= w_min`` die (slot freed, alpha zeroed)."""
-    dead = pool.alive & (pool.weight <= w_min)
+def apply_death(pool: GenePool, w_min: float, keep: torch.Tensor | None = None) -> GenePool:
+    """Genes with ``weight <= w_min`` die (slot freed, alpha zeroed).
+
+    ``keep [P, G] bool`` (optional, see :attr:`LearnConfig.keep_seeds`): genes that never die; their
+    weight is held at ``w_min`` instead (so it stays positive, as ``pi_2`` needs).
+    """
+    low = pool.alive & (pool.weight <= w_min)
+    if keep is not None:
+        keep = keep.to(low.device)
+        held = low & keep
+        low = low & ~keep
+        if bool(held.any()):
+            pool = replace(pool, weight=torch.where(held, torch.full_like(pool.weight, w_min), pool.weight))
+    dead = low
     if not bool(dead.any()):
         return pool
     alive = pool.alive & ~dead

@@ -50,10 +50,41 @@ def initial_pool(cfg: TrainConfig, pset, device) -> GenePool:
     )
 
 
+def seed_mask(cfg: TrainConfig, device="cpu", G: int | None = None) -> torch.Tensor:
+    """``[P, G] bool`` the slots of the 3 naive seed genes: slots 0..2 of every pool that is seeded
+    (:func:`initial_pool` puts them there; with ``learn.keep_seeds`` they never leave)."""
+    P, G = len(cfg.pools), (cfg.learn.capacity if G is None else G)
+    m = torch.zeros(P, G, dtype=torch.bool, device=device)
+    m[:, :3] = torch.tensor([p.seed_naive for p in cfg.pools], device=device)[:, None]
+    return m
+
+
+def _family_names() -> set:
+    """Every predicate family name torchnav defines (``vision``, ``position``, ..., ``obstacle``, ``ego``)."""
+    from torchnav.predicates import Family
+
+    out, todo = set(), list(Family.__subclasses__())
+    while todo:
+        cls = todo.pop()
+        todo.extend(cls.__subclasses__())
+        if cls.family_name != Family.family_name:
+            out.add(cls.family_name)
+    return out
+
+
 def allowed_mask(pset, families) -> torch.Tensor | None:
-    """``[n] bool`` predicates new genes may draw from (None = all)."""
+    """``[n] bool`` predicates new genes may draw from (None = all).
+
+    A name that is no predicate family at all (a typo such as ``"obstacles"`` for ``"obstacle"``) raises
+    ConfigError; a real family that this predicate set lacks is skipped.
+    """
     if not families:
         return None
+    known = _family_names()
+    unknown = [f for f in families if f not in known]
+    if unknown:
+        raise ConfigError("learn.gene_families", f"unknown predicate famil{'ies' if len(unknown) > 1 else 'y'} "
+                          f"{unknown} (expected some of {sorted(known)})")
     mask = torch.zeros(pset.n, dtype=torch.bool)
     for fam in families:
         if fam in pset.slices:
@@ -66,12 +97,16 @@ def allowed_mask(pset, families) -> torch.Tensor | None:
 def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, generation: int):
     """One learning episode for every robot of ``world`` (``B = P * R``, pool-major).
 
-    The pool's weights, ages, zones and deaths change at every step. Returns
-    ``(pool, final state, stats)`` with ``stats["credit_pos"], ["credit_neg"]`` ``[P]`` totals.
+    The pool's weights, ages, zones and deaths change at every step, in this order: each step's credit
+    ``R = beta * dC`` (summed over the pool's robots; a step that left the state unchanged gets
+    ``dC = -learn.blocked_cost / rho(s0)``), then ageing, then death at ``w_min``, then the zones (the
+    naive seeds exempt from both with ``learn.keep_seeds``). Returns ``(pool, final state, stats)``
+    with ``stats["credit_pos"], ["credit_neg"]`` ``[P]`` totals.
     """
     lc = cfg.learn
     P, G, _ = pool.shape
-    ro = Rollout(world, pset, replace(pool, active=select_zones(pool.weight, pool.age, pool.alive, lc.active_size, lc.min_life)), lc.fusion)
+    keep = seed_mask(cfg, pool.device, G) if lc.keep_seeds else None
+    ro = Rollout(world, pset, replace(pool, active=select_zones(pool.weight, pool.age, pool.alive, lc.active_size, lc.min_life, keep)), lc.fusion)
     R = ro.R
     dev = pool.device
     specs = cfg.pools
@@ -117,8 +152,8 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
         acted = was.view(P, R).any(-1)
         weight = pool.weight + dw.to(pool.weight.dtype)
         age = pool.age + (pool.alive & acted[:, None]).to(torch.int64)
-        pool = apply_death(replace(pool, weight=weight, age=age), lc.w_min)
-        pool = replace(pool, active=select_zones(pool.weight, pool.age, pool.alive, lc.active_size, lc.min_life))
+        pool = apply_death(replace(pool, weight=weight, age=age), lc.w_min, keep)
+        pool = replace(pool, active=select_zones(pool.weight, pool.age, pool.alive, lc.active_size, lc.min_life, keep))
         ro.pool = pool
         steps += 1
     return ro.pool, ro.state, {"credit_pos": pos_tot, "credit_neg": neg_tot, "batch_steps": steps}
