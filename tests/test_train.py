@@ -189,3 +189,12 @@ def test_initial_pool_is_naive_and_mature():
     assert pool.alive[:, :3].all() and not pool.alive[:, 3:].any()
     assert (pool.age[:, :3] == cfg.learn.min_life).all()
     assert len(pool_major([1, 2], 3)) == 6
+
+
+def test_history_records_the_first_domains_path():
+    tr = Trainer(tiny(1), None, log=False)
+    m = tr.train_generation()
+    for p, spec in enumerate(tr.cfg.pools):
+        path = m["pools"][spec.name]["path0"]
+        assert len(path) - 1 == round(m["pools"][spec.name]["costs"][0] * int(tr.world.pstar[p * 3]))  # length = |p|
+        assert tuple(path[0]) == (*tr.train_domains[0].start, 2)

@@ -114,6 +114,8 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     pos_tot = torch.zeros(P, dtype=torch.float64, device=dev)
     neg_tot = torch.zeros(P, dtype=torch.float64, device=dev)
     steps = 0
+    first = torch.arange(P, device=dev) * R  # each pool's first robot: its path is kept for the figures
+    path0 = [torch.cat([ro.state.pos[first], ro.state.heading[first, None]], 1)]
     while not bool(ro.state.done.all()):
         pool = ro.pool
         _, c, actions, info = ro.decide()
@@ -122,6 +124,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
         was = ~ro.state.done
         s_pos, s_head = ro.state.pos, ro.state.heading
         ro.advance(actions)
+        path0.append(torch.cat([ro.state.pos[first], ro.state.heading[first, None]], 1))
         n_pos, n_head = ro.state.pos, ro.state.heading
         dw = torch.zeros(P, G, dtype=torch.float64, device=dev)
         for p, spec in enumerate(specs):
@@ -156,7 +159,10 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
         pool = replace(pool, active=select_zones(pool.weight, pool.age, pool.alive, lc.active_size, lc.min_life, keep))
         ro.pool = pool
         steps += 1
-    return ro.pool, ro.state, {"credit_pos": pos_tot, "credit_neg": neg_tot, "batch_steps": steps}
+    paths = torch.stack(path0, 1).cpu()  # [P, T + 1, 3]
+    n0 = ro.state.steps[first].cpu()
+    path0 = [paths[p, : int(n0[p]) + 1].tolist() for p in range(P)]
+    return ro.pool, ro.state, {"credit_pos": pos_tot, "credit_neg": neg_tot, "batch_steps": steps, "path0": path0}
 
 
 class Trainer:
@@ -251,6 +257,7 @@ class Trainer:
         cred_neg = torch.zeros(P, dtype=torch.float64)
         if cfg.mode == "batch":
             self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g)
+            path0 = st["path0"]
             results = domain_results(self.world, state)
             robot_steps = int(state.steps.sum())
             cred_pos += st["credit_pos"].cpu()
@@ -262,6 +269,8 @@ class Trainer:
             for i in order:
                 world = make_world(pool_major([self.train_domains[i]], P), cfg.env, self.device, shape=self.shape)
                 self.pool, state, st = learning_episode(world, self.pset, self.pool, cfg, g)
+                if i == 0:
+                    path0 = st["path0"]
                 for p, r in enumerate(domain_results(world, state)):
                     per[p * D + i] = r
                 robot_steps += int(state.steps.sum())
@@ -280,6 +289,7 @@ class Trainer:
                 "M": spec.delay(g),
                 "credit_pos": float(cred_pos[p]),
                 "credit_neg": float(cred_neg[p]),
+                "path0": path0[p],
             }
         if cfg.eval_every and (g + 1) % cfg.eval_every == 0 and self.heldout_domains:
             for name, summary in self.evaluate(self.heldout_domains).items():
