@@ -319,10 +319,22 @@ class Trainer:
         return self.history
 
     def evaluate(self, domains, fusion: str | None = None, record: bool = False) -> dict:
-        """Evaluate every pool, fixed (no learning), on ``domains``: ``{pool name: {"summary", "domains"}}``."""
+        """Evaluate every pool, fixed (no learning), on ``domains``: ``{pool name: {"summary", "domains"}}``.
+
+        Maps up to the run's ``H x W`` are padded to it; for larger maps the pools are re-expressed over
+        a predicate set of the larger size by predicate name (:func:`torchnav.genes.transfer_pool`).
+        """
+        from torchnav.genes import transfer_pool
+        from torchnav.predicates import predicate_set
+
         P, D = len(self.cfg.pools), len(domains)
-        world = make_world(pool_major(domains, P), self.cfg.env, self.device, shape=self.shape)
-        state, traj = rollout_pool(world, self.pset, self.pool, fusion or self.cfg.learn.fusion, record=record)
+        shape = (max([self.shape[0]] + [d.shape[0] for d in domains]), max([self.shape[1]] + [d.shape[1] for d in domains]))
+        pset, pool = self.pset, self.pool
+        if shape != self.shape:
+            pset = predicate_set(self.cfg.predicates, *shape, radius=self.cfg.env.radius)
+            pool = transfer_pool(self.pool, self.pset.names, pset)
+        world = make_world(pool_major(domains, P), self.cfg.env, self.device, shape=shape)
+        state, traj = rollout_pool(world, pset, pool, fusion or self.cfg.learn.fusion, record=record)
         res = domain_results(world, state)
         out = {}
         for p, spec in enumerate(self.cfg.pools):
