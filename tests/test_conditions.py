@@ -7,7 +7,7 @@ from dataclasses import replace
 import torch
 
 from conftest import random_domain
-from torchnav.conditions import Conditions, dense_conditions
+from torchnav.conditions import dense_conditions
 from torchnav.env import make_world
 from torchnav.genes import empty_pool, naive_pool, sample_alpha
 from torchnav.planning import naive_rollout
@@ -54,7 +54,6 @@ def test_fast_and_dense_rollouts_take_the_same_paths(rng):
     doms = [random_domain(rng, 14, 14, 0.25, name=f"r{i}") for i in range(4)]
     world = make_world(doms)
     pset = predicate_set("paper", 14, 14)
-    pool = naive_pool(pset)
     pool = replace(_random_pool(pset, 1, 8, seed=4), action=torch.tensor([[0, 1, 2, 0, 1, 2, 0, 0]]))
     s1, t1 = rollout_pool(world, pset, pool, "vote", record=True)
     s2, t2 = rollout_pool(world, pset, pool, "vote", record=True, dense=True)

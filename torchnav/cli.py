@@ -125,11 +125,10 @@ def cmd_render(args) -> int:
     return 0
 
 
-def _print_results(results, summary, title, as_json):
-    if not as_json:
-        from torchnav.metrics import format_table
+def _print_results(results, summary, title):
+    from torchnav.metrics import format_table
 
-        print(format_table(results, summary, title=title))
+    print(format_table(results, summary, title=title))
 
 
 def cmd_eval(args) -> int:
@@ -175,7 +174,7 @@ def cmd_eval(args) -> int:
         print(json.dumps(out, indent=2))
     else:
         for pl in pools:
-            _print_results(pl["domains"], pl["summary"], f"pool {pl['name']}, fusion {fusion}", False)
+            _print_results(pl["domains"], pl["summary"], f"pool {pl['name']}, fusion {fusion}")
     return 0
 
 
@@ -202,7 +201,7 @@ def _eval_run(args, target: Path) -> int:
         print(json.dumps({"pools": pools}, indent=2))
     else:
         for pl in pools:
-            _print_results(pl["domains"], pl["summary"], f"pool {pl['name']} ({pl['potential']}), generation {pl['generation']}", False)
+            _print_results(pl["domains"], pl["summary"], f"pool {pl['name']} ({pl['potential']}), generation {pl['generation']}")
     return 0
 
 

@@ -136,7 +136,7 @@ class TrainConfig:
 _SUB = {"env": EnvConfig, "train_domains": DomainsConfig, "heldout_domains": DomainsConfig, "learn": LearnConfig}
 
 
-def _coerce(cls, key: str, value, default, source):
+def _coerce(key: str, value, default, source):
     """Check ``value`` against the type of the field's default; tuples accept lists."""
     if isinstance(default, bool):
         ok = isinstance(value, bool)
@@ -174,7 +174,7 @@ def _build(cls, data: dict, prefix: str, source):
                 raise ConfigError(key, "expected an array of tables [[pools]]", source)
             kwargs[k] = tuple(_build(PoolSpec, x, "pools.", source) for x in v)
         else:
-            kwargs[k] = _coerce(cls, key, v, getattr(inst, k), source)
+            kwargs[k] = _coerce(key, v, getattr(inst, k), source)
     try:
         return cls(**kwargs)
     except ConfigError as e:

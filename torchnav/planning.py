@@ -14,7 +14,6 @@ The field lives on the CPU (numpy shares the torch tensor's memory); with a CUDA
 
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import torch
