@@ -20,44 +20,36 @@ import numpy as np
 from torchnav.render import _plt, draw_domain
 
 
-def _curve(history, name, key):
-    return [m["generation"] for m in history], [m["pools"][name][key] for m in history]
+def _save_curves(series, ylabel: str, title: str, out, errors=None) -> Path:
+    """One line (with optional error bars) per ``name -> (x, y)`` of ``series``, saved as a PNG."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for name, (x, y) in series.items():
+        yerr = None if errors is None else errors[name]
+        ax.errorbar(x, y, yerr=yerr, capsize=3 if yerr is not None else 0, marker="o", ms=3, label=name)
+    ax.set_xlabel("generation")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return Path(out)
 
 
 def fig_mean_std(history, out) -> Path:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for name in history[0]["pools"]:
-        g, mean = _curve(history, name, "mean_cost")
-        _, std = _curve(history, name, "std_cost")
-        ax.errorbar(g, mean, yerr=std, capsize=3, marker="o", ms=3, label=name)
-    ax.set_xlabel("generation")
-    ax.set_ylabel("cost C = |p| / |p*|  (mean, bars: std over domains)")
-    ax.set_title("Cost against generation")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return Path(out)
+    g = [m["generation"] for m in history]
+    names = list(history[0]["pools"])
+    series = {n: (g, [m["pools"][n]["mean_cost"] for m in history]) for n in names}
+    errors = {n: [m["pools"][n]["std_cost"] for m in history] for n in names}
+    return _save_curves(series, "cost C = |p| / |p*|  (mean, bars: std over domains)", "Cost against generation", out, errors)
 
 
 def fig_single_cost(history, out, domain: int = 0, domain_name: str = "") -> Path:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for name in history[0]["pools"]:
-        g = [m["generation"] for m in history]
-        c = [m["pools"][name]["costs"][domain] for m in history]
-        ax.plot(g, c, marker="o", ms=3, label=name)
-    ax.set_xlabel("generation")
-    ax.set_ylabel("cost C on the domain")
-    ax.set_title(f"Cost against generation on {domain_name or f'domain {domain}'}")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return Path(out)
+    g = [m["generation"] for m in history]
+    series = {n: (g, [m["pools"][n]["costs"][domain] for m in history]) for n in history[0]["pools"]}
+    return _save_curves(series, "cost C on the domain", f"Cost against generation on {domain_name or f'domain {domain}'}", out)
 
 
 def fig_convergence(domain, paths: list[tuple[str, np.ndarray]], out) -> Path:
