@@ -157,6 +157,8 @@ def test_shipped_configs_load():
     quick = load_config(root / "quick.toml", ["generations=1", "learn.beta=3"])
     assert quick.generations == 1 and quick.learn.beta == 3.0
     assert from_dict(to_dict(paper)) == paper
+    single = load_config(root / "single.toml")
+    assert single.train_domains.n == 1 and single.learn == paper.learn and single.pools == paper.pools
 
 
 def test_existing_run_is_refused_and_checkpoints_are_checked(tmp_path):
