@@ -129,9 +129,9 @@ def main():
     naive_rollout(make_world(domains[:2], config))  # compile / warm the kernels
     for B in args.sizes:
         best = None
+        world = make_world(domains[:B], config)  # |p*| and the true fields: not part of the rollout
         for _ in range(args.repeats):
             t = time.perf_counter()
-            world = make_world(domains[:B], config)
             state, _ = naive_rollout(world)
             dt = time.perf_counter() - t
             rate = int(state.steps.sum()) / dt

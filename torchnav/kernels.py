@@ -43,10 +43,10 @@ def bfs_into(occ, goal_r, goal_c, dist, queue):
     while head < tail:
         s = queue[head]
         head += 1
-        h = s % 4
-        cell = s // 4
+        h = s & 3
+        cell = s >> 2
         r = cell // W
-        c = cell % W
+        c = cell - r * W
         d = dist[r, c, h] + 1
         # predecessors by a turn: (h+1) turned left gives h, (h+3) turned right gives h
         for hp in ((h + 1) % 4, (h + 3) % 4):
@@ -127,7 +127,7 @@ def _settle(occ, dist, mark, inv, n_inv, tent, fifo_s, fifo_d):
     hi = -1
     for j in range(n_inv):
         s = inv[j]
-        v = dist[(s // 4) // W, (s // 4) % W, s % 4]
+        v = dist[(s >> 2) // W, (s >> 2) % W, s & 3]
         if v < INF:
             lo = min(lo, v)
             hi = max(hi, v)
@@ -138,7 +138,7 @@ def _settle(occ, dist, mark, inv, n_inv, tent, fifo_s, fifo_d):
             fifo_d[i] = 0
         for j in range(n_inv):
             s = inv[j]
-            v = dist[(s // 4) // W, (s // 4) % W, s % 4]
+            v = dist[(s >> 2) // W, (s >> 2) % W, s & 3]
             if v < INF:
                 fifo_d[v - lo + 1] += 1
                 n_seed += 1
@@ -146,7 +146,7 @@ def _settle(occ, dist, mark, inv, n_inv, tent, fifo_s, fifo_d):
             fifo_d[i + 1] += fifo_d[i]
         for j in range(n_inv):
             s = inv[j]
-            v = dist[(s // 4) // W, (s // 4) % W, s % 4]
+            v = dist[(s >> 2) // W, (s >> 2) % W, s & 3]
             if v < INF:
                 tent[fifo_d[v - lo]] = s
                 fifo_d[v - lo] += 1
@@ -158,7 +158,7 @@ def _settle(occ, dist, mark, inv, n_inv, tent, fifo_s, fifo_d):
         # value dropped through the FIFO is stale and skipped below)
         if i_seed < n_seed:
             ss = tent[i_seed]
-            sv = dist[(ss // 4) // W, (ss // 4) % W, ss % 4]
+            sv = dist[(ss >> 2) // W, (ss >> 2) % W, ss & 3]
         if i_seed < n_seed and (f_head == f_tail or sv <= fifo_d[f_head]):
             s = ss
             val = sv
@@ -169,10 +169,10 @@ def _settle(occ, dist, mark, inv, n_inv, tent, fifo_s, fifo_d):
             f_head += 1
         else:
             break
-        h = s % 4
-        cell = s // 4
+        h = s & 3
+        cell = s >> 2
         r = cell // W
-        c = cell % W
+        c = cell - r * W
         if mark[s] != 1 or dist[r, c, h] != val:
             continue
         mark[s] = 2
@@ -221,10 +221,10 @@ def repair_blocked(occ, dist, cells, n_cells, mark, inv, tent, fifo_s, fifo_d):
     while i < n_inv:
         v = inv[i]
         i += 1
-        h = v % 4
-        cell = v // 4
+        h = v & 3
+        cell = v >> 2
         r = cell // W
-        c = cell % W
+        c = cell - r * W
         dv1 = dist[r, c, h] + 1
         # predecessors of v by a turn live in the same cell: if the cell is blocked they are marked
         if occ[r, c] == 0:
@@ -246,14 +246,14 @@ def repair_blocked(occ, dist, cells, n_cells, mark, inv, tent, fifo_s, fifo_d):
         return 0
     for j in range(n_inv):
         s = inv[j]
-        dist[(s // 4) // W, (s // 4) % W, s % 4] = INF
+        dist[(s >> 2) // W, (s >> 2) % W, s & 3] = INF
     # tentative value from still valid successors
     for j in range(n_inv):
         s = inv[j]
-        h = s % 4
-        cell = s // 4
+        h = s & 3
+        cell = s >> 2
         r = cell // W
-        c = cell % W
+        c = cell - r * W
         if occ[r, c]:
             continue
         best = INF
@@ -297,10 +297,10 @@ def repair_freed(occ, dist, cells, n_cells, mark, ring):
         head = (head + 1) % n
         size -= 1
         mark[s] = 0
-        h = s % 4
-        cell = s // 4
+        h = s & 3
+        cell = s >> 2
         r = cell // W
-        c = cell % W
+        c = cell - r * W
         # pull: best value from the successors (needed for freed states, harmless for others)
         best = dist[r, c, h]
         fr = r + DR[h]
