@@ -1,3 +1,6 @@
+"""Regenerate the notebooks (outputs stripped): python notebooks/_build_notebooks.py"""
+from pathlib import Path
+
 import nbformat as nbf
 def nb(cells):
     n = nbf.v4.new_notebook()
@@ -61,5 +64,5 @@ training = nb([
 ("code", "doms = trainer.train_domains[:1]\nres = trainer.evaluate(doms, record=True)\nworld = make_world(doms, cfg.env, shape=trainer.shape)\n_, naive_traj = naive_rollout(world, record=True)\nfig, ax = plt.subplots(figsize=(6, 6))\npaths = [{'path': naive_traj[:, 0].numpy(), 'label': 'naive'}, {'path': shortest_path(world, 0), 'label': 'shortest'}]\npaths += [{'path': r['trajectory'][:, 0].numpy(), 'label': name} for name, r in res.items()]\ndraw_domain(ax, doms[0].occupied, doms[0].start, doms[0].goal, paths=paths)\nplt.show()"),
 ])
 for name, n in (("01_world", world), ("02_policy", policy), ("03_training", training)):
-    nbf.write(n, f"/work/main/notebooks/{name}.ipynb")
-print("ok")
+    nbf.write(n, Path(__file__).resolve().parent / f"{name}.ipynb")
+

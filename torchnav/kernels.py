@@ -91,13 +91,6 @@ def naive_action(occ, dist, r, c, h):
     return a
 
 
-@njit(parallel=True, **_OPTS)
-def naive_actions_batch(occ, dist, pos, heading, out):
-    """``out[b] = naive_action(occ[b], dist[b], *pos[b], heading[b])`` for every robot."""
-    for b in prange(occ.shape[0]):
-        out[b] = naive_action(occ[b], dist[b], pos[b, 0], pos[b, 1], heading[b])
-
-
 @njit(**_OPTS)
 def _has_support(occ, dist, mark, r, c, h, W, H):
     """True when some unmarked successor of (r, c, h) has distance exactly one less."""
