@@ -10,6 +10,7 @@ Every tensor lives on ``world.device``. Shapes use the package glossary (``B, H,
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -181,7 +182,9 @@ _DR = (-1, 0, 1, 0)
 _DC = (0, 1, 0, -1)
 
 
+@functools.lru_cache(maxsize=None)
 def _dirs(device):
+    """``([4], [4]) int64`` row and column step of each heading on ``device`` (built once per device)."""
     return torch.tensor(_DR, device=device), torch.tensor(_DC, device=device)
 
 

@@ -22,6 +22,8 @@ from torchnav import kernels
 from torchnav.env import Seen, State, World
 
 INF = int(kernels.INF)
+_DR_T = torch.from_numpy(kernels.DR)  # [4] row step of each heading (CPU, where the fields live)
+_DC_T = torch.from_numpy(kernels.DC)
 
 
 def _chunks(B: int) -> int:
@@ -132,8 +134,8 @@ class MemoryField:
         B = pos.shape[0]
         H, W = self.occ.shape[1:]
         b = torch.arange(B)
-        dr = torch.tensor(kernels.DR)[h]
-        dc = torch.tensor(kernels.DC)[h]
+        dr = _DR_T[h]
+        dc = _DC_T[h]
         fr, fc = pos[:, 0] + dr, pos[:, 1] + dc
         inb = (fr >= 0) & (fr < H) & (fc >= 0) & (fc < W)
         frc, fcc = fr.clamp(0, H - 1), fc.clamp(0, W - 1)
