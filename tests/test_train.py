@@ -111,7 +111,7 @@ def test_tensorboard_events_are_written_and_readable(tmp_path):
     ea.Reload()
     tags = ea.Tags()
     for t in ("cost/mean/supervised", "cost/std/retrospective", "success/classical", "genes/live/supervised",
-              "genes/active/supervised", "learn/M/retrospective", "learn/credit_pos/supervised",
+              "genes/active/supervised", "learn/M/retrospective", "learn/credit_pos/supervised", "learn/deviation_rate/classical",
               "perf/robot_steps_per_s", "heldout/mean/supervised"):
         assert t in tags["scalars"], t
     assert any(t.startswith("cost_domain/supervised/") for t in tags["scalars"])
@@ -200,3 +200,21 @@ def test_history_records_the_first_domains_path():
         path = m["pools"][spec.name]["path0"]
         assert len(path) - 1 == round(m["pools"][spec.name]["costs"][0] * int(tr.world.pstar[p * 3]))  # length = |p|
         assert tuple(path[0]) == (*tr.train_domains[0].start, 2)
+
+
+def test_deviations_count_the_steps_that_leave_the_naive_action():
+    cfg = tiny(pools=(PoolSpec("supervised", "supervised"),))
+    cfg = replace(cfg, learn=replace(cfg.learn, beta=0.0))  # weights fixed: the pool acts as built
+    tr, world, pool = _world_and_pool(cfg)
+    _, state, st = learning_episode(world, tr.pset, pool, cfg, generation=0)
+    assert int(state.steps.sum()) > 0 and int(st["deviations"][0]) == 0  # the naive seeds are pi_0
+    # swap the seeds' left and right actions: every step where pi_0 turns is now a deviation
+    swapped = replace(pool, action=pool.action.clone())
+    swapped.action[:, 1], swapped.action[:, 2] = 2, 1
+    _, _, st = learning_episode(world, tr.pset, swapped, cfg, generation=0)
+    ro, turns = Rollout(world, tr.pset, swapped), 0
+    while not bool(ro.state.done.all()):
+        obs, _, actions, _ = ro.decide()
+        turns += int(((obs.naive != 0) & ~ro.state.done).sum())
+        ro.advance(actions)
+    assert turns > 0 and int(st["deviations"][0]) == turns

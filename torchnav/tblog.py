@@ -4,6 +4,7 @@ Only the trainer calls this module; library code returns metric dicts. Tags are 
 ``cost/mean/<pool>``, ``cost/std/<pool>``, ``cost_domain/<pool>/<domain>``, ``success/<pool>``,
 ``genes/live/<pool>``, ``genes/active/<pool>``, ``genes/weights/<pool>`` (histogram),
 ``learn/M/<pool>``, ``learn/credit_pos/<pool>``, ``learn/credit_neg/<pool>``,
+``learn/deviation_rate/<pool>`` (share of steps whose action differed from pi_0),
 ``heldout/mean/<pool>``, ``perf/robot_steps_per_s``; text ``config`` and ``genes/<pool>``;
 image ``paths/<pool>``.
 """
@@ -70,6 +71,8 @@ class RunLogger:
             w.add_scalar(f"learn/M/{name}", s["M"], g)
             w.add_scalar(f"learn/credit_pos/{name}", s["credit_pos"], g)
             w.add_scalar(f"learn/credit_neg/{name}", s["credit_neg"], g)
+            if "deviation_rate" in s:
+                w.add_scalar(f"learn/deviation_rate/{name}", s["deviation_rate"], g)
             if "heldout" in s:
                 w.add_scalar(f"heldout/mean/{name}", s["heldout"]["mean_cost"], g)
                 w.add_scalar(f"heldout/success/{name}", s["heldout"]["success_rate"], g)

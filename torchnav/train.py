@@ -101,7 +101,9 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     ``R = beta * dC`` (summed over the pool's robots; a step that left the state unchanged gets
     ``dC = -learn.blocked_cost / rho(s0)``), then ageing, then death at ``w_min``, then the zones (the
     naive seeds exempt from both with ``learn.keep_seeds``). Returns ``(pool, final state, stats)``
-    with ``stats["credit_pos"], ["credit_neg"]`` ``[P]`` totals.
+    with ``stats["credit_pos"], ["credit_neg"]`` ``[P]`` credit totals and ``stats["deviations"]``
+    ``[P] int64``, the steps on which the pool's action differed from the naive action ``pi_0``
+    (no deviation ever = the pool acts exactly as pi_0, whatever its genes).
     """
     lc = cfg.learn
     P, G, _ = pool.shape
@@ -113,15 +115,17 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     buffers = {p: RetroBuffer(s.delay(generation), R, G, dev) for p, s in enumerate(specs) if s.potential != "supervised"}
     pos_tot = torch.zeros(P, dtype=torch.float64, device=dev)
     neg_tot = torch.zeros(P, dtype=torch.float64, device=dev)
+    deviations = torch.zeros(P, dtype=torch.int64, device=dev)
     steps = 0
     first = torch.arange(P, device=dev) * R  # each pool's first robot: its path is kept for the figures
     path0 = [torch.cat([ro.state.pos[first], ro.state.heading[first, None]], 1)]
     while not bool(ro.state.done.all()):
         pool = ro.pool
-        _, c, actions, info = ro.decide()
+        obs, c, actions, info = ro.decide()
         taken = actions.view(P, R)
         shares = vote_shares(c, pool.action, pool.alive, taken) if lc.fusion == "vote" else max_shares(info, G)
         was = ~ro.state.done
+        deviations += ((actions != obs.naive.to(actions.device)) & was.to(actions.device)).view(P, R).sum(-1).to(dev)
         s_pos, s_head = ro.state.pos, ro.state.heading
         ro.advance(actions)
         path0.append(torch.cat([ro.state.pos[first], ro.state.heading[first, None]], 1))
@@ -162,7 +166,8 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     paths = torch.stack(path0, 1).cpu()  # [P, T + 1, 3]
     n0 = ro.state.steps[first].cpu()
     path0 = [paths[p, : int(n0[p]) + 1].tolist() for p in range(P)]
-    return ro.pool, ro.state, {"credit_pos": pos_tot, "credit_neg": neg_tot, "batch_steps": steps, "path0": path0}
+    return ro.pool, ro.state, {"credit_pos": pos_tot, "credit_neg": neg_tot, "deviations": deviations,
+                               "batch_steps": steps, "path0": path0}
 
 
 class Trainer:
@@ -255,6 +260,7 @@ class Trainer:
         t0 = time.perf_counter()
         cred_pos = torch.zeros(P, dtype=torch.float64)
         cred_neg = torch.zeros(P, dtype=torch.float64)
+        devs = torch.zeros(P, dtype=torch.int64)
         if cfg.mode == "batch":
             self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g)
             path0 = st["path0"]
@@ -262,6 +268,7 @@ class Trainer:
             robot_steps = int(state.steps.sum())
             cred_pos += st["credit_pos"].cpu()
             cred_neg += st["credit_neg"].cpu()
+            devs += st["deviations"].cpu()
         else:
             order = torch.randperm(D, generator=self.generator).tolist()
             per = [None] * (P * D)
@@ -276,6 +283,7 @@ class Trainer:
                 robot_steps += int(state.steps.sum())
                 cred_pos += st["credit_pos"].cpu()
                 cred_neg += st["credit_neg"].cpu()
+                devs += st["deviations"].cpu()
             results = per
         dt = time.perf_counter() - t0
         metrics = {"generation": g, "robot_steps_per_s": robot_steps / dt, "seconds": dt, "pools": {}}
@@ -289,6 +297,8 @@ class Trainer:
                 "M": spec.delay(g),
                 "credit_pos": float(cred_pos[p]),
                 "credit_neg": float(cred_neg[p]),
+                "deviations": int(devs[p]),
+                "deviation_rate": int(devs[p]) / max(1, sum(r["length"] for r in res)),
                 "path0": path0[p],
             }
         if cfg.eval_every and (g + 1) % cfg.eval_every == 0 and self.heldout_domains:
