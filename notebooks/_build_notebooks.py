@@ -51,7 +51,7 @@ policy = nb([
 
 training = nb([
 ("md", "# 03 · Training\n\nA training run of the three potentials side by side, its TensorBoard logs, the learning curves and the learned paths against naive and shortest."),
-("code", "# parameters (the tests use a tiny run)\nCONFIG = '../configs/quick.toml'\nOVERRIDES = []\nRUNS = '../runs'\nRUN_NAME = 'notebook-quick'", ["parameters"]),
+("code", "# parameters (the tests use a tiny run)\nCONFIG = '../configs/quick.toml'\nOVERRIDES = []\nRUNS = '../runs'\nRUN_NAME = 'notebook-quick'\nTUNE_ROUNDS = 4", ["parameters"]),
 ("code", "import os\nos.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')\nimport torch\ntorch.set_num_threads(1)\nimport matplotlib.pyplot as plt\nfrom pathlib import Path\nfrom torchnav.config import load_config\nfrom torchnav.train import Trainer, prepare_run_dir\nfrom torchnav.genes import describe\nfrom torchnav.planning import shortest_path, naive_rollout\nfrom torchnav.env import make_world\nfrom torchnav.render import draw_domain"),
 ("code", "cfg = load_config(CONFIG, OVERRIDES)\nrun_dir = prepare_run_dir(Path(RUNS) / RUN_NAME, resume=False, overwrite=True)\ntrainer = Trainer(cfg, run_dir)\nhistory = trainer.train(callback=lambda m: print(m['generation'], {k: round(v['mean_cost'], 3) for k, v in m['pools'].items()}))"),
 ("md", "## TensorBoard\nIn Jupyter: `%load_ext tensorboard` then `%tensorboard --logdir ../runs`. Here we read the same event files back."),
@@ -62,6 +62,10 @@ training = nb([
 ("code", "for p, spec in enumerate(cfg.pools):\n    print(spec.name); print(describe(trainer.pool, trainer.pset.names, k=5, p=p)); print()"),
 ("md", "## Learned paths against naive and shortest"),
 ("code", "doms = trainer.train_domains[:1]\nres = trainer.evaluate(doms, record=True)\nworld = make_world(doms, cfg.env, shape=trainer.shape)\n_, naive_traj = naive_rollout(world, record=True)\nfig, ax = plt.subplots(figsize=(6, 6))\npaths = [{'path': naive_traj[:, 0].numpy(), 'label': 'naive'}, {'path': shortest_path(world, 0), 'label': 'shortest'}]\npaths += [{'path': r['trajectory'][:, 0].numpy(), 'label': name} for name, r in res.items()]\ndraw_domain(ax, doms[0].occupied, doms[0].start, doms[0].goal, paths=paths)\nplt.show()"),
+("md", "## Did the genes change anything? Deviations from $\\pi_0$\nA pool acts differently from the naive planner only on the steps where its action differs from $\\pi_0$. `deviation_rate` is the share of such steps in a generation (TensorBoard `learn/deviation_rate/<pool>`); 0 means the genes, whatever they are, never changed a single action."),
+("code", "for m in history:\n    print(m['generation'], {k: f\"{100 * v['deviation_rate']:.2f}%\" for k, v in m['pools'].items()})"),
+("md", "## Gradient-tuned alpha\n`torchnav.gradient` relaxes $\\pi_2$ into a softmax over soft vote scores and tunes alpha with Adam on the true-map regret of each action, over the states the hard policy visits (DAgger rounds). It starts from the naive seeds plus a few genes per action. The command-line version is `torchnav tune --config configs/tune.toml`."),
+("code", "from dataclasses import replace\nfrom torchnav.gradient import Tuner\ntcfg = replace(cfg, pools=cfg.pools[:1], tune=replace(cfg.tune, rounds=TUNE_ROUNDS))\ntuner = Tuner(tcfg, prepare_run_dir(Path(RUNS) / (RUN_NAME + '-tune'), resume=False, overwrite=True))\nth = tuner.run(callback=lambda m: print(m['round'], {k: (round(v['mean_cost'], 3), v['loss_end']) for k, v in m['pools'].items()}))\nprint(describe(tuner.best, tuner.pset.names, k=6))"),
 ])
 for name, n in (("01_world", world), ("02_policy", policy), ("03_training", training)):
     nbf.write(n, Path(__file__).resolve().parent / f"{name}.ipynb")

@@ -227,7 +227,7 @@ def cmd_train(args) -> int:
     bar.update(tr.generation, force=True)
 
     def report(m):
-        costs = "  ".join(f"{k} C {v['mean_cost']:.3f}" for k, v in m["pools"].items())
+        costs = "  ".join(f"{k} C {v['mean_cost']:.3f} dev {100 * v['deviation_rate']:.1f}%" for k, v in m["pools"].items())
         bar.update(m["generation"] + 1, extra=costs, force=True)
         if not bar.enabled:
             print(f"generation {m['generation']:3d}  {costs}  ({m['robot_steps_per_s']:.0f} robot-steps/s)", flush=True)
@@ -235,6 +235,35 @@ def cmd_train(args) -> int:
     tr.train(callback=report)
     bar.close()
     print(f"run {name}: {tr.generation} generations, checkpoint and TensorBoard events in {run_dir}/")
+    return 0
+
+
+def cmd_tune(args) -> int:
+    from dataclasses import replace
+
+    from torchnav.config import load_config
+    from torchnav.gradient import Tuner
+    from torchnav.train import prepare_run_dir
+
+    overrides = list(args.set or [])
+    if args.device:
+        overrides.append(f'device="{args.device}"')
+    cfg = load_config(args.config, overrides)
+    name = args.name or cfg.name
+    cfg = replace(cfg, name=name)
+    run_dir = prepare_run_dir(Path(args.runs) / name, False, args.overwrite)
+    tuner = Tuner(cfg, run_dir)
+
+    def report(m):
+        parts = []
+        for k, v in m["pools"].items():
+            held = f" heldout {v['heldout']['mean_cost']:.3f}" if "heldout" in v else ""
+            parts.append(f"{k} C {v['mean_cost']:.3f}{held} dev {100 * v['deviation_rate']:.1f}%")
+        print(f"round {m['round']:2d}  " + "  ".join(parts) + f"  ({m['seconds']:.1f} s)", flush=True)
+
+    tuner.run(callback=report)
+    print(f"run {name}: best pools in {run_dir / 'pool.pt'} (torchnav eval {run_dir / 'pool.pt'}), "
+          f"TensorBoard events and history.json in {run_dir}/")
     return 0
 
 
@@ -289,6 +318,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing run")
     p.add_argument("--device", default=None, help="torch device (overrides the config)")
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("tune", help="tune alpha by gradient on the true-map regret (DAgger); pools in runs/NAME/pool.pt")
+    p.add_argument("--config", required=True, help="TOML run file (its [tune] table), e.g. configs/tune.toml")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable), e.g. tune.lr=0.1")
+    p.add_argument("--name", default=None, help="run name (default: the config's name)")
+    p.add_argument("--runs", default="runs", help="folder of runs (default runs/)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run")
+    p.add_argument("--device", default=None, help="torch device (overrides the config)")
+    p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("figures", help="draw the paper's figures (PNG) from a finished run")
     p.add_argument("run", help="a run folder (runs/NAME) or its checkpoint.pt")

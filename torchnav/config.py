@@ -1,7 +1,7 @@
 """Typed configuration records for training runs, read from TOML files with command-line overrides.
 
 A run file has top-level keys (``name``, ``generations``, ...) and the tables ``[env]``,
-``[train_domains]``, ``[heldout_domains]``, ``[learn]`` and an array ``[[pools]]``. Unknown keys and
+``[train_domains]``, ``[heldout_domains]``, ``[learn]``, ``[tune]`` and an array ``[[pools]]``. Unknown keys and
 wrong types raise :class:`~torchnav.errors.ConfigError` naming the key and the file.
 """
 
@@ -14,6 +14,7 @@ from pathlib import Path
 
 from torchnav.env import EnvConfig
 from torchnav.errors import ConfigError
+from torchnav.gradient import TuneConfig
 from torchnav.learning import POTENTIALS, LearnConfig
 
 
@@ -99,6 +100,7 @@ class TrainConfig:
         eval_every: held-out evaluation every k generations (0 = never).
         paths_every: log a PNG of a few paths every k generations (0 = never).
         env, train_domains, heldout_domains, learn, pools: the sub-records.
+        tune: the gradient tuner's settings (``torchnav tune``; :class:`~torchnav.gradient.TuneConfig`).
     """
 
     name: str = "run"
@@ -114,6 +116,7 @@ class TrainConfig:
     heldout_domains: DomainsConfig = field(default_factory=lambda: DomainsConfig(n=20, seed=1))
     learn: LearnConfig = field(default_factory=LearnConfig)
     pools: tuple = (PoolSpec(),)
+    tune: TuneConfig = field(default_factory=TuneConfig)
 
     def __post_init__(self):
         if self.mode not in ("batch", "sequential"):
@@ -133,7 +136,8 @@ class TrainConfig:
             raise ConfigError("predicates", f"must be one of {sorted(PRESETS)}, got {self.predicates!r}")
 
 
-_SUB = {"env": EnvConfig, "train_domains": DomainsConfig, "heldout_domains": DomainsConfig, "learn": LearnConfig}
+_SUB = {"env": EnvConfig, "train_domains": DomainsConfig, "heldout_domains": DomainsConfig, "learn": LearnConfig,
+        "tune": TuneConfig}
 
 
 def _coerce(key: str, value, default, source):

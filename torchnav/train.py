@@ -72,7 +72,7 @@ def _family_names() -> set:
     return out
 
 
-def allowed_mask(pset, families) -> torch.Tensor | None:
+def allowed_mask(pset, families, field: str = "learn.gene_families") -> torch.Tensor | None:
     """``[n] bool`` predicates new genes may draw from (None = all).
 
     A name that is no predicate family at all (a typo such as ``"obstacles"`` for ``"obstacle"``) raises
@@ -83,14 +83,14 @@ def allowed_mask(pset, families) -> torch.Tensor | None:
     known = _family_names()
     unknown = [f for f in families if f not in known]
     if unknown:
-        raise ConfigError("learn.gene_families", f"unknown predicate famil{'ies' if len(unknown) > 1 else 'y'} "
+        raise ConfigError(field, f"unknown predicate famil{'ies' if len(unknown) > 1 else 'y'} "
                           f"{unknown} (expected some of {sorted(known)})")
     mask = torch.zeros(pset.n, dtype=torch.bool)
     for fam in families:
         if fam in pset.slices:
             mask[pset.slices[fam]] = True
     if not bool(mask.any()):
-        raise ConfigError("learn.gene_families", f"none of {list(families)} is in the predicate set ({list(pset.slices)})")
+        raise ConfigError(field, f"none of {list(families)} is in the predicate set ({list(pset.slices)})")
     return mask
 
 
