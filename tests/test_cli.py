@@ -85,6 +85,28 @@ def test_train_then_eval_a_run(tmp_path):
         assert (figs / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_tune_then_eval_the_pool(tmp_path):
+    runs = tmp_path / "runs"
+    args = ["tune", "--config", "configs/tune.toml", "--runs", str(runs), "--name", "g",
+            "--set", "tune.rounds=1", "--set", "tune.steps=5", "--set", "train_domains.n=2", "--set", "heldout_domains.n=1"]
+    args += [x for t in ("train_domains", "heldout_domains") for k in ("height", "width") for x in ("--set", f"{t}.{k}=40")]
+    out = run(*args).stdout
+    assert "round  0  tuned C" in out and "round  1" in out
+    assert run(*args, ok=False).returncode == 2
+    pool = runs / "g" / "pool.pt"
+    from torchnav.io import write_movingai
+    from torchnav.office import office
+
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    for d in office(n=2, seed=0, height=40, width=40):
+        write_movingai(d, maps / f"{d.name}.map")
+    res = json.loads(run("eval", str(pool), str(maps), "--json").stdout)
+    assert len(res["domains"]) == 2 and res["summary"]["success_rate"] == 1.0
+    bad = run("tune", "--config", "configs/tune.toml", "--set", "tune.tau=0", "--runs", str(runs), ok=False)
+    assert bad.returncode == 2 and "tune.tau" in bad.stderr and "Traceback" not in bad.stderr
+
+
 @pytest.mark.parametrize(
     "args, needle",
     [
