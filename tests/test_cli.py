@@ -114,6 +114,7 @@ def test_tune_then_eval_the_pool(tmp_path):
         (["naive", "--radius", "-1"], "radius"),
         (["naive", "--cap-factor", "0"], "cap_factor"),
         (["naive", "--n", "0"], "--n"),
+        (["naive", "--n", "1", "--unknown-cost", "0"], "unknown_cost"),
         (["naive", "does/not/exist.map"], "exist.map"),
         (["eval", "no-such-pool.pt"], "no such pool file"),
         (["train", "--config", "nope.toml"], "no such file"),

@@ -256,3 +256,76 @@ def test_fused_engine_respects_the_cap(rng):
     s2, t2 = naive_rollout(world, record=True, engine="step")
     assert not bool(s1.success[0]) and int(s1.steps[0]) == int(world.cap[0])
     assert torch.equal(t1, t2) and torch.equal(s1.memory, s2.memory)
+
+
+def _py_cautious_action(mem, goal, r, c, h, k):
+    """Plain-Python reference of the cautious planner: a dict Dijkstra from the goal states backwards,
+    then the first action of a cheapest path (ties forward, left, right)."""
+    import heapq
+
+    H, W = len(mem), len(mem[0])
+    dist = {(goal[0], goal[1], g): 0.0 for g in range(4)}
+    heap = [(0.0, goal[0], goal[1], g) for g in range(4)]
+    cost = lambda rr, cc: 1.0 if (mem[rr][cc] == -1 or (rr, cc) == tuple(goal)) else k  # noqa: E731
+    while heap:
+        d, rr, cc, hh = heapq.heappop(heap)
+        if d > dist[(rr, cc, hh)]:
+            continue
+        preds = [((rr, cc, (hh + 1) % 4), 1.0), ((rr, cc, (hh + 3) % 4), 1.0)]
+        pr, pc = rr - [-1, 0, 1, 0][hh], cc - [0, 1, 0, -1][hh]
+        if 0 <= pr < H and 0 <= pc < W and mem[pr][pc] != 1:
+            preds.append(((pr, pc, hh), cost(rr, cc)))
+        for s, w in preds:
+            if d + w < dist.get(s, float("inf")):
+                dist[s] = d + w
+                heapq.heappush(heap, (d + w, *s))
+    inf = float("inf")
+    opts = []
+    tr, tc = r + [-1, 0, 1, 0][h], c + [0, 1, 0, -1][h]
+    if 0 <= tr < H and 0 <= tc < W and mem[tr][tc] != 1:
+        opts.append(cost(tr, tc) + dist.get((tr, tc, h), inf))
+    else:
+        opts.append(inf)
+    opts.append(1.0 + dist.get((r, c, (h + 3) % 4), inf))
+    opts.append(1.0 + dist.get((r, c, (h + 1) % 4), inf))
+    return min(range(3), key=lambda a: (opts[a], a))
+
+
+def test_cautious_planner_with_unit_cost_is_pi0():
+    from torchnav.office import office
+    from torchnav.planning import cautious_rollout
+
+    world = make_world(office(n=4, seed=2, height=40, width=40), EnvConfig())
+    s1, t1 = naive_rollout(world, record=True)
+    s2, t2 = cautious_rollout(world, 1.0, record=True)
+    assert torch.equal(t1, t2) and torch.equal(s1.steps, s2.steps) and bool(s2.success.all())
+
+
+@pytest.mark.parametrize("k", [2.0, 3.5])
+def test_cautious_planner_matches_a_plain_dijkstra(rng, k):
+    from torchnav.planning import cautious_rollout
+
+    doms = [random_domain(rng, 9, 11, 0.25, name=f"r{i}") for i in range(3)]
+    world = make_world(doms, EnvConfig(radius=2))
+    state, traj = cautious_rollout(world, k, record=True)
+    assert bool(state.success.all())
+    # replay: at every step the action taken is the reference planner's on the memory of that step
+    st, _ = reset(world)
+    for t in range(traj.shape[0] - 1):
+        want = torch.zeros(world.batch_size, dtype=torch.int64)
+        for b in range(world.batch_size):
+            if not st.done[b]:
+                r, c = st.pos[b].tolist()
+                want[b] = _py_cautious_action(st.memory[b].tolist(), world.goal[b].tolist(), r, c, int(st.heading[b]), k)
+        st, _ = step(world, st, want)
+        assert torch.equal(torch.cat([st.pos, st.heading[:, None]], 1), traj[t + 1])
+
+
+def test_cautious_planner_rejects_a_bad_cost():
+    from torchnav.errors import ConfigError
+    from torchnav.planning import cautious_rollout
+
+    world = make_world([random_domain(np.random.default_rng(0), 6, 6, 0.1)], EnvConfig())
+    for bad in (0, -1.0, True):
+        with pytest.raises(ConfigError, match="unknown_cost"):
+            cautious_rollout(world, bad)

@@ -81,12 +81,23 @@ def cmd_naive(args) -> int:
     from torchnav.metrics import format_table, summarize
 
     domains = _domains(args)
-    results, _ = _run_naive(domains, _env_config(args), args.device)
+    if args.unknown_cost is not None and args.unknown_cost != 1:
+        from torchnav.env import make_world
+        from torchnav.metrics import domain_results
+        from torchnav.planning import cautious_rollout
+
+        world = make_world(domains, _env_config(args), args.device)
+        state, _ = cautious_rollout(world, args.unknown_cost)
+        results = domain_results(world, state)
+        title = f"cautious planner (unknown cells cost {args.unknown_cost:g}), vision={args.vision}, r={args.radius:g}"
+    else:
+        results, _ = _run_naive(domains, _env_config(args), args.device)
+        title = f"naive planner pi_0, vision={args.vision}, r={args.radius:g}"
     summary = summarize(results)
     if args.json:
         print(json.dumps({"domains": results, "summary": summary}, indent=2))
     else:
-        print(format_table(results, summary, title=f"naive planner pi_0, vision={args.vision}, r={args.radius:g}"))
+        print(format_table(results, summary, title=title))
     return 0
 
 
@@ -281,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("naive", help="evaluate the naive freespace planner pi_0")
     _add_world_args(p)
+    p.add_argument("--unknown-cost", type=float, default=None, metavar="K",
+                   help="plan with unknown cells costing K (> 0) instead of 1: the cautious planner, not pi_0 "
+                        "(replans every step, ~2 ms per robot-step)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=cmd_naive)
 

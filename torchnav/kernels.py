@@ -14,6 +14,8 @@ Arrays: ``occ [H, W] uint8`` (nonzero = occupied), ``dist [H, W, 4] int32``.
 
 from __future__ import annotations
 
+import heapq
+
 import numpy as np
 from numba import njit, prange
 
@@ -545,3 +547,72 @@ def naive_episodes(occ_true, goals, starts, headings, caps, offs, mem, n_chunks,
             final[b, 1] = fc
             final[b, 2] = fh
     return steps, success, final
+
+
+# --------------------------------------------------------------------------------------------------
+# the cautious planner: unknown cells cost more than known free ones
+# --------------------------------------------------------------------------------------------------
+@njit(**_OPTS)
+def cautious_field(mem, goal_r, goal_c, unknown_cost, dist):
+    """Weighted state distance to the goal cell on a memory map, written into ``dist [H, W, 4] float64``.
+
+    ``mem [H, W] int8`` is ``-1 free / 0 unknown / +1 occupied``. A turn costs 1, a forward into a known
+    free cell (or the goal cell) 1, into an unknown cell ``unknown_cost``; known occupied cells cannot
+    be entered. Dijkstra from the goal states backwards. With ``unknown_cost = 1`` this is the
+    freespace field of pi_0 (as float).
+    """
+    H, W = mem.shape
+    dist[:] = np.inf
+    heap = [(0.0, goal_r, goal_c, 0)]
+    for h in range(4):
+        dist[goal_r, goal_c, h] = 0.0
+        heap.append((0.0, goal_r, goal_c, h))
+    heapq.heapify(heap)
+    while heap:
+        d, r, c, h = heapq.heappop(heap)
+        if d > dist[r, c, h]:
+            continue
+        nd = d + 1.0
+        for h2 in ((h + 1) % 4, (h + 3) % 4):  # (r, c, h2) turns into (r, c, h)
+            if nd < dist[r, c, h2]:
+                dist[r, c, h2] = nd
+                heapq.heappush(heap, (nd, r, c, h2))
+        pr, pc = r - DR[h], c - DC[h]  # (pr, pc, h) moves forward into (r, c)
+        if 0 <= pr < H and 0 <= pc < W and mem[pr, pc] != 1:
+            w = unknown_cost if (mem[r, c] == 0 and not (r == goal_r and c == goal_c)) else 1.0
+            nd = d + w
+            if nd < dist[pr, pc, h]:
+                dist[pr, pc, h] = nd
+                heapq.heappush(heap, (nd, pr, pc, h))
+
+
+@njit(**_OPTS)
+def cautious_action(mem, dist, r, c, h, unknown_cost):
+    """First action of a cheapest path on ``dist`` (from :func:`cautious_field`); ties forward, left,
+    right. A forward into a known obstacle or off the grid is never chosen."""
+    H, W = mem.shape
+    best = np.inf
+    a = 0
+    tr, tc = r + DR[h], c + DC[h]
+    if 0 <= tr < H and 0 <= tc < W and mem[tr, tc] != 1:
+        best = (unknown_cost if mem[tr, tc] == 0 else 1.0) + dist[tr, tc, h]
+    left = 1.0 + dist[r, c, (h + 3) % 4]
+    if left < best:
+        best, a = left, 1
+    right = 1.0 + dist[r, c, (h + 1) % 4]
+    if right < best:
+        a = 2
+    return a
+
+
+@njit(parallel=True, **_OPTS)
+def cautious_actions(mem, pos, heading, goals, live, unknown_cost, out):
+    """Batched: ``out [B] int64`` the cautious planner's action for every ``live`` robot, replanning
+    from scratch on ``mem [B, H, W] int8`` (robots in parallel)."""
+    B, H, W = mem.shape
+    for b in prange(B):
+        if not live[b]:
+            continue
+        dist = np.empty((H, W, 4), dtype=np.float64)
+        cautious_field(mem[b], goals[b, 0], goals[b, 1], unknown_cost, dist)
+        out[b] = cautious_action(mem[b], dist, pos[b, 0], pos[b, 1], heading[b], unknown_cost)

@@ -180,6 +180,36 @@ def naive_rollout(world: World, record: bool = False, engine: str = "fused"):
     return state, (torch.stack(traj) if record else None)
 
 
+def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = False):
+    """Run the *cautious* planner on every robot of ``world``: like pi_0 it takes the first action of a
+    cheapest path on the memory map, but entering an unknown cell costs ``unknown_cost`` (a known
+    free cell and a turn cost 1). ``unknown_cost = 1`` is pi_0 exactly (tested); larger values prefer
+    routes through cells already seen free. Not in the paper: a baseline beyond it (see the README).
+
+    It replans from scratch at every step (a Dijkstra per robot and step, robots in parallel:
+    :func:`torchnav.kernels.cautious_actions`), about 2 ms per robot-step on a 100 x 100 map, so it is
+    an evaluation tool, not a hot-loop one. Returns ``(state, trajectory [T + 1, B, 3] or None)`` like
+    :func:`naive_rollout`.
+    """
+    from torchnav.env import reset, step
+    from torchnav.errors import ConfigError
+
+    if isinstance(unknown_cost, bool) or not isinstance(unknown_cost, (int, float)) or not unknown_cost > 0:
+        raise ConfigError("unknown_cost", f"must be a number > 0, got {unknown_cost!r}")
+    state, _ = reset(world)
+    goals = world.goal.cpu().numpy().astype(np.int64)
+    out = np.zeros(world.batch_size, dtype=np.int64)
+    traj = [torch.cat([state.pos, state.heading[:, None]], dim=1)] if record else None
+    while not bool(state.done.all()):
+        out[:] = 0
+        kernels.cautious_actions(np.ascontiguousarray(state.memory.cpu().numpy()), state.pos.cpu().numpy(),
+                                 state.heading.cpu().numpy(), goals, (~state.done).cpu().numpy(), float(unknown_cost), out)
+        state, _ = step(world, state, torch.from_numpy(out.copy()).to(state.pos.device))
+        if record:
+            traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
+    return state, (torch.stack(traj) if record else None)
+
+
 def _naive_fused(world: World, record: bool):
     from torchnav.env import State
 
