@@ -246,7 +246,7 @@ def check_columns(pool: GenePool, columns: torch.Tensor) -> None:
     if bool(bad.any()):
         p, g = [int(x) for x in torch.nonzero(bad)[0]]
         raise ConfigError("tune.families", f"gene {g} of pool {p} uses predicates outside the tuned families "
-                          "(expected every alive gene inside them)")
+                          "(expected every alive gene inside them; the naive seeds need 'naive')")
 
 
 def tune_alpha(pool: GenePool, samples: Samples, steps: int, lr: float, tau: float, tunable: torch.Tensor | None = None):
