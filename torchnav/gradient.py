@@ -61,7 +61,7 @@ class TuneConfig:
     rounds: int = 8
     steps: int = 200
     lr: float = 0.05
-    tau: float = 0.1
+    tau: float = 0.3
     families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
     extra_per_action: int = 4
     n_terms: int = 3
