@@ -207,4 +207,8 @@ def test_tune_config_errors_name_the_key_and_file(tmp_path):
         load_config(f)
     with pytest.raises(ConfigError, match="tune.init_scale"):
         TuneConfig(init_scale=1.5)
+    from torchnav.learning import LearnConfig
+
+    with pytest.raises(ConfigError, match="learn.fusion"):
+        Tuner(replace(_tiny_cfg(), learn=LearnConfig(fusion="max")))
     assert load_config("configs/tune.toml").tune.families == FAMS

@@ -262,8 +262,9 @@ def cmd_tune(args) -> int:
     cfg = load_config(args.config, overrides)
     name = args.name or cfg.name
     cfg = replace(cfg, name=name)
-    run_dir = prepare_run_dir(Path(args.runs) / name, False, args.overwrite)
-    tuner = Tuner(cfg, run_dir)
+    run_dir = Path(args.runs) / name
+    tuner = Tuner(cfg, run_dir)  # validates the config and loads the maps before anything is touched
+    prepare_run_dir(run_dir, False, args.overwrite)
 
     def report(m):
         parts = []

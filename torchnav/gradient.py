@@ -329,6 +329,8 @@ class Tuner:
         from torchnav.predicates import predicate_set
         from torchnav.train import pool_major
 
+        if cfg.learn.fusion != "vote":
+            raise ConfigError("learn.fusion", f"the tuner relaxes pi_2 and needs 'vote', got {cfg.learn.fusion!r}")
         self.cfg, self.tc = cfg, cfg.tune
         self.device = torch.device(cfg.device)
         self.run_dir = Path(run_dir) if run_dir is not None else None
@@ -417,8 +419,10 @@ class Tuner:
                 callback(m)
         self.best = best
         if self.run_dir is not None:
-            save_pool(best, self.run_dir / "pool.pt")
-            (self.run_dir / "history.json").write_text(json.dumps(self.history, indent=2))
+            save_pool(best, self.run_dir / "pool.pt")  # atomic
+            tmp = self.run_dir / "history.json.tmp"
+            tmp.write_text(json.dumps(self.history, indent=2))
+            tmp.replace(self.run_dir / "history.json")
             writer.close()
         return self.history
 
