@@ -16,7 +16,7 @@ a lower bound on what a stateless policy over these predicates can gain (the gre
 exhaustive), and an upper bound on nothing; its point is the size: compare it with the paper's
 1.8 -> 1.4-1.5.
 
-    python benchmarks/stateless_bound.py                 # heuristic families + heading, ~3 min
+    python benchmarks/stateless_bound.py                 # the heuristic families (and the heading), ~2 min
     python benchmarks/stateless_bound.py --families naive,heading,position --predicates paper
 """
 

@@ -38,13 +38,14 @@ from torchnav.predicates import predicate_set
 FAMS = ("naive", "deadend", "obstacle", "distance", "heading")
 
 
-@settings(max_examples=60, deadline=None)
-@given(st.integers(0, 10_000), st.integers(1, 3), st.integers(1, 6))
-def test_soft_vote_tends_to_pi2(seed, R, G):
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 3), st.integers(1, 6), st.booleans())
+def test_soft_vote_tends_to_pi2(seed, R, G, quantize):
     g = torch.Generator().manual_seed(seed)
     P = 2
     c = torch.rand(P, R, G, generator=g) * 2 - 1
-    c = torch.where(c.abs() < 0.05, torch.full_like(c, 0.5), c)  # keep the hard gate away from c = 0
+    if quantize:  # exact zeros, exact ties and rows with no positive vote at all
+        c = torch.round(c * 2) / 2
     weight = torch.rand(P, G, generator=g) + 0.1
     action = torch.randint(0, 3, (P, G), generator=g)
     active = torch.rand(P, G, generator=g) > 0.2
@@ -52,10 +53,25 @@ def test_soft_vote_tends_to_pi2(seed, R, G):
     score, has = vote_scores(c, weight, action, active)
     logp = soft_vote(c, weight, action, active, tau=1e-3)
     assert torch.allclose(logp.exp().sum(-1), torch.ones(P, R), atol=1e-5)
-    top = torch.where(has, score, torch.full_like(score, -1.0)).sort(-1, descending=True).values
+    # pi_2's choice as a score: real votes (> 0) as they are, forward 0 and turns -1 without votes
+    fallback = torch.tensor([0.0, -1.0, -1.0]).expand_as(score)
+    eff = torch.where(has, score, fallback)
+    top = eff.sort(-1, descending=True).values
     clear = (top[..., 0] - top[..., 1]) > 0.05  # no near-tie: the soft policy's mode is pi_2's action
     assert torch.equal(logp.argmax(-1)[clear], hard[clear])
     assert bool((logp.exp().max(-1).values[clear] > 0.99).all())
+
+
+def test_soft_vote_ignores_genes_at_zero_and_falls_back_to_forward():
+    w = torch.ones(1, 3)
+    a = torch.tensor([[0, 0, 1]])
+    act = torch.ones(1, 3, dtype=torch.bool)
+    # forward genes c = 1 and c = 0, left c = 0.8: pi_2 averages only positive votes, forward scores 1
+    logp = soft_vote(torch.tensor([[[1.0, 0.0, 0.8]]]), w, a, act, tau=1e-3)
+    assert int(logp.argmax(-1)) == int(fuse_vote(torch.tensor([[[1.0, 0.0, 0.8]]]), w, a, act)[0]) == 0
+    # nobody votes: pi_2 goes forward
+    logp = soft_vote(torch.tensor([[[-0.5, -0.2, -0.1]]]), w, a, act, tau=1e-3)
+    assert int(logp.argmax(-1)) == 0 and float(logp[0, 0, 0].exp()) > 0.99
 
 
 def test_soft_vote_by_hand():
@@ -155,6 +171,15 @@ def test_tune_alpha_learns_an_exception_by_gradient():
     assert torch.equal(new2.alpha[0, 0], pool.alpha[0, 0])
 
 
+def test_samples_extend_keeps_the_newest_rows_per_pool():
+    cols = torch.arange(2)
+    mk = lambda n, v: Samples([torch.full((n, 2), v)], [torch.zeros(n, 3)], cols, [torch.zeros(n, dtype=torch.int64)])  # noqa: E731
+    both = mk(3, 1.0).extend(mk(2, 2.0), max_samples=4)
+    assert both.b[0][:, 0].tolist() == [1.0, 1.0, 2.0, 2.0] and both.taken[0].shape == (4,)
+    with pytest.raises(ValueError, match="pools"):
+        mk(1, 0.0).extend(Samples([], [], cols, []), 4)
+
+
 def test_genes_outside_the_families_are_refused():
     pset = predicate_set("paper", 40, 40)
     pool = naive_pool(pset)
@@ -195,6 +220,19 @@ def test_tuner_runs_logs_and_is_seeded(tmp_path):
     for t in ("tune/cost/a", "tune/loss/b", "tune/heldout/a", "tune/deviation_rate/b", "tune/samples/a"):
         assert t in tags
     assert [e.step for e in ev.Scalars("tune/cost/a")] == [0, 1, 2]
+    assert "tune/hard_regret/a" in tags
+    # pool.pt holds, per pool, the round with the lowest training cost
+    from torchnav.policy import rollout_pool
+    from torchnav.metrics import domain_results, summarize
+
+    tuner = Tuner(cfg, None)
+    state, _ = rollout_pool(tuner.world, tuner.pset, pool)
+    res = domain_results(tuner.world, state)
+    D = len(tuner.train_domains)
+    for p, name in enumerate(("a", "b")):
+        got = summarize(res[p * D : (p + 1) * D])["mean_cost"]
+        assert got == pytest.approx(min(m["pools"][name]["mean_cost"] for m in h1))
+        assert all(m["pools"][name]["hard_regret"] >= 0 for m in h1)
 
 
 def test_tune_config_errors_name_the_key_and_file(tmp_path):
@@ -207,6 +245,10 @@ def test_tune_config_errors_name_the_key_and_file(tmp_path):
         load_config(f)
     with pytest.raises(ConfigError, match="tune.init_scale"):
         TuneConfig(init_scale=1.5)
+    with pytest.raises(ConfigError, match="tune.max_samples"):
+        TuneConfig(max_samples=0)
+    with pytest.raises(ConfigError, match="tune.rounds"):
+        TuneConfig(rounds=True)
     from torchnav.learning import LearnConfig
 
     with pytest.raises(ConfigError, match="learn.fusion"):

@@ -301,14 +301,17 @@ def test_cautious_planner_with_unit_cost_is_pi0():
     assert torch.equal(t1, t2) and torch.equal(s1.steps, s2.steps) and bool(s2.success.all())
 
 
-@pytest.mark.parametrize("k", [2.0, 3.5])
-def test_cautious_planner_matches_a_plain_dijkstra(rng, k):
+@pytest.mark.parametrize("k, radius", [(2.0, 2), (3.5, 2), (3.5, 0.5)])
+def test_cautious_planner_matches_a_plain_dijkstra(rng, k, radius):
+    # radius 0.5 sees only the robot's own cell, so the goal is entered while still unknown
     from torchnav.planning import cautious_rollout
 
     doms = [random_domain(rng, 9, 11, 0.25, name=f"r{i}") for i in range(3)]
-    world = make_world(doms, EnvConfig(radius=2))
+    world = make_world(doms, EnvConfig(radius=radius))
     state, traj = cautious_rollout(world, k, record=True)
-    assert bool(state.success.all())
+    # at radius 0.5 a blocked forward reveals nothing (the wall ahead stays unknown), so any planner can
+    # loop until the cap; with the cells around the robot in view every robot arrives
+    assert bool(state.success.all()) or radius < 1
     # replay: at every step the action taken is the reference planner's on the memory of that step
     st, _ = reset(world)
     for t in range(traj.shape[0] - 1):
@@ -321,11 +324,20 @@ def test_cautious_planner_matches_a_plain_dijkstra(rng, k):
         assert torch.equal(torch.cat([st.pos, st.heading[:, None]], 1), traj[t + 1])
 
 
+def test_cautious_planner_enters_an_unknown_goal_at_unit_cost():
+    from torchnav.planning import cautious_rollout
+
+    d = make_domain(np.zeros((5, 1), dtype=bool), (0, 0), (4, 0))
+    world = make_world([d], EnvConfig(radius=0.5))  # sees only its own cell
+    state, _ = cautious_rollout(world, 3.5)
+    assert bool(state.success.all()) and int(state.steps[0]) == 4
+
+
 def test_cautious_planner_rejects_a_bad_cost():
     from torchnav.errors import ConfigError
     from torchnav.planning import cautious_rollout
 
     world = make_world([random_domain(np.random.default_rng(0), 6, 6, 0.1)], EnvConfig())
-    for bad in (0, -1.0, True):
+    for bad in (0, -1.0, True, float("inf"), float("nan")):
         with pytest.raises(ConfigError, match="unknown_cost"):
             cautious_rollout(world, bad)

@@ -71,18 +71,18 @@ class TuneConfig:
     max_samples: int = 400_000
 
     def __post_init__(self):
-        for f in ("rounds", "steps", "extra_per_action", "n_terms", "max_samples"):
+        for f, lo in (("rounds", 0), ("steps", 0), ("extra_per_action", 0), ("n_terms", 1), ("max_samples", 1)):
             v = getattr(self, f)
-            if not isinstance(v, int) or v < 0:
-                raise ConfigError(f"tune.{f}", f"must be an integer >= 0, got {v!r}")
-        if self.n_terms < 1 or self.max_samples < 1:
-            raise ConfigError("tune.n_terms", f"n_terms and max_samples must be >= 1, got {self.n_terms}, {self.max_samples}")
-        if not isinstance(self.init_scale, (int, float)) or not 0 <= self.init_scale < 1:
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ConfigError(f"tune.{f}", f"must be an integer >= {lo}, got {v!r}")
+        if not isinstance(self.tune_seeds, bool):
+            raise ConfigError("tune.tune_seeds", f"must be true or false, got {self.tune_seeds!r}")
+        if isinstance(self.init_scale, bool) or not isinstance(self.init_scale, (int, float)) or not 0 <= self.init_scale < 1:
             raise ConfigError("tune.init_scale", f"must be a number in [0, 1), got {self.init_scale!r}")
         for f in ("lr", "tau", "w_extra"):
             v = getattr(self, f)
-            if not isinstance(v, (int, float)) or not v > 0:
-                raise ConfigError(f"tune.{f}", f"must be a number > 0, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
+                raise ConfigError(f"tune.{f}", f"must be a finite number > 0, got {v!r}")
         if not isinstance(self.families, tuple) or not self.families or not all(isinstance(f, str) for f in self.families):
             raise ConfigError("tune.families", f"must be a non-empty list of predicate family names, got {self.families!r}")
 
@@ -94,16 +94,27 @@ def soft_vote(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor, activ
     """Differentiable pi_2: ``log p [P, S, A]`` from conditions ``c [P, S, G]`` and ``[P, G]`` genes.
 
     pi_2's score of action ``a`` is the ``w``-weighted mean of ``c_g`` over active genes of action ``a``
-    with ``c_g > 0``. Here the hard gate ``[c_g > 0]`` becomes ``sigmoid(c_g / tau)``, an action with no
-    voter scores :data:`NO_VOTE` (the relaxation adds ``1e-6`` of a virtual ``NO_VOTE`` voter to every
-    action so the mean is always defined), and the action is drawn from ``softmax(score / tau)``. As
-    ``tau -> 0`` the scores tend to pi_2's and the most likely action to pi_2's action (up to ties,
-    which pi_2 gives to the lowest action).
+    with ``c_g > 0``; with no positive vote at all it goes forward. Here:
+
+    - the hard gate ``[c_g > 0]`` becomes ``sigmoid(c_g / tau)``, except that a gene with ``c_g = 0``
+      exactly (all its predicates at 0, e.g. "unknown") has gate 0, as in pi_2;
+    - every action has a virtual voter of weight ``1e-6`` so the mean is always defined: it votes
+      :data:`NO_VOTE` (-1) for turns and 0 for forward, so an action nobody votes for scores about -1,
+      and with no vote at all forward scores highest (pi_2's fallback);
+    - the action is drawn from ``softmax(score / tau)``.
+
+    As ``tau -> 0`` the most likely action is pi_2's wherever pi_2's scores have no near-tie (pi_2 gives
+    exact ties to the lowest action); tested, including ``c = 0`` and no-vote cases. At a moderate
+    ``tau`` genes with ``c < 0`` still pull their action's mean down a little: that is the price of a
+    gradient for them.
     """
     onehot = torch.nn.functional.one_hot(action, A).to(c.dtype) * active[..., None].to(c.dtype)  # [P, G, A]
-    wg = weight[:, None, :].to(c.dtype) * torch.sigmoid(c / tau)  # [P, S, G]
+    gate = torch.where(c != 0, torch.sigmoid(c / tau), torch.zeros_like(c))
+    wg = weight[:, None, :].to(c.dtype) * gate  # [P, S, G]
     eps = 1e-6
-    num = torch.einsum("psg,pga->psa", wg * c, onehot) + eps * NO_VOTE
+    virtual = torch.full((A,), NO_VOTE, dtype=c.dtype, device=c.device)
+    virtual[0] = 0.0  # forward: pi_2's no-vote fallback
+    num = torch.einsum("psg,pga->psa", wg * c, onehot) + eps * virtual
     den = torch.einsum("psg,pga->psa", wg, onehot) + eps
     return torch.log_softmax((num / den) / tau, dim=-1)
 
@@ -158,22 +169,32 @@ class Samples:
         b: list of ``P`` tensors ``[S_p, k] float32``, the collected predicate columns at each state.
         regret: list of ``P`` tensors ``[S_p, 3] float32`` (:func:`action_regret`).
         columns: ``[k] int64`` the columns of the full predicate vector that ``b`` holds.
+        taken: list of ``P`` tensors ``[S_p] int64``, the action the hard policy took (or None).
     """
 
     b: list
     regret: list
     columns: torch.Tensor
+    taken: list | None = None
 
     def __len__(self) -> int:
         return sum(int(x.shape[0]) for x in self.b)
+
+    def hard_regret(self) -> list[float]:
+        """Per pool, the mean regret of the actions the hard policy took (its excess actions per step)."""
+        if self.taken is None:
+            raise ValueError("these samples did not record the actions taken")
+        return [float(r.gather(1, t[:, None]).mean()) if len(t) else 0.0 for r, t in zip(self.regret, self.taken)]
 
     def extend(self, other: "Samples", max_samples: int) -> "Samples":
         """Both sets, per pool, keeping the newest ``max_samples`` rows."""
         if not torch.equal(self.columns, other.columns):
             raise ValueError("samples over different predicate columns")
-        b = [torch.cat([x, y])[-max_samples:] for x, y in zip(self.b, other.b)]
-        r = [torch.cat([x, y])[-max_samples:] for x, y in zip(self.regret, other.regret)]
-        return Samples(b, r, self.columns)
+        if len(self.b) != len(other.b):
+            raise ValueError(f"samples of {len(self.b)} and {len(other.b)} pools")
+        cat = lambda xs, ys: [torch.cat([x, y])[-max_samples:] for x, y in zip(xs, ys)]  # noqa: E731
+        taken = cat(self.taken, other.taken) if self.taken is not None and other.taken is not None else None
+        return Samples(cat(self.b, other.b), cat(self.regret, other.regret), self.columns, taken)
 
 
 def family_columns(pset, families) -> torch.Tensor:
@@ -209,7 +230,7 @@ def collect(world, pset, pool: GenePool, families, fusion: str = "vote"):
     cols = family_columns(pset, families)
     ro = Rollout(world, pset, pool, fusion)
     P, R = pool.shape[0], ro.R
-    bs, rs, owner = [], [], []
+    bs, rs, owner, acts = [], [], [], []
     dev = torch.zeros(P, dtype=torch.int64)
     pidx = torch.arange(world.batch_size) // R
     while not bool(ro.state.done.all()):
@@ -220,10 +241,12 @@ def collect(world, pset, pool: GenePool, families, fusion: str = "vote"):
         bs.append(b[live])
         rs.append(reg[live])
         owner.append(pidx[live])
+        acts.append(actions.cpu()[live])
         dev += torch.bincount(pidx[live & (actions.cpu() != obs.naive.cpu())], minlength=P)
         ro.advance(actions)
-    b, r, o = torch.cat(bs), torch.cat(rs), torch.cat(owner)
-    return Samples([b[o == p] for p in range(P)], [r[o == p] for p in range(P)], cols), ro.state, dev
+    b, r, o, t = torch.cat(bs), torch.cat(rs), torch.cat(owner), torch.cat(acts)
+    per = lambda x: [x[o == p] for p in range(P)]  # noqa: E731
+    return Samples(per(b), per(r), cols, per(t)), ro.state, dev
 
 
 # --------------------------------------------------------------------------------------------------
@@ -238,8 +261,8 @@ def expected_regret(alpha: torch.Tensor, pool: GenePool, b: torch.Tensor, regret
 
 
 def check_columns(pool: GenePool, columns: torch.Tensor) -> None:
-    """Raise ConfigError if an alive gene has alpha outside ``columns`` (its condition would need
-    predicates that were not collected)."""
+    """Raise ConfigError if an alive gene of ``pool`` (``alpha [P, G, n]``) has a nonzero alpha outside
+    ``columns [k] int64`` (its condition would need predicates that were not collected)."""
     outside = torch.ones(pool.alpha.shape[-1], dtype=torch.bool, device=pool.device)
     outside[columns.to(pool.device)] = False
     bad = pool.alive & (pool.alpha[..., outside] != 0).any(-1)
@@ -290,8 +313,8 @@ def tune_alpha(pool: GenePool, samples: Samples, steps: int, lr: float, tau: flo
 
 def tuning_pool(pset, P: int, cfg: TuneConfig, w_seed: float, generator: torch.Generator, device="cpu") -> GenePool:
     """``P`` pools of the 3 naive seeds plus ``extra_per_action`` genes per action (``G = 3 + 3 *
-    extra_per_action``), every gene alive and active; see :attr:`TuneConfig.extra_per_action`. The
-    hard policy of the result is pi_0."""
+    extra_per_action``; ``alpha [P, G, n]``, ``action / weight [P, G]``), every gene alive and active;
+    see :attr:`TuneConfig.extra_per_action`. The hard policy of the result is pi_0."""
     from torchnav.train import allowed_mask
 
     E = cfg.extra_per_action
@@ -320,8 +343,10 @@ class Tuner:
     a pool spec does not matter here (the target is always the true-map regret). ``Tuner(cfg,
     run_dir).run()`` writes ``runs/<name>/pool.pt`` (the round with the lowest training cost, all
     pools), ``history.json`` and TensorBoard events (``tune/loss/<pool>``, ``tune/cost/<pool>``,
-    ``tune/heldout/<pool>``, ``tune/deviation_rate/<pool>``, ``tune/samples/<pool>``, text
-    ``genes/<pool>``).
+    ``tune/heldout/<pool>``, ``tune/success/<pool>``, ``tune/deviation_rate/<pool>``,
+    ``tune/hard_regret/<pool>`` (mean regret of the actions taken: the hard policy's excess actions per
+    step, which the relaxed ``tune/loss`` only approximates), ``tune/samples/<pool>``, text
+    ``genes/<pool>`` (the pool each round evaluates)). History entries carry the same numbers.
     """
 
     def __init__(self, cfg, run_dir=None):
@@ -384,20 +409,23 @@ class Tuner:
                 hstate, _ = rollout_pool(self.heldout_world, self.pset, self.pool, self.cfg.learn.fusion)
                 held = self._costs(self.heldout_world, hstate, len(self.heldout_domains))
             steps = [int(x.shape[0]) for x in samples.b]
+            hard = samples.hard_regret()
+            evaluated = self.pool  # the pool this round's numbers describe
             for p in range(self.P):
                 if train[p]["mean_cost"] < best_cost[p]:
                     best_cost[p] = train[p]["mean_cost"]
-                    best = replace(best, alpha=_set_pool(best.alpha, p, self.pool.alpha))
+                    best = replace(best, alpha=_set_pool(best.alpha, p, evaluated.alpha))
+            data = samples if data is None else data.extend(samples, tc.max_samples)
             losses = None
             if r < tc.rounds:
-                data = samples if data is None else data.extend(samples, tc.max_samples)
                 self.pool, losses = tune_alpha(self.pool, data, tc.steps, tc.lr, tc.tau, tunable)
             m = {"round": r, "seconds": time.perf_counter() - t0, "pools": {}}
             for p, name in enumerate(names):
                 m["pools"][name] = {
                     **train[p],
                     "deviation_rate": int(dev[p]) / max(1, steps[p]),
-                    "samples": int(data.b[p].shape[0]) if data is not None else steps[p],
+                    "hard_regret": hard[p],
+                    "samples": int(data.b[p].shape[0]),
                     "loss_start": float(losses[0, p]) if losses is not None else None,
                     "loss_end": float(losses[-1, p]) if losses is not None else None,
                 }
@@ -408,12 +436,13 @@ class Tuner:
                     writer.add_scalar(f"tune/cost/{name}", s["mean_cost"], r)
                     writer.add_scalar(f"tune/success/{name}", s["success_rate"], r)
                     writer.add_scalar(f"tune/deviation_rate/{name}", s["deviation_rate"], r)
+                    writer.add_scalar(f"tune/hard_regret/{name}", s["hard_regret"], r)
                     writer.add_scalar(f"tune/samples/{name}", s["samples"], r)
                     if losses is not None:
                         writer.add_scalar(f"tune/loss/{name}", s["loss_end"], r)
                     if held is not None:
                         writer.add_scalar(f"tune/heldout/{name}", held[p]["mean_cost"], r)
-                    writer.add_text(f"genes/{name}", "    " + describe(self.pool, self.pset.names, k=12, p=p).replace("\n", "\n    "), r)
+                    writer.add_text(f"genes/{name}", "    " + describe(evaluated, self.pset.names, k=12, p=p).replace("\n", "\n    "), r)
             self.history.append(m)
             if callback is not None:
                 callback(m)

@@ -587,15 +587,17 @@ def cautious_field(mem, goal_r, goal_c, unknown_cost, dist):
 
 
 @njit(**_OPTS)
-def cautious_action(mem, dist, r, c, h, unknown_cost):
-    """First action of a cheapest path on ``dist`` (from :func:`cautious_field`); ties forward, left,
-    right. A forward into a known obstacle or off the grid is never chosen."""
+def cautious_action(mem, dist, r, c, h, goal_r, goal_c, unknown_cost):
+    """First action of a cheapest path on ``dist`` (from :func:`cautious_field`, with the same costs:
+    the goal cell costs 1 even while unknown); ties forward, left, right. A forward into a known
+    obstacle or off the grid is never chosen."""
     H, W = mem.shape
     best = np.inf
     a = 0
     tr, tc = r + DR[h], c + DC[h]
     if 0 <= tr < H and 0 <= tc < W and mem[tr, tc] != 1:
-        best = (unknown_cost if mem[tr, tc] == 0 else 1.0) + dist[tr, tc, h]
+        unknown = mem[tr, tc] == 0 and not (tr == goal_r and tc == goal_c)
+        best = (unknown_cost if unknown else 1.0) + dist[tr, tc, h]
     left = 1.0 + dist[r, c, (h + 3) % 4]
     if left < best:
         best, a = left, 1
@@ -615,4 +617,4 @@ def cautious_actions(mem, pos, heading, goals, live, unknown_cost, out):
             continue
         dist = np.empty((H, W, 4), dtype=np.float64)
         cautious_field(mem[b], goals[b, 0], goals[b, 1], unknown_cost, dist)
-        out[b] = cautious_action(mem[b], dist, pos[b, 0], pos[b, 1], heading[b], unknown_cost)
+        out[b] = cautious_action(mem[b], dist, pos[b, 0], pos[b, 1], heading[b], goals[b, 0], goals[b, 1], unknown_cost)

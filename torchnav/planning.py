@@ -194,8 +194,9 @@ def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = Fal
     from torchnav.env import reset, step
     from torchnav.errors import ConfigError
 
-    if isinstance(unknown_cost, bool) or not isinstance(unknown_cost, (int, float)) or not unknown_cost > 0:
-        raise ConfigError("unknown_cost", f"must be a number > 0, got {unknown_cost!r}")
+    if (isinstance(unknown_cost, bool) or not isinstance(unknown_cost, (int, float))
+            or not 0 < unknown_cost < float("inf")):
+        raise ConfigError("unknown_cost", f"must be a finite number > 0, got {unknown_cost!r}")
     state, _ = reset(world)
     goals = world.goal.cpu().numpy().astype(np.int64)
     out = np.zeros(world.batch_size, dtype=np.int64)
