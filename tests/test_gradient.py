@@ -46,6 +46,8 @@ def test_soft_vote_tends_to_pi2(seed, R, G, quantize):
     c = torch.rand(P, R, G, generator=g) * 2 - 1
     if quantize:  # exact zeros, exact ties and rows with no positive vote at all
         c = torch.round(c * 2) / 2
+    else:  # keep |c| out of the gate's transition band (width ~ tau) around 0; exact zeros are above
+        c = torch.where(c.abs() < 0.02, torch.full_like(c, 0.5), c)
     weight = torch.rand(P, G, generator=g) + 0.1
     action = torch.randint(0, 3, (P, G), generator=g)
     active = torch.rand(P, G, generator=g) > 0.2
