@@ -9,14 +9,15 @@ The most expressive such function is a lookup table over the values of ``b``. Th
 2. sums, per key, the true-map regret of each action (:func:`torchnav.gradient.action_regret`);
 3. takes the keys where another action beats pi_0's by more than half a step, best first, and
    greedily keeps each exception (act as the table says on that key, pi_0 elsewhere) only if the
-   training cost falls with every robot still succeeding;
+   training cost falls with every robot still succeeding (re-running only the maps whose current
+   episode visits that key: on the others the policy, and so the episode, is unchanged);
 
 and prints the final table's cost on the training and the held-out maps as JSON. The gain it finds is
 a lower bound on what a stateless policy over these predicates can gain (the greedy search is not
 exhaustive), and an upper bound on nothing; its point is the size: compare it with the paper's
 1.8 -> 1.4-1.5.
 
-    python benchmarks/stateless_bound.py                 # the heuristic families (and the heading), ~2 min
+    python benchmarks/stateless_bound.py                 # the heuristic families (and the heading), ~3 min
     python benchmarks/stateless_bound.py --families naive,heading,position --predicates paper
 """
 
@@ -54,10 +55,16 @@ def keys_of(b: torch.Tensor, heading: torch.Tensor, names: list[str], bins: int)
 
 
 def run(domains, pset, families, names, bins, table, collect=None, env=EnvConfig()):
-    """pi_0 with the table's exceptions; returns (mean C, success rate, deviation rate)."""
+    """pi_0 with the table's exceptions on every domain (one batch).
+
+    Returns per domain ``(costs [D], successes [D], visited key sets [D], deviating steps [D],
+    steps [D])``; ``collect`` (a dict) accumulates, per key, the summed regret of each action.
+    """
     world = make_world(domains, env)
     ro = Rollout(world, pset, naive_pool(pset))
-    dev = n = 0
+    D = len(domains)
+    visited = [set() for _ in range(D)]
+    dev = [0] * D
     while not bool(ro.state.done.all()):
         obs = ro.observation()
         keys = keys_of(partial_predicates(pset, obs, families), obs.heading, names, bins)
@@ -67,17 +74,23 @@ def run(domains, pset, families, names, bins, table, collect=None, env=EnvConfig
         for i, k in enumerate(keys):
             if not live[i]:
                 continue
+            visited[i].add(k)
             if k in table:
                 act[i] = table[k]
             if collect is not None:
                 e = collect.setdefault(k, [0.0, 0.0, 0.0, int(obs.naive[i])])
                 for a in range(3):
                     e[a] += reg[i][a]
-            dev += int(act[i] != obs.naive[i])
-            n += 1
+            dev[i] += int(act[i] != obs.naive[i])
         ro.advance(act)
-    c = episode_cost(world, ro.state)
-    return float(c.mean()), float(ro.state.success.double().mean()), dev / max(n, 1)
+    costs = episode_cost(world, ro.state).tolist()
+    return costs, ro.state.success.tolist(), visited, dev, ro.state.steps.tolist()
+
+
+def summary(res) -> dict:
+    costs, succ, _, dev, steps = res
+    return {"mean_cost": sum(costs) / len(costs), "success": sum(succ) / len(succ),
+            "deviation_rate": sum(dev) / max(1, sum(steps))}
 
 
 def main(argv=None):
@@ -97,7 +110,8 @@ def main(argv=None):
     families = tuple(args.families.split(","))
     names = [nm for key, fam in pset.families.items() if key in families for nm in fam.names]
     data: dict = {}
-    base = run(train, pset, families, names, args.bins, {}, collect=data)
+    costs, succ, visited, dev, steps = run(train, pset, families, names, args.bins, {}, collect=data)
+    base = sum(costs) / len(costs)
     cands = []
     for k, (r0, r1, r2, nv) in data.items():
         rs = [r0, r1, r2]
@@ -105,24 +119,32 @@ def main(argv=None):
         if rs[nv] - best > 0.5:
             cands.append((rs[nv] - best, k, rs.index(best)))
     cands.sort(reverse=True)
-    table, cur = {}, base[0]
+    # Greedy, evaluated exactly but only where it matters: the policy is deterministic and differs from
+    # the current one only on key k, so a domain whose current episode never visits k is unchanged.
+    table, tried = {}, 0
     for _, k, a in cands[: args.candidates]:
+        hit = [i for i in range(len(train)) if k in visited[i]]
+        if not hit:
+            continue
+        tried += 1
         table[k] = a
-        r = run(train, pset, families, names, args.bins, table)
-        if r[0] < cur - 1e-12 and r[1] == 1.0:
-            cur = r[0]
+        c2, s2, v2, d2, n2 = run([train[i] for i in hit], pset, families, names, args.bins, table)
+        if sum(c2) < sum(costs[i] for i in hit) - 1e-9 and all(s2):
+            for j, i in enumerate(hit):
+                costs[i], succ[i], visited[i], dev[i], steps[i] = c2[j], s2[j], v2[j], d2[j], n2[j]
         else:
             del table[k]
-    tr = run(train, pset, families, names, args.bins, table)
-    he = run(held, pset, families, names, args.bins, table)
-    he0 = run(held, pset, families, names, args.bins, {})
+    tr = summary((costs, succ, visited, dev, steps))
+    he = summary(run(held, pset, families, names, args.bins, table))
+    he0 = summary(run(held, pset, families, names, args.bins, {}))
     print(json.dumps({
         "predicates": args.predicates, "families": list(families), "bins": args.bins,
-        "keys_visited": len(data), "candidates": len(cands), "tried": min(len(cands), args.candidates),
+        "keys_visited": len(data), "candidates": len(cands), "tried": tried,
         "exceptions_kept": len(table),
-        "naive": {"train_mean_cost": base[0], "heldout_mean_cost": he0[0]},
-        "table": {"train_mean_cost": tr[0], "train_success": tr[1], "train_deviation_rate": tr[2],
-                  "heldout_mean_cost": he[0], "heldout_success": he[1], "heldout_deviation_rate": he[2]},
+        "naive": {"train_mean_cost": base, "heldout_mean_cost": he0["mean_cost"]},
+        "table": {"train_mean_cost": tr["mean_cost"], "train_success": tr["success"],
+                  "train_deviation_rate": tr["deviation_rate"], "heldout_mean_cost": he["mean_cost"],
+                  "heldout_success": he["success"], "heldout_deviation_rate": he["deviation_rate"]},
         "seconds": round(time.perf_counter() - t0, 1),
     }, indent=2))
 
