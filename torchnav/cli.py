@@ -216,19 +216,26 @@ def _eval_run(args, target: Path) -> int:
     return 0
 
 
-def cmd_train(args) -> int:
+def _run_config(args):
+    """``(config, run name)`` of ``train``/``tune``: the TOML file, ``--set`` and ``--device``
+    overrides, and ``--name`` (default: the config's name)."""
+    from dataclasses import replace
+
     from torchnav.config import load_config
-    from torchnav.progress import Progress
-    from torchnav.train import Trainer, prepare_run_dir
 
     overrides = list(args.set or [])
     if args.device:
         overrides.append(f'device="{args.device}"')
     cfg = load_config(args.config, overrides)
     name = args.name or cfg.name
-    from dataclasses import replace
+    return replace(cfg, name=name), name
 
-    cfg = replace(cfg, name=name)
+
+def cmd_train(args) -> int:
+    from torchnav.progress import Progress
+    from torchnav.train import Trainer, prepare_run_dir
+
+    cfg, name = _run_config(args)
     run_dir = prepare_run_dir(Path(args.runs) / name, args.resume, args.overwrite)
     if args.resume and (run_dir / "checkpoint.pt").exists():
         tr = Trainer.resume(run_dir, cfg)
@@ -250,18 +257,10 @@ def cmd_train(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    from dataclasses import replace
-
-    from torchnav.config import load_config
     from torchnav.gradient import Tuner
     from torchnav.train import prepare_run_dir
 
-    overrides = list(args.set or [])
-    if args.device:
-        overrides.append(f'device="{args.device}"')
-    cfg = load_config(args.config, overrides)
-    name = args.name or cfg.name
-    cfg = replace(cfg, name=name)
+    cfg, name = _run_config(args)
     run_dir = Path(args.runs) / name
     tuner = Tuner(cfg, run_dir)  # validates the config and loads the maps before anything is touched
     prepare_run_dir(run_dir, False, args.overwrite)

@@ -224,6 +224,18 @@ def reset(world: World) -> tuple[State, Seen]:
     return state, seen
 
 
+def forward_cell(world: World, pos: torch.Tensor, heading: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The cell ahead of each robot and whether a forward can enter it (on the grid and free on the
+    true map): ``(cell [B, 2] int64, free [B] bool)`` for ``pos [B, 2]``, ``heading [B]``."""
+    B, H, W = world.occupied.shape
+    dr, dc = _dirs(pos.device)
+    tr = pos[:, 0] + dr[heading]
+    tc = pos[:, 1] + dc[heading]
+    inb = (tr >= 0) & (tr < H) & (tc >= 0) & (tc < W)
+    free = inb & ~world.occupied[torch.arange(B, device=pos.device), tr.clamp(0, H - 1), tc.clamp(0, W - 1)]
+    return torch.stack([tr, tc], dim=1), free
+
+
 def step(world: World, state: State, actions: torch.Tensor) -> tuple[State, Seen]:
     """Apply ``actions [B] int64`` (0 forward, 1 left, 2 right) to every robot that is not done.
 
@@ -235,17 +247,11 @@ def step(world: World, state: State, actions: torch.Tensor) -> tuple[State, Seen
         raise ConfigError("actions", f"expected shape {tuple(state.heading.shape)}, got {tuple(a.shape)}")
     if bool(((a < 0) | (a > 2)).any()):
         raise ConfigError("actions", "action indices must be 0 (forward), 1 (left) or 2 (right)")
-    B, H, W = state.memory.shape
     active = ~state.done
-    dr, dc = _dirs(a.device)
     h = state.heading
-    tr = state.pos[:, 0] + dr[h]
-    tc = state.pos[:, 1] + dc[h]
-    inb = (tr >= 0) & (tr < H) & (tc >= 0) & (tc < W)
-    bidx = torch.arange(B, device=a.device)
-    free = inb & ~world.occupied[bidx, tr.clamp(0, H - 1), tc.clamp(0, W - 1)]
+    ahead, free = forward_cell(world, state.pos, h)
     move = active & (a == FORWARD) & free
-    pos = torch.where(move[:, None], torch.stack([tr, tc], dim=1), state.pos)
+    pos = torch.where(move[:, None], ahead, state.pos)
     turn = torch.where(a == LEFT, 3, torch.where(a == RIGHT, 1, 0))
     heading = torch.where(active, (h + turn) % 4, h)
     steps = state.steps + active.to(torch.int64)

@@ -132,15 +132,10 @@ def pool_conditions(alpha: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def next_states(world, pos: torch.Tensor, heading: torch.Tensor):
     """The state after each action from ``(pos [B, 2], heading [B])`` on the true map:
     ``(pos [B, 3, 2], heading [B, 3])`` for forward, left, right (a blocked forward stays)."""
-    from torchnav.env import _dirs
+    from torchnav.env import forward_cell
 
-    B = pos.shape[0]
-    _, H, W = world.occupied.shape
-    dr, dc = _dirs(pos.device)
-    tr, tc = pos[:, 0] + dr[heading], pos[:, 1] + dc[heading]
-    inb = (tr >= 0) & (tr < H) & (tc >= 0) & (tc < W)
-    free = inb & ~world.occupied[torch.arange(B, device=pos.device), tr.clamp(0, H - 1), tc.clamp(0, W - 1)]
-    fwd = torch.where(free[:, None], torch.stack([tr, tc], 1), pos)
+    ahead, free = forward_cell(world, pos, heading)
+    fwd = torch.where(free[:, None], ahead, pos)
     p3 = torch.stack([fwd, pos, pos], 1)
     h3 = torch.stack([heading, (heading + 3) % 4, (heading + 1) % 4], 1)
     return p3, h3
@@ -352,21 +347,14 @@ class Tuner:
 
     def __init__(self, cfg, run_dir=None):
         from torchnav.env import make_world
-        from torchnav.predicates import predicate_set
-        from torchnav.train import pool_major
+        from torchnav.train import pool_major, run_domains
 
         if cfg.learn.fusion != "vote":
             raise ConfigError("learn.fusion", f"the tuner relaxes pi_2 and needs 'vote', got {cfg.learn.fusion!r}")
         self.cfg, self.tc = cfg, cfg.tune
         self.device = torch.device(cfg.device)
         self.run_dir = Path(run_dir) if run_dir is not None else None
-        self.train_domains = cfg.train_domains.load()
-        if not self.train_domains:
-            raise ConfigError("train_domains", "no training domains (set n > 0 or paths)")
-        self.heldout_domains = cfg.heldout_domains.load()
-        self.shape = (max(d.shape[0] for d in self.train_domains + self.heldout_domains),
-                      max(d.shape[1] for d in self.train_domains + self.heldout_domains))
-        self.pset = predicate_set(cfg.predicates, *self.shape, radius=cfg.env.radius)
+        self.train_domains, self.heldout_domains, self.shape, self.pset = run_domains(cfg)
         self.P = len(cfg.pools)
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self.pool = tuning_pool(self.pset, self.P, self.tc, cfg.learn.w_seed, self.generator, self.device)

@@ -170,6 +170,19 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                                "batch_steps": steps, "path0": path0}
 
 
+def run_domains(cfg: TrainConfig):
+    """A run's ``(train domains, held-out domains, (H, W), predicate set)``: the maps of both sets, the
+    common shape they are padded to, and the predicate set built for it. No training maps is an error."""
+    from torchnav.predicates import predicate_set
+
+    train = cfg.train_domains.load()
+    if not train:
+        raise ConfigError("train_domains", "no training domains (set n > 0 or paths)")
+    heldout = cfg.heldout_domains.load()
+    shape = (max(d.shape[0] for d in train + heldout), max(d.shape[1] for d in train + heldout))
+    return train, heldout, shape, predicate_set(cfg.predicates, *shape, radius=cfg.env.radius)
+
+
 class Trainer:
     """Owns a run: its domains, predicate set, pools, RNG, history, logger and checkpoints.
 
@@ -178,20 +191,10 @@ class Trainer:
     """
 
     def __init__(self, cfg: TrainConfig, run_dir=None, log: bool = True, progress: bool = False):
-        from torchnav.predicates import predicate_set
-
         self.cfg = cfg
         self.device = torch.device(cfg.device)
         self.run_dir = Path(run_dir) if run_dir is not None else None
-        self.train_domains = cfg.train_domains.load()
-        if not self.train_domains:
-            raise ConfigError("train_domains", "no training domains (set n > 0 or paths)")
-        self.heldout_domains = cfg.heldout_domains.load()
-        self.shape = (
-            max(d.shape[0] for d in self.train_domains + self.heldout_domains),
-            max(d.shape[1] for d in self.train_domains + self.heldout_domains),
-        )
-        self.pset = predicate_set(cfg.predicates, *self.shape, radius=cfg.env.radius)
+        self.train_domains, self.heldout_domains, self.shape, self.pset = run_domains(cfg)
         self.allowed = allowed_mask(self.pset, cfg.learn.gene_families)
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self.pool = initial_pool(cfg, self.pset, self.device)
