@@ -41,7 +41,7 @@ def dense_conditions(pset, pool: GenePool, obs) -> torch.Tensor:
 class Conditions:
     """Incremental conditions for one gene pool over ``R`` robots per pool.
 
-    Usage per episode: ``cond.reset(seen)`` after :func:`torchnav.env.reset`, then each step
+    Usage per episode: ``cond.reset(state.memory)`` after :func:`torchnav.env.reset`, then each step
     ``c = cond(obs)`` and, after :func:`torchnav.env.step`, ``cond.update(seen)``. Rebuild (or
     :meth:`set_pool`) whenever the pool's alphas change.
     """
@@ -64,13 +64,13 @@ class Conditions:
         self.vis = al[:, :, sl["vision"]].transpose(1, 2).contiguous() if "vision" in sl else None  # [P, HW, G]
         xs = torch.arange(W, device=dev, dtype=al.dtype)
         ys = torch.arange(H, device=dev, dtype=al.dtype)
-        self.affine = []  # (source, coordinate column, S0 [P, G], S1 [P, G], scale)
+        self.affine = []  # (source, coordinate column, S0 [P, G], S1 [P, G], size column)
         for fam, src in (("position", "pos"), ("goal", "goal")):
             if fam in sl:
                 a = al[:, :, sl[fam]]
                 ax, ay = a[..., :W], a[..., W:]
-                self.affine.append((src, 1, ax.sum(-1), (ax * xs).sum(-1), 1.0 / W))
-                self.affine.append((src, 0, ay.sum(-1), (ay * ys).sum(-1), 1.0 / H))
+                self.affine.append((src, 1, ax.sum(-1), (ax * xs).sum(-1), 1))
+                self.affine.append((src, 0, ay.sum(-1), (ay * ys).sum(-1), 0))
         small = [name for name in sl if name not in FACTORED]
         self.small_names = small
         if small:
@@ -80,11 +80,21 @@ class Conditions:
             self.small_alpha = None
         self.act_v = None
 
-    def reset(self, seen: Seen) -> None:
-        """Start an episode: zero memory, then the first observation ``seen``."""
+    def reset(self, memory: torch.Tensor) -> None:
+        """Start an episode from the memory after the first observation, ``memory [B, H, W] int8``
+        (its known cells: the first view, and the padding of a domain smaller than the batch)."""
         P, G, _ = self.pool.shape
         self.act_v = torch.zeros(P, self.R, G, device=self.pool.device, dtype=self.pool.alpha.dtype)
-        self.update(seen)
+        if self.vis is None:
+            return
+        flat = memory.reshape(P, self.R, -1)
+        nnz = int(torch.count_nonzero(flat))
+        if nnz > flat.numel() // 16:  # much padding: one dense product is cheaper than a scatter
+            self.act_v = torch.bmm(flat.to(self.vis.dtype), self.vis)
+            return
+        p, r, cell = torch.nonzero(flat, as_tuple=True)
+        val = flat[p, r, cell].to(self.act_v.dtype)
+        self.act_v.index_put_((p, r), self.vis[p, cell] * val[:, None], accumulate=True)
 
     def update(self, seen: Seen) -> None:
         """Add the vision terms of the cells ``seen`` revealed (memory 0 -> +1 or -1)."""
@@ -110,9 +120,11 @@ class Conditions:
         P, G, _ = self.pool.shape
         R = self.R
         total = self.act_v.clone() if self.act_v is not None else torch.zeros(P, R, G, device=self.pool.device)
-        for src, col, s0, s1, scale in self.affine:
+        if self.affine:
+            sizes = obs.sizes().to(total.dtype).view(P, R, 2)  # each robot's own domain (H_b, W_b)
+        for src, col, s0, s1, size_col in self.affine:
             coord = (obs.pos if src == "pos" else obs.goal)[:, col].to(total.dtype).view(P, R, 1)
-            total += (coord * s0[:, None, :] - s1[:, None, :]) * scale
+            total += (coord * s0[:, None, :] - s1[:, None, :]) / sizes[:, :, size_col : size_col + 1]
         if self.small_alpha is not None:
             bs = self.small_predicates(obs).to(total.dtype).view(P, R, -1)
             total += torch.bmm(bs, self.small_alpha)

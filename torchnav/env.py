@@ -64,8 +64,15 @@ def vision_offsets(radius: float, vision: str = "paper") -> torch.Tensor:
 class World:
     """The static part of a batch of ``B`` episodes (one domain per robot, padded to a common ``H x W``).
 
+    A domain smaller than ``H x W`` is padded at the bottom/right. Every cell outside a domain's own
+    grid behaves exactly like an off-grid cell: it is occupied in the true map and *known* occupied in
+    the robot's memory from the start (:func:`reset`), so the planner fields, the predicates and the
+    potentials see a wall where the map ends, as they do at the batch's own edge. A domain's results
+    therefore never depend on the other domains of its batch (tested on every shipped map).
+
     Attributes:
         occupied: ``[B, H, W] bool`` true maps (padding is occupied).
+        size: ``[B, 2] int64`` each domain's own ``(rows, cols)`` before padding.
         start: ``[B, 2] int64`` start ``(row, col)``; start_heading ``[B] int64``.
         goal: ``[B, 2] int64`` goal ``(row, col)``.
         true_dist: ``[B, H, W, 4] int32`` exact state distance to the goal on the true map (``kernels.INF``
@@ -78,6 +85,7 @@ class World:
     """
 
     occupied: torch.Tensor
+    size: torch.Tensor
     start: torch.Tensor
     start_heading: torch.Tensor
     goal: torch.Tensor
@@ -95,6 +103,18 @@ class World:
     @property
     def batch_size(self) -> int:
         return self.occupied.shape[0]
+
+    def outside(self) -> torch.Tensor:
+        """``[B, H, W] bool``: the cells outside each domain's own grid (its padding)."""
+        B, H, W = self.occupied.shape
+        rows = torch.arange(H, device=self.device)[None, :, None] >= self.size[:, 0, None, None]
+        cols = torch.arange(W, device=self.device)[None, None, :] >= self.size[:, 1, None, None]
+        return rows | cols
+
+    def initial_memory(self) -> torch.Tensor:
+        """``[B, H, W] int8`` the memory before the first observation: 0 (unknown) on each domain's own
+        grid, +1 (known occupied, like off-grid) on its padding."""
+        return self.outside().to(torch.int8)
 
 
 @dataclass(frozen=True)
@@ -163,9 +183,11 @@ def make_world(domains: Sequence[Domain], config: EnvConfig = EnvConfig(), devic
         if pstar[b] >= kernels.INF:
             raise MapFormatError(d.source or d.name, "goal is unreachable from the start")
     cap = np.ceil(config.cap_factor * pstar).astype(np.int64)
+    size = np.array([d.occupied.shape for d in domains], dtype=np.int64)
     t = lambda a: torch.from_numpy(a).to(device)  # noqa: E731
     return World(
         occupied=t(occ),
+        size=t(size),
         start=t(start),
         start_heading=t(heading),
         goal=t(goals),
@@ -213,11 +235,11 @@ def observe(world: World, memory: torch.Tensor, pos: torch.Tensor) -> tuple[torc
 
 
 def reset(world: World) -> tuple[State, Seen]:
-    """Robots at their start states with a memory holding only the first observation."""
-    B, H, W = world.occupied.shape
+    """Robots at their start states with a memory holding only the first observation (and, as known
+    occupied, the cells outside each domain's own grid: :meth:`World.initial_memory`)."""
+    B = world.batch_size
     dev = world.device
-    memory = torch.zeros((B, H, W), dtype=torch.int8, device=dev)
-    memory, seen = observe(world, memory, world.start)
+    memory, seen = observe(world, world.initial_memory(), world.start)
     z = torch.zeros(B, dtype=torch.int64, device=dev)
     f = torch.zeros(B, dtype=torch.bool, device=dev)
     state = State(pos=world.start.clone(), heading=world.start_heading.clone(), memory=memory, steps=z, done=f, success=f)

@@ -456,8 +456,9 @@ def naive_episode(occ_true, goal_r, goal_c, r, c, h, cap, offs, mem, occ, dist, 
                   mark, inv, tent, fifo_s, fifo_d, traj):
     """One whole pi_0 episode, fused: vision, memory, lazy field repair and the move, in one loop.
 
-    ``occ_true [H, W] uint8`` is the true map; ``mem [H, W] int8`` (zeros) receives the memory,
-    ``occ``/``dist`` are scratch for the freespace field. The field is repaired only when a newly
+    ``occ_true [H, W] uint8`` is the true map; ``mem [H, W] int8`` is the memory before the first
+    observation (zeros, and +1 on cells outside the domain's own grid, which the field then treats as
+    occupied) and receives the memory; ``occ``/``dist`` are scratch for the freespace field. The field is repaired only when a newly
     seen obstacle lies on the current greedy plan (``pend [H, W]`` flags obstacles seen but not yet
     applied, listed in ``pcells``): that takes exactly the same actions as repairing every step (see
     the README). ``traj [T, 3] int32`` receives the states when it has rows. Returns
@@ -465,7 +466,9 @@ def naive_episode(occ_true, goal_r, goal_c, r, c, h, cap, offs, mem, occ, dist, 
     """
     H, W = occ_true.shape
     K = offs.shape[0]
-    occ[:] = 0
+    for rr in range(H):
+        for cc in range(W):
+            occ[rr, cc] = 1 if mem[rr, cc] == 1 else 0
     pend[:] = 0
     rec = traj.shape[0] > 0
     for k in range(K):
@@ -516,7 +519,7 @@ def naive_episodes(occ_true, goals, starts, headings, caps, offs, mem, n_chunks,
     """Batched :func:`naive_episode` over ``B`` robots (``prange`` over chunks with their own scratch).
 
     ``occ_true [B, H, W] uint8``, ``goals, starts [B, 2]``, ``headings, caps [B]``, ``offs [K, 2]``,
-    ``mem [B, H, W] int8`` (zeros, filled), ``traj [B, T, 3] int32`` (``T = 0``: not recorded).
+    ``mem [B, H, W] int8`` (the initial memory, filled), ``traj [B, T, 3] int32`` (``T = 0``: not recorded).
     Returns ``(steps [B] int64, success [B] bool, final [B, 3] int64)`` (final ``(row, col, heading)``).
     """
     B, H, W = occ_true.shape

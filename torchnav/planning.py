@@ -219,7 +219,7 @@ def _naive_fused(world: World, record: bool):
     cap = world.cap.cpu().numpy().astype(np.int64)
     T = int(cap.max()) + 1 if record else 0
     traj = np.zeros((B, T, 3), dtype=np.int32)
-    mem = np.zeros((B, H, W), dtype=np.int8)
+    mem = np.ascontiguousarray(world.initial_memory().cpu().numpy())  # padding known occupied
     steps, success, final = kernels.naive_episodes(
         occ, world.goal.cpu().numpy().astype(np.int64), world.start.cpu().numpy().astype(np.int64),
         world.start_heading.cpu().numpy().astype(np.int64), cap, world.offsets.cpu().numpy().astype(np.int64),

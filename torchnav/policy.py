@@ -42,7 +42,7 @@ class Rollout:
         self.state, self.seen = reset(self.world)
         self.lower = MemoryField(self.world, self.state, "free")
         self.upper = MemoryField(self.world, self.state, "occupied") if self.pset.needs_upper else None
-        self.cond.reset(self.seen)
+        self.cond.reset(self.state.memory)
         return self.state
 
     def observation(self):

@@ -109,6 +109,10 @@ class Observation:
             is next updated.
         upper: ``[B, H, W, 4] int32`` the upper-bound field ``U`` (unknown as occupied), or None. Only
             :class:`Predictive` reads it.
+        size: ``[B, 2] int64`` each robot's domain's own ``(H_b, W_b)`` (smaller than ``(H, W)`` for a
+            padded domain), or None for unpadded ``(H, W)``. The position, goal and distance
+            predicates normalise by it, as the paper's formulas do by the domain's size, so a domain's
+            predicates do not depend on the batch it is padded into.
 
     ``memory, pos, heading, goal, naive`` share one device; ``lower``/``upper`` may live on the CPU.
     :meth:`take` selects robots (every predicate of robot ``b`` depends on row ``b`` only, so
@@ -122,6 +126,7 @@ class Observation:
     naive: torch.Tensor
     lower: torch.Tensor
     upper: torch.Tensor | None = None
+    size: torch.Tensor | None = None
 
     @property
     def batch_size(self) -> int:
@@ -136,6 +141,13 @@ class Observation:
     def device(self) -> torch.device:
         return self.memory.device
 
+    def sizes(self) -> torch.Tensor:
+        """``[B, 2] float32`` each robot's domain size ``(H_b, W_b)`` (see ``size``)."""
+        if self.size is not None:
+            return self.size.to(device=self.memory.device, dtype=torch.float32)
+        H, W = self.shape
+        return torch.tensor([[H, W]], dtype=torch.float32, device=self.memory.device).expand(self.batch_size, 2)
+
     def take(self, idx) -> "Observation":
         """The observation of the robots ``idx`` (an int, a slice, or ``[B'] int64 / bool``), batched."""
         if isinstance(idx, int):
@@ -149,7 +161,7 @@ class Observation:
 
         return Observation(
             memory=sel(self.memory), pos=sel(self.pos), heading=sel(self.heading), goal=sel(self.goal),
-            naive=sel(self.naive), lower=sel(self.lower), upper=sel(self.upper),
+            naive=sel(self.naive), lower=sel(self.lower), upper=sel(self.upper), size=sel(self.size),
         )
 
 
@@ -181,6 +193,7 @@ def make_observation(world, state, lower_field, upper_field=None) -> Observation
         naive=lower_field.naive_actions(state).to(dev),
         lower=lower_field.dist_t,
         upper=None if upper_field is None else upper_field.dist_t,
+        size=world.size.to(dev),
     )
 
 
@@ -274,7 +287,8 @@ class Vision(Family):
 
 
 class _Coords(Family):
-    """``prefix.x[x] = (q_x - x) / W`` for ``x = 0..W-1`` then ``prefix.y[y] = (q_y - y) / H``."""
+    """``prefix.x[x] = (q_x - x) / W`` for ``x = 0..W-1`` then ``prefix.y[y] = (q_y - y) / H``, with
+    ``H, W`` the robot's own domain size (:meth:`Observation.sizes`)."""
 
     def __init__(self, H: int, W: int):
         super().__init__()
@@ -292,8 +306,9 @@ class _Coords(Family):
         _check_obs(obs, self.H, self.W, self.family_name)
         q = self._point(obs).to(torch.float32)  # [B, 2] (row, col)
         xs, ys = self.xs.to(q.device), self.ys.to(q.device)
-        bx = (q[:, 1:2] - xs[None, :]) / self.W
-        by = (q[:, 0:1] - ys[None, :]) / self.H
+        hw = obs.sizes()
+        bx = (q[:, 1:2] - xs[None, :]) / hw[:, 1:2]
+        by = (q[:, 0:1] - ys[None, :]) / hw[:, 0:1]
         return torch.cat([bx, by], dim=1)
 
     def spec(self):
@@ -347,7 +362,8 @@ class Heading(Family):
 
 
 class Distance(Family):
-    """``distance = 1 - 2 ||p - g||_2 / sqrt(H^2 + W^2)``: ``[B, 1]``, in ``(-1, 1]`` (1 on the goal)."""
+    """``distance = 1 - 2 ||p - g||_2 / sqrt(H^2 + W^2)``: ``[B, 1]``, in ``(-1, 1]`` (1 on the goal);
+    ``H, W`` are the robot's own domain size (:meth:`Observation.sizes`)."""
 
     family_name = "distance"
 
@@ -360,7 +376,8 @@ class Distance(Family):
         """``[B, 1] float32``."""
         d = (obs.pos - obs.goal).to(torch.float32)
         dist = torch.sqrt((d * d).sum(dim=1, keepdim=True))
-        return 1.0 - 2.0 * dist / math.sqrt(self.H * self.H + self.W * self.W)
+        diag = torch.sqrt((obs.sizes() ** 2).sum(dim=1, keepdim=True))
+        return 1.0 - 2.0 * dist / diag
 
     def spec(self):
         return {"family": self.family_name, "H": self.H, "W": self.W}
