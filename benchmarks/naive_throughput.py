@@ -24,9 +24,9 @@ from scipy.sparse.csgraph import shortest_path
 
 torch.set_num_threads(1)
 
-from torchnav.env import EnvConfig, make_world  # noqa: E402
-from torchnav.office import office  # noqa: E402
-from torchnav.planning import naive_rollout  # noqa: E402
+from torchnav.world.env import EnvConfig, make_world  # noqa: E402
+from torchnav.world.office import office  # noqa: E402
+from torchnav.world.planning import naive_rollout  # noqa: E402
 
 DR = np.array([-1, 0, 1, 0])
 DC = np.array([0, 1, 0, -1])

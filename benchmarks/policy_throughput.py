@@ -1,6 +1,6 @@
 """Activation + fusion throughput (robot-steps/s) for the paper predicate set on 100 x 100 office maps.
 
-Fast path (:class:`torchnav.conditions.Conditions`: incremental vision, factored position/goal,
+Fast path (:class:`torchnav.policy.conditions.Conditions`: incremental vision, factored position/goal,
 dense small families) against the dense reference (full ``b [B, n]`` times ``alpha``), in one run, on
 the same observations of a naive rollout. Prints one JSON object.
 
@@ -19,13 +19,13 @@ import torch
 
 torch.set_num_threads(1)
 
-from torchnav.conditions import dense_conditions  # noqa: E402
-from torchnav.env import make_world  # noqa: E402
-from torchnav.fusion import fuse_vote  # noqa: E402
-from torchnav.genes import empty_pool, sample_alpha  # noqa: E402
-from torchnav.office import office  # noqa: E402
-from torchnav.policy import Rollout  # noqa: E402
-from torchnav.predicates import predicate_set  # noqa: E402
+from torchnav.policy.conditions import dense_conditions  # noqa: E402
+from torchnav.world.env import make_world  # noqa: E402
+from torchnav.policy.fusion import fuse_vote  # noqa: E402
+from torchnav.policy.genes import empty_pool, sample_alpha  # noqa: E402
+from torchnav.world.office import office  # noqa: E402
+from torchnav.policy.rollout import Rollout  # noqa: E402
+from torchnav.policy.predicates import predicate_set  # noqa: E402
 from dataclasses import replace  # noqa: E402
 
 

@@ -6,7 +6,7 @@ The most expressive such function is a lookup table over the values of ``b``. Th
 1. rolls out pi_0 on the training maps and keys every visited state by its (discretised) predicate
    values of the chosen families (``distance`` in ``--bins`` bins, every other predicate rounded to
    0.001, which is exact for every discrete family, plus the heading);
-2. sums, per key, the true-map regret of each action (:func:`torchnav.gradient.action_regret`);
+2. sums, per key, the true-map regret of each action (:func:`torchnav.learn.gradient.action_regret`);
 3. takes the keys where another action beats pi_0's by more than half a step, best first, and
    greedily keeps each exception (act as the table says on that key, pi_0 elsewhere) only if the
    training cost falls with every robot still succeeding (re-running only the maps whose current
@@ -32,12 +32,12 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import torch  # noqa: E402
 
-from torchnav.env import EnvConfig, episode_cost, make_world  # noqa: E402
-from torchnav.genes import naive_pool  # noqa: E402
-from torchnav.gradient import action_regret, partial_predicates  # noqa: E402
-from torchnav.office import office  # noqa: E402
-from torchnav.policy import Rollout  # noqa: E402
-from torchnav.predicates import predicate_set  # noqa: E402
+from torchnav.world.env import EnvConfig, episode_cost, make_world  # noqa: E402
+from torchnav.policy.genes import naive_pool  # noqa: E402
+from torchnav.learn.gradient import action_regret, partial_predicates  # noqa: E402
+from torchnav.world.office import office  # noqa: E402
+from torchnav.policy.rollout import Rollout  # noqa: E402
+from torchnav.policy.predicates import predicate_set  # noqa: E402
 
 
 def keys_of(b: torch.Tensor, heading: torch.Tensor, names: list[str], bins: int) -> list[tuple]:

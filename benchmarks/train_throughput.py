@@ -24,8 +24,8 @@ torch.set_num_threads(1)
 
 from pathlib import Path  # noqa: E402
 
-from torchnav.config import load_config  # noqa: E402
-from torchnav.train import Trainer  # noqa: E402
+from torchnav.learn.config import load_config  # noqa: E402
+from torchnav.learn.train import Trainer  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

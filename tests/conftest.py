@@ -23,7 +23,7 @@ DC = (0, 1, 0, -1)
 
 
 def py_state_bfs(occ, goal):
-    """Plain queue BFS: {(r, c, h): actions to reach the goal cell}. Independent of torchnav.kernels."""
+    """Plain queue BFS: {(r, c, h): actions to reach the goal cell}. Independent of torchnav.world.kernels."""
     H, W = len(occ), len(occ[0])
     dist = {}
     q = collections.deque()
@@ -55,7 +55,7 @@ def py_dist_array(occ, goal):
 
 def random_domain(rng: np.random.Generator, H: int, W: int, p: float, name="rand"):
     """A random map with start on row 0 and goal on row H-1, re-drawn until connected."""
-    from torchnav.domain import make_domain
+    from torchnav.world.domain import make_domain
     from torchnav.errors import MapFormatError
 
     for _ in range(1000):

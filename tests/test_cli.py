@@ -94,8 +94,8 @@ def test_tune_then_eval_the_pool(tmp_path):
     assert "round  0  tuned C" in out and "round  1" in out
     assert run(*args, ok=False).returncode == 2
     pool = runs / "g" / "pool.pt"
-    from torchnav.io import write_movingai
-    from torchnav.office import office
+    from torchnav.world.maps import write_movingai
+    from torchnav.world.office import office
 
     maps = tmp_path / "maps"
     maps.mkdir()

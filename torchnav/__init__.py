@@ -24,7 +24,7 @@ logging -> cli.
 """
 
 from torchnav.errors import ConfigError, MapFormatError, TorchnavError
-from torchnav.domain import Domain
+from torchnav.world.domain import Domain
 
 __version__ = "0.1.0"
 

@@ -37,10 +37,10 @@ def _domains(args):
     from torchnav.errors import ConfigError
 
     if getattr(args, "maps", None):
-        from torchnav.io import load_many
+        from torchnav.world.maps import load_many
 
         return load_many(args.maps)
-    from torchnav.office import office
+    from torchnav.world.office import office
 
     if args.n < 1:
         raise ConfigError("--n", f"must be >= 1, got {args.n}")
@@ -48,7 +48,7 @@ def _domains(args):
 
 
 def _env_config(args):
-    from torchnav.env import EnvConfig
+    from torchnav.world.env import EnvConfig
 
     r = int(args.radius) if float(args.radius).is_integer() else args.radius
     return EnvConfig(radius=r, vision=args.vision, cap_factor=args.cap_factor)
@@ -59,9 +59,9 @@ def _run_naive(domains, config, device, record=False, chunk=128):
 
     Returns ``(results, trajectory of the first chunk or None, world of the first chunk, state of it)``.
     """
-    from torchnav.env import make_world
-    from torchnav.metrics import domain_results
-    from torchnav.planning import naive_rollout
+    from torchnav.world.env import make_world
+    from torchnav.world.metrics import domain_results
+    from torchnav.world.planning import naive_rollout
     from torchnav.progress import Progress
 
     bar = Progress(len(domains), "naive")
@@ -78,13 +78,13 @@ def _run_naive(domains, config, device, record=False, chunk=128):
 
 
 def cmd_naive(args) -> int:
-    from torchnav.metrics import format_table, summarize
+    from torchnav.world.metrics import format_table, summarize
 
     domains = _domains(args)
     if args.unknown_cost is not None and args.unknown_cost != 1:
-        from torchnav.env import make_world
-        from torchnav.metrics import domain_results
-        from torchnav.planning import cautious_rollout
+        from torchnav.world.env import make_world
+        from torchnav.world.metrics import domain_results
+        from torchnav.world.planning import cautious_rollout
 
         world = make_world(domains, _env_config(args), args.device)
         state, _ = cautious_rollout(world, args.unknown_cost)
@@ -102,8 +102,8 @@ def cmd_naive(args) -> int:
 
 
 def cmd_maps(args) -> int:
-    from torchnav.io import write_movingai
-    from torchnav.office import office
+    from torchnav.world.maps import write_movingai
+    from torchnav.world.office import office
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -115,8 +115,8 @@ def cmd_maps(args) -> int:
 
 def cmd_render(args) -> int:
     from torchnav.errors import ConfigError
-    from torchnav.planning import shortest_path
-    from torchnav.render import save_domain_png
+    from torchnav.world.planning import shortest_path
+    from torchnav.report.render import save_domain_png
 
     domains = _domains(args)
     if not 0 <= args.index < len(domains):
@@ -137,18 +137,18 @@ def cmd_render(args) -> int:
 
 
 def _print_results(results, summary, title):
-    from torchnav.metrics import format_table
+    from torchnav.world.metrics import format_table
 
     print(format_table(results, summary, title=title))
 
 
 def cmd_eval(args) -> int:
     """Evaluate a fixed pool: a pool file, the built-in ``naive``, a run folder or a checkpoint."""
-    from torchnav.env import make_world
-    from torchnav.genes import load_pool, naive_pool
-    from torchnav.metrics import domain_results, summarize
-    from torchnav.policy import rollout_pool
-    from torchnav.predicates import predicate_set
+    from torchnav.world.env import make_world
+    from torchnav.policy.genes import load_pool, naive_pool
+    from torchnav.world.metrics import domain_results, summarize
+    from torchnav.policy.rollout import rollout_pool
+    from torchnav.policy.predicates import predicate_set
 
     target = Path(args.pool)
     if args.pool != "naive" and (target.is_dir() or target.name.endswith("checkpoint.pt")):
@@ -170,7 +170,7 @@ def cmd_eval(args) -> int:
             world = make_world(domains, config, args.device, shape=(pset.H, pset.W))
     P = pool.shape[0]
     if P > 1:
-        from torchnav.train import pool_major
+        from torchnav.learn.train import pool_major
 
         world = make_world(pool_major(domains, P), config, args.device, shape=tuple(world.occupied.shape[1:]))
     state, _ = rollout_pool(world, pset, pool, fusion)
@@ -190,11 +190,11 @@ def cmd_eval(args) -> int:
 
 
 def _eval_run(args, target: Path) -> int:
-    from torchnav.train import Trainer
+    from torchnav.learn.train import Trainer
 
     tr = Trainer.resume(target, log=False)
     if args.maps:
-        from torchnav.io import load_many
+        from torchnav.world.maps import load_many
 
         domains = load_many(args.maps)
     elif args.heldout:
@@ -221,7 +221,7 @@ def _run_config(args):
     overrides, and ``--name`` (default: the config's name)."""
     from dataclasses import replace
 
-    from torchnav.config import load_config
+    from torchnav.learn.config import load_config
 
     overrides = list(args.set or [])
     if args.device:
@@ -233,7 +233,7 @@ def _run_config(args):
 
 def cmd_train(args) -> int:
     from torchnav.progress import Progress
-    from torchnav.train import Trainer, prepare_run_dir
+    from torchnav.learn.train import Trainer, prepare_run_dir
 
     cfg, name = _run_config(args)
     run_dir = prepare_run_dir(Path(args.runs) / name, args.resume, args.overwrite)
@@ -257,8 +257,8 @@ def cmd_train(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    from torchnav.gradient import Tuner
-    from torchnav.train import prepare_run_dir
+    from torchnav.learn.gradient import Tuner
+    from torchnav.learn.train import prepare_run_dir
 
     cfg, name = _run_config(args)
     run_dir = Path(args.runs) / name
@@ -279,7 +279,7 @@ def cmd_tune(args) -> int:
 
 
 def cmd_figures(args) -> int:
-    from torchnav.figures import draw_run_figures
+    from torchnav.report.figures import draw_run_figures
 
     for f in draw_run_figures(args.run, args.out, pool=args.pool):
         print(f"wrote {f}")

@@ -1,0 +1,220 @@
+"""Training runs: potentials' equivalences, determinism, resume, TensorBoard events, bad input."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+import torch
+
+from torchnav.learn.config import DomainsConfig, PoolSpec, TrainConfig, apply_overrides, from_dict, load_config, to_dict
+from torchnav.errors import ConfigError
+from torchnav.learn.genetic import LearnConfig, delta_cost, field_at, vote_shares
+from torchnav.policy.rollout import Rollout
+from torchnav.learn.train import Trainer, initial_pool, learning_episode, load_checkpoint, pool_major, prepare_run_dir
+
+SMALL = dict(n=3, height=40, width=40)
+
+
+def tiny(generations=2, **kw):
+    pools = kw.pop("pools", (PoolSpec("supervised", "supervised"), PoolSpec("retrospective", "retrospective"), PoolSpec("classical", "classical")))
+    return TrainConfig(
+        name="tiny", generations=generations, train_domains=DomainsConfig(seed=0, **SMALL),
+        heldout_domains=DomainsConfig(seed=1, n=2, height=40, width=40), eval_every=1, paths_every=1,
+        learn=LearnConfig(capacity=16, active_size=8, min_life=20, n_new=3, n_mutate=3, n_crossover=2, beta=5.0),
+        pools=pools, **kw,
+    )
+
+
+def _world_and_pool(cfg):
+    tr = Trainer(cfg, None, log=False)
+    return tr, tr.world, tr.pool
+
+
+def test_retrospective_with_M0_equals_classical():
+    cfg = tiny(pools=(PoolSpec("classical", "classical"), PoolSpec("retro0", "retrospective", M0=0, dM=0)))
+    tr, world, pool = _world_and_pool(cfg)
+    # give both pools identical extra genes so credit is shared non-trivially
+    gen = torch.Generator().manual_seed(0)
+    tr.pool, _ = __import__("torchnav.learn.genetic", fromlist=["evolve"]).evolve(pool, cfg.learn, gen, tr.allowed)
+    p = tr.pool
+    same = replace(p, **{k: getattr(p, k)[:1].expand_as(getattr(p, k)).clone() for k in ("alpha", "action", "weight", "age", "alive", "active")})
+    out, state, _ = learning_episode(world, tr.pset, same, cfg, generation=0)
+    assert torch.allclose(out.weight[0], out.weight[1], atol=1e-6)
+    assert torch.equal(out.alive[0], out.alive[1])
+
+
+def test_retrospective_with_huge_M_equals_the_final_map_potential():
+    """With M longer than the episode, every step is credited at the end with the final memory map."""
+    cfg = tiny(pools=(PoolSpec("retro", "retrospective", M0=10_000, dM=0),))
+    cfg = replace(cfg, learn=replace(cfg.learn, w_min=-1e9))  # nobody dies mid-episode
+    tr, world, pool = _world_and_pool(cfg)
+    # expected: replay the same (fixed-weight) episode, record shares and states, settle at the end
+    ro = Rollout(world, tr.pset, pool, "vote")
+    steps = []
+    while not bool(ro.state.done.all()):
+        _, c, actions, _ = ro.decide()
+        sh = vote_shares(c, pool.action, pool.alive, actions.view(1, -1))
+        was = ~ro.state.done
+        s = (ro.state.pos, ro.state.heading)
+        ro.advance(actions)
+        steps.append((sh[0], s, (ro.state.pos, ro.state.heading), was))
+    final = ro.lower.dist_t
+    rho0 = field_at(final, world.start, world.start_heading)
+    want = torch.zeros(pool.shape[1], dtype=torch.float64)
+    for sh, (p0, h0), (p1, h1), was in steps:
+        dc = delta_cost(field_at(final, p0, h0), field_at(final, p1, h1), rho0) * was
+        want += cfg.learn.beta * (sh.double() * dc[:, None]).sum(0)
+    out, _, _ = learning_episode(world, tr.pset, pool, cfg, generation=0)
+    assert torch.allclose((out.weight[0] - pool.weight[0]).double(), want, atol=1e-5)
+
+
+def test_supervised_credit_sums_to_beta_per_successful_episode():
+    # the supervised potential telescopes: sum of dC over a successful episode is rho(s0)/rho(s0) = 1,
+    # so the naive pool gains exactly beta per domain in total
+    cfg = tiny(pools=(PoolSpec("supervised", "supervised"),))
+    cfg = replace(cfg, learn=replace(cfg.learn, w_min=-1e9))
+    tr, world, pool = _world_and_pool(cfg)
+    out, state, st = learning_episode(world, tr.pset, pool, cfg, generation=0)
+    assert bool(state.success.all())
+    gained = float((out.weight - pool.weight).sum())
+    assert abs(gained - cfg.learn.beta * world.batch_size) < 1e-4
+
+
+def test_same_seed_same_training_curve():
+    h1 = Trainer(tiny(), None, log=False).train()
+    h2 = Trainer(tiny(), None, log=False).train()
+    strip = lambda h: [{k: v for k, v in m.items() if k not in ("robot_steps_per_s", "seconds")} for m in h]  # noqa: E731
+    assert strip(h1) == strip(h2)
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    full = Trainer(tiny(3), tmp_path / "full", log=False)
+    full.train()
+    part = Trainer(tiny(2), tmp_path / "part", log=False)
+    part.train()
+    resumed = Trainer.resume(tmp_path / "part", tiny(3), log=False)
+    assert resumed.generation == 2
+    resumed.train()
+    for k in ("alpha", "weight", "age", "alive", "active", "action"):
+        assert torch.equal(getattr(full.pool, k), getattr(resumed.pool, k)), k
+    strip = lambda h: [m["pools"] for m in h]  # noqa: E731
+    assert strip(full.history) == strip(resumed.history)
+
+
+def test_tensorboard_events_are_written_and_readable(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tr = Trainer(tiny(2), tmp_path / "run")
+    tr.train()
+    ea = EventAccumulator(str(tmp_path / "run"), size_guidance={"images": 0, "histograms": 0, "tensors": 0})
+    ea.Reload()
+    tags = ea.Tags()
+    for t in ("cost/mean/supervised", "cost/std/retrospective", "success/classical", "genes/live/supervised",
+              "genes/active/supervised", "learn/M/retrospective", "learn/credit_pos/supervised", "learn/deviation_rate/classical",
+              "perf/robot_steps_per_s", "heldout/mean/supervised"):
+        assert t in tags["scalars"], t
+    assert any(t.startswith("cost_domain/supervised/") for t in tags["scalars"])
+    assert "genes/weights/supervised" in tags["histograms"]
+    assert "paths/supervised" in tags["images"]
+    assert [e.step for e in ea.Scalars("cost/mean/supervised")] == [0, 1]
+    assert [e.value for e in ea.Scalars("learn/M/retrospective")] == [0, 2]
+    assert any("genes/supervised" in t for t in tags["tensors"]) or "genes/supervised" in str(tags)
+
+
+def test_bad_config_names_the_key_and_file(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text('generations = 3\n[learn]\nbta = 2.0\n')
+    with pytest.raises(ConfigError, match=r"c\.toml: learn\.bta: unknown key"):
+        load_config(f)
+    f.write_text('generations = "many"\n')
+    with pytest.raises(ConfigError, match=r"c\.toml: generations: expected int"):
+        load_config(f)
+    f.write_text('[learn]\nactive_size = 500\ncapacity = 10\n')
+    with pytest.raises(ConfigError, match="active_size"):
+        load_config(f)
+    f.write_text('[learn]\nbeta = -1.0\n')
+    with pytest.raises(ConfigError, match="learn.beta"):
+        load_config(f)
+    f.write_text('[[pools]]\nname = "a"\npotential = "magic"\n')
+    with pytest.raises(ConfigError, match="potential"):
+        load_config(f)
+    f.write_text('[learn]\nmin_life = -1\n')
+    with pytest.raises(ConfigError, match="min_life"):
+        load_config(f)
+    with pytest.raises(ConfigError, match="unknown key"):
+        from_dict(apply_overrides({}, ["learn.nope=3"]))
+
+
+def test_shipped_configs_load():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "configs"
+    paper = load_config(root / "paper.toml")
+    assert paper.learn.fusion == "vote" and paper.predicates == "paper" and paper.env.radius == 5
+    assert [p.potential for p in paper.pools] == ["supervised", "retrospective", "classical"]
+    assert paper.train_domains.n == 20 and paper.generations == 30
+    quick = load_config(root / "quick.toml", ["generations=1", "learn.beta=3"])
+    assert quick.generations == 1 and quick.learn.beta == 3.0
+    assert from_dict(to_dict(paper)) == paper
+    single = load_config(root / "single.toml")
+    assert single.train_domains.n == 1 and single.learn == paper.learn and single.pools == paper.pools
+
+
+def test_existing_run_is_refused_and_checkpoints_are_checked(tmp_path):
+    tr = Trainer(tiny(1), tmp_path / "r", log=False)
+    tr.train()
+    before = (tmp_path / "r" / "checkpoint.pt").read_bytes()
+    with pytest.raises(ConfigError, match="already exists"):
+        prepare_run_dir(tmp_path / "r", resume=False, overwrite=False)
+    assert (tmp_path / "r" / "checkpoint.pt").read_bytes() == before
+    with pytest.raises(ConfigError, match="differs from the checkpoint"):
+        Trainer.resume(tmp_path / "r", replace(tiny(1), seed=5), log=False)
+    (tmp_path / "t.pt").write_bytes(before[: len(before) // 3])
+    with pytest.raises(ConfigError, match="truncated"):
+        load_checkpoint(tmp_path / "t.pt")
+    with pytest.raises(ConfigError, match="no run"):
+        prepare_run_dir(tmp_path / "nothing", resume=True, overwrite=False)
+
+
+def test_sequential_mode_runs_and_is_seeded():
+    cfg = replace(tiny(1), mode="sequential")
+    h1 = Trainer(cfg, None, log=False).train()
+    h2 = Trainer(cfg, None, log=False).train()
+    assert [m["pools"] for m in h1] == [m["pools"] for m in h2]
+
+
+def test_initial_pool_is_naive_and_mature():
+    cfg = tiny()
+    tr = Trainer(cfg, None, log=False)
+    pool = initial_pool(cfg, tr.pset, "cpu")
+    assert pool.alive[:, :3].all() and not pool.alive[:, 3:].any()
+    assert (pool.age[:, :3] == cfg.learn.min_life).all()
+    assert len(pool_major([1, 2], 3)) == 6
+
+
+def test_history_records_the_first_domains_path():
+    tr = Trainer(tiny(1), None, log=False)
+    m = tr.train_generation()
+    for p, spec in enumerate(tr.cfg.pools):
+        path = m["pools"][spec.name]["path0"]
+        assert len(path) - 1 == round(m["pools"][spec.name]["costs"][0] * int(tr.world.pstar[p * 3]))  # length = |p|
+        assert tuple(path[0]) == (*tr.train_domains[0].start, 2)
+
+
+def test_deviations_count_the_steps_that_leave_the_naive_action():
+    cfg = tiny(pools=(PoolSpec("supervised", "supervised"),))
+    cfg = replace(cfg, learn=replace(cfg.learn, beta=0.0))  # weights fixed: the pool acts as built
+    tr, world, pool = _world_and_pool(cfg)
+    _, state, st = learning_episode(world, tr.pset, pool, cfg, generation=0)
+    assert int(state.steps.sum()) > 0 and int(st["deviations"][0]) == 0  # the naive seeds are pi_0
+    # swap the seeds' left and right actions: every step where pi_0 turns is now a deviation
+    swapped = replace(pool, action=pool.action.clone())
+    swapped.action[:, 1], swapped.action[:, 2] = 2, 1
+    _, _, st = learning_episode(world, tr.pset, swapped, cfg, generation=0)
+    ro, turns = Rollout(world, tr.pset, swapped), 0
+    while not bool(ro.state.done.all()):
+        obs, _, actions, _ = ro.decide()
+        turns += int(((obs.naive != 0) & ~ro.state.done).sum())
+        ro.advance(actions)
+    assert turns > 0 and int(st["deviations"][0]) == turns

@@ -1,0 +1,131 @@
+"""Gene conditions ``c = (alpha . b) / ||alpha||_1`` for all genes and robots at once (SPEC section 5).
+
+Layout: the batch of ``B = P * R`` robots is pool-major: robots ``p*R .. p*R + R - 1`` run pool ``p``.
+Conditions are ``[P, R, G]``.
+
+Two implementations with the same result:
+
+* :func:`dense_conditions` builds the full predicate vector ``b [B, n]`` (``n > 10,000`` on a
+  100 x 100 map) and multiplies: the reference.
+* :class:`Conditions` never builds ``b``. The vision family is a sum over memory cells that only
+  change from 0 to +-1, so its activation ``[P, R, G]`` is kept and updated with the few cells each
+  step reveals; position and goal predicates are affine in the coordinate
+  (``sum_x alpha_x (p_x - x) / W = (p_x S0 - S1) / W``), so two per-gene sums replace ``W + H``
+  terms; only the small heuristic families are evaluated densely.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from torchnav.world.env import Seen
+from torchnav.policy.genes import GenePool
+
+FACTORED = ("vision", "position", "goal")
+
+
+def _safe_l1(pool: GenePool) -> torch.Tensor:
+    l1 = pool.l1()
+    return torch.where(l1 > 0, l1, torch.ones_like(l1))
+
+
+def dense_conditions(pset, pool: GenePool, obs) -> torch.Tensor:
+    """Reference: ``[P, R, G]`` conditions from the full predicate vector ``b = pset(obs) [B, n]``."""
+    P, G, n = pool.shape
+    b = pset(obs)  # [B, n]
+    B = b.shape[0]
+    c = torch.einsum("prn,pgn->prg", b.view(P, B // P, n).to(pool.alpha.dtype), pool.alpha)
+    return c / _safe_l1(pool)[:, None, :]
+
+
+class Conditions:
+    """Incremental conditions for one gene pool over ``R`` robots per pool.
+
+    Usage per episode: ``cond.reset(state.memory)`` after :func:`torchnav.world.env.reset`, then each step
+    ``c = cond(obs)`` and, after :func:`torchnav.world.env.step`, ``cond.update(seen)``. Rebuild (or
+    :meth:`set_pool`) whenever the pool's alphas change.
+    """
+
+    def __init__(self, pset, pool: GenePool, R: int):
+        self.pset = pset
+        self.R = R
+        self.H, self.W = int(pset.spec()["H"]), int(pset.spec()["W"])
+        self.set_pool(pool)
+
+    def set_pool(self, pool: GenePool) -> None:
+        """Precompute the per-gene factors of ``pool`` (``[P, G]`` sums, transposed vision alphas)."""
+        H, W = self.H, self.W
+        P, G, n = pool.shape
+        self.pool = pool
+        self.inv_l1 = 1.0 / _safe_l1(pool)  # [P, G]
+        sl = self.pset.slices
+        dev = pool.device
+        al = pool.alpha
+        self.vis = al[:, :, sl["vision"]].transpose(1, 2).contiguous() if "vision" in sl else None  # [P, HW, G]
+        xs = torch.arange(W, device=dev, dtype=al.dtype)
+        ys = torch.arange(H, device=dev, dtype=al.dtype)
+        self.affine = []  # (source, coordinate column, S0 [P, G], S1 [P, G], size column)
+        for fam, src in (("position", "pos"), ("goal", "goal")):
+            if fam in sl:
+                a = al[:, :, sl[fam]]
+                ax, ay = a[..., :W], a[..., W:]
+                self.affine.append((src, 1, ax.sum(-1), (ax * xs).sum(-1), 1))
+                self.affine.append((src, 0, ay.sum(-1), (ay * ys).sum(-1), 0))
+        small = [name for name in sl if name not in FACTORED]
+        self.small_names = small
+        if small:
+            idx = torch.cat([torch.arange(sl[s].start, sl[s].stop) for s in small]).to(dev)
+            self.small_alpha = al[:, :, idx].transpose(1, 2).contiguous()  # [P, ns, G]
+        else:
+            self.small_alpha = None
+        self.act_v = None
+
+    def reset(self, memory: torch.Tensor) -> None:
+        """Start an episode from the memory after the first observation, ``memory [B, H, W] int8``
+        (its known cells: the first view, and the padding of a domain smaller than the batch)."""
+        P, G, _ = self.pool.shape
+        self.act_v = torch.zeros(P, self.R, G, device=self.pool.device, dtype=self.pool.alpha.dtype)
+        if self.vis is None:
+            return
+        flat = memory.reshape(P, self.R, -1)
+        nnz = int(torch.count_nonzero(flat))
+        if nnz > flat.numel() // 16:  # much padding: one dense product is cheaper than a scatter
+            self.act_v = torch.bmm(flat.to(self.vis.dtype), self.vis)
+            return
+        p, r, cell = torch.nonzero(flat, as_tuple=True)
+        val = flat[p, r, cell].to(self.act_v.dtype)
+        self.act_v.index_put_((p, r), self.vis[p, cell] * val[:, None], accumulate=True)
+
+    def update(self, seen: Seen) -> None:
+        """Add the vision terms of the cells ``seen`` revealed (memory 0 -> +1 or -1)."""
+        if self.vis is None:
+            return
+        P, R = self.act_v.shape[:2]
+        val = seen.new_occupied.to(self.act_v.dtype) - seen.new_free.to(self.act_v.dtype)  # [B, K]
+        b, k = torch.nonzero(val, as_tuple=True)
+        if len(b) == 0:
+            return
+        cell = seen.cells[b, k, 0] * self.W + seen.cells[b, k, 1]
+        p, r = b // R, b % R
+        contrib = self.vis[p, cell] * val[b, k][:, None]  # [M, G]
+        self.act_v.index_put_((p, r), contrib, accumulate=True)
+
+    def small_predicates(self, obs) -> torch.Tensor:
+        """``[B, ns]`` the densely evaluated (non-factored) predicate families, in slice order."""
+        fams = [self.pset.family(name)(obs) for name in self.small_names]
+        return torch.cat(fams, dim=1)
+
+    def __call__(self, obs) -> torch.Tensor:
+        """``[P, R, G]`` conditions at observation ``obs`` (equal to :func:`dense_conditions`)."""
+        P, G, _ = self.pool.shape
+        R = self.R
+        total = self.act_v.clone() if self.act_v is not None else torch.zeros(P, R, G, device=self.pool.device)
+        if self.affine:
+            sizes = obs.sizes().to(total.dtype).view(P, R, 2)  # each robot's own domain (H_b, W_b)
+        for src, col, s0, s1, size_col in self.affine:
+            coord = (obs.pos if src == "pos" else obs.goal)[:, col].to(total.dtype).view(P, R, 1)
+            total += (coord * s0[:, None, :] - s1[:, None, :]) / sizes[:, :, size_col : size_col + 1]
+        if self.small_alpha is not None:
+            bs = self.small_predicates(obs).to(total.dtype).view(P, R, -1)
+            total += torch.bmm(bs, self.small_alpha)
+        return total * self.inv_l1[:, None, :]

@@ -1,0 +1,281 @@
+"""The gene pool: a struct of tensors for ``P`` independent pools of ``G`` gene slots (SPEC section 5).
+
+A gene is a condition-action pair. The condition is ``c_g = (alpha_g . b) / ||alpha_g||_1`` over the
+predicate vector ``b [n]``; the action is an index in ``0..2``. Slots are fixed (``alive`` masks the
+used ones), so the genetic operators reuse slots and never reallocate in the hot loop.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+import torch
+
+from torchnav.world.env import ACTIONS
+from torchnav.errors import ConfigError
+
+POOL_FORMAT = "torchnav-genepool"
+
+
+@dataclass(frozen=True)
+class GenePool:
+    """``P`` pools of ``G`` gene slots over ``n`` predicates.
+
+    Attributes:
+        alpha: ``[P, G, n] float32`` condition weights (a live gene has ``||alpha||_1 > 0``).
+        action: ``[P, G] int64`` in ``0..2``.
+        weight: ``[P, G] float32`` the gene's fitness ``w > 0`` (learned).
+        age: ``[P, G] int64`` steps lived.
+        alive: ``[P, G] bool`` slot in use.
+        active: ``[P, G] bool`` gene is in the active zone (acts); alive but inactive genes incubate.
+        spec: the predicate set's :meth:`~torchnav.policy.predicates.PredicateSet.spec` (checked on load).
+    """
+
+    alpha: torch.Tensor
+    action: torch.Tensor
+    weight: torch.Tensor
+    age: torch.Tensor
+    alive: torch.Tensor
+    active: torch.Tensor
+    spec: dict
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return tuple(self.alpha.shape)
+
+    @property
+    def device(self) -> torch.device:
+        return self.alpha.device
+
+    def to(self, device) -> "GenePool":
+        return replace(self, **{f.name: getattr(self, f.name).to(device) for f in fields(self) if f.name != "spec"})
+
+    def l1(self) -> torch.Tensor:
+        """``[P, G]`` ``||alpha_g||_1``."""
+        return self.alpha.abs().sum(-1)
+
+    def state_dict(self) -> dict:
+        return {f.name: getattr(self, f.name).detach().cpu().clone() for f in fields(self) if f.name != "spec"} | {
+            "spec": dict(self.spec)
+        }
+
+
+def empty_pool(P: int, G: int, spec: dict, device="cpu") -> GenePool:
+    """``P`` pools with ``G`` empty slots for the predicate set described by ``spec`` (needs ``spec["n"]``)."""
+    if P < 1:
+        raise ConfigError("pools", f"need at least one pool, got {P}")
+    if G < 1:
+        raise ConfigError("capacity", f"need at least one gene slot, got {G}")
+    n = int(spec["n"])
+    z = dict(device=device)
+    return GenePool(
+        alpha=torch.zeros(P, G, n, **z),
+        action=torch.zeros(P, G, dtype=torch.int64, **z),
+        weight=torch.zeros(P, G, **z),
+        age=torch.zeros(P, G, dtype=torch.int64, **z),
+        alive=torch.zeros(P, G, dtype=torch.bool, **z),
+        active=torch.zeros(P, G, dtype=torch.bool, **z),
+        spec=dict(spec),
+    )
+
+
+def naive_alpha(names: list[str]) -> torch.Tensor:
+    """``[3, n]`` the three naive genes' alphas: one-hot on ``naive[forward|left|right]``."""
+    out = torch.zeros(3, len(names))
+    for a, act in enumerate(ACTIONS):
+        key = f"naive[{act}]"
+        if key not in names:
+            raise ConfigError("predicates", f"the predicate set has no {key!r}; naive genes need the 'naive' family")
+        out[a, names.index(key)] = 1.0
+    return out
+
+
+def seed_naive(pool: GenePool, names: list[str], weight: float = 1.0) -> GenePool:
+    """Put the 3 naive genes in slots 0..2 of every pool (alive, active, age 0): the policy is then pi_0."""
+    P, G, n = pool.shape
+    if G < 3:
+        raise ConfigError("capacity", f"need at least 3 slots for the naive genes, got {G}")
+    alpha = pool.alpha.clone()
+    alpha[:, :3] = naive_alpha(names).to(pool.device)
+    action = pool.action.clone()
+    action[:, :3] = torch.arange(3, device=pool.device)
+    w = pool.weight.clone()
+    w[:, :3] = weight
+    age = pool.age.clone()
+    age[:, :3] = 0
+    alive = pool.alive.clone()
+    alive[:, :3] = True
+    active = pool.active.clone()
+    active[:, :3] = True
+    return replace(pool, alpha=alpha, action=action, weight=w, age=age, alive=alive, active=active)
+
+
+def naive_pool(pset, P: int = 1, G: int = 3, device="cpu") -> GenePool:
+    """The built-in pool ``naive``: only the 3 naive genes, for predicate set ``pset``."""
+    return seed_naive(empty_pool(P, G, pset.spec(), device), pset.names)
+
+
+def sample_alpha(generator: torch.Generator, k: int, n: int, n_terms: int = 3, allowed: torch.Tensor | None = None, device="cpu") -> torch.Tensor:
+    """``[k, n]`` random sparse alphas: ``n_terms`` distinct predicates each, standard normal weights.
+
+    ``allowed [n] bool`` restricts which predicates may be drawn. Never returns an all-zero row.
+    """
+    if n_terms < 1:
+        raise ConfigError("n_terms", f"must be >= 1, got {n_terms}")
+    pool_idx = torch.arange(n) if allowed is None else torch.nonzero(allowed.cpu()).flatten()
+    m = len(pool_idx)
+    t = min(n_terms, m)
+    # distinct indices per row: the top-t of uniform keys
+    keys = torch.rand(k, m, generator=generator)
+    idx = pool_idx[keys.topk(t, dim=1).indices]  # [k, t]
+    vals = torch.randn(k, t, generator=generator)
+    vals = torch.where(vals == 0, torch.ones_like(vals), vals)
+    out = torch.zeros(k, n)
+    out.scatter_(1, idx, vals)
+    return out.to(device)
+
+
+def check_pool(pool: GenePool, n: int | None = None) -> None:
+    """Raise :class:`ConfigError` naming the field unless every live gene is well formed."""
+    P, G, nn = pool.shape
+    if n is not None and nn != n:
+        raise ConfigError("alpha", f"pool has n = {nn} predicates, the predicate set has {n}")
+    for name in ("action", "weight", "age", "alive", "active"):
+        t = getattr(pool, name)
+        if tuple(t.shape) != (P, G):
+            raise ConfigError(name, f"expected shape {(P, G)}, got {tuple(t.shape)}")
+    alive = pool.alive
+    if not bool(torch.isfinite(pool.alpha[alive]).all()):
+        raise ConfigError("alpha", "NaN or infinite entries in a live gene")
+    if not bool(torch.isfinite(pool.weight[alive]).all()):
+        raise ConfigError("weight", "NaN or infinite weight in a live gene")
+    if bool((pool.l1()[alive] == 0).any()):
+        raise ConfigError("alpha", "a live gene has ||alpha||_1 = 0 (its condition is undefined)")
+    a = pool.action[alive]
+    if bool(((a < 0) | (a > 2)).any()):
+        raise ConfigError("action", "action indices must be 0 (forward), 1 (left) or 2 (right)")
+    if bool((pool.active & ~pool.alive).any()):
+        raise ConfigError("active", "an active slot is not alive")
+
+
+def pool_from_state_dict(sd: dict, source: str = "pool") -> GenePool:
+    """Rebuild a pool from :meth:`GenePool.state_dict` output, checking it (errors name ``source``)."""
+    missing = [f.name for f in fields(GenePool) if f.name not in sd]
+    if missing:
+        raise ConfigError(missing[0], "missing from the saved pool", source=source)
+    pool = GenePool(**{f.name: sd[f.name] for f in fields(GenePool)})
+    try:
+        check_pool(pool)
+    except ConfigError as e:
+        raise ConfigError(e.field, str(e).split(": ", 1)[-1], source=source) from None
+    return pool
+
+
+def check_spec(pool: GenePool, pset, source: str = "pool") -> None:
+    """The pool was made for this predicate set (same preset, grid size, radius and names)."""
+    want, got = pset.spec(), pool.spec
+    for key in sorted(set(want) | set(got)):
+        if want.get(key) != got.get(key):
+            raise ConfigError(
+                f"spec.{key}", f"the pool was made for {key} = {got.get(key)!r}, the predicate set has {want.get(key)!r}", source=source
+            )
+
+
+def atomic_save(obj, path) -> Path:
+    """``torch.save`` to a temporary file in the same folder, then rename: a crash never leaves half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def save_pool(pool: GenePool, path) -> Path:
+    """Write a pool file (atomically)."""
+    return atomic_save({"format": POOL_FORMAT, "version": 1, "pool": pool.state_dict()}, path)
+
+
+def load_pool(path, pset=None, device="cpu") -> GenePool:
+    """Read a pool file; with ``pset``, also check it was made for that predicate set."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError("pool", f"no such pool file: {path}")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # truncated or not a torch file
+        raise ConfigError("pool", f"cannot read {path}: {type(e).__name__}: {e}") from None
+    if not isinstance(obj, dict) or obj.get("format") != POOL_FORMAT:
+        raise ConfigError("format", f"{path} is not a torchnav gene pool file")
+    pool = pool_from_state_dict(obj["pool"], source=str(path))
+    if pset is not None:
+        check_spec(pool, pset, source=str(path))
+    return pool.to(device)
+
+
+def transfer_pool(pool: GenePool, names_from: list[str], pset_to) -> GenePool:
+    """Re-express ``pool`` over another predicate set by predicate *name* (e.g. a pool trained on
+    100 x 100 maps, evaluated on a 193 x 193 map): coefficients of predicates present in both sets are
+    kept (``vision[12,40]``, ``naive[forward]``, ...), the others dropped. A gene left with
+    ``||alpha||_1 = 0`` dies. Returns a pool whose ``spec`` is ``pset_to.spec()``.
+    """
+    P, G, n = pool.shape
+    if n != len(names_from):
+        raise ConfigError("names_from", f"pool has n = {n}, got {len(names_from)} names")
+    index_to = {name: i for i, name in enumerate(pset_to.names)}
+    src = [j for j, name in enumerate(names_from) if name in index_to]
+    dst = [index_to[names_from[j]] for j in src]
+    alpha = torch.zeros(P, G, pset_to.n, device=pool.device, dtype=pool.alpha.dtype)
+    alpha[:, :, dst] = pool.alpha[:, :, src]
+    alive = pool.alive & (alpha.abs().sum(-1) > 0)
+    return replace(pool, alpha=alpha, alive=alive, active=pool.active & alive, spec=pset_to.spec())
+
+
+def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: int = 4) -> str:
+    """The top ``k`` live genes of pool ``p`` by weight, one line each::
+
+        IF 0.62 naive[forward] + 0.21 obstacle[ahead] - 0.17 vision[3,4] THEN forward   (w = 3.41, age 1,200, active)
+
+    Coefficients are ``alpha / ||alpha||_1`` (they sum to 1 in absolute value), largest ``|alpha|``
+    first; at most ``terms`` are printed and the rest are counted.
+    """
+    alive = pool.alive[p]
+    idx = torch.nonzero(alive).flatten()
+    if len(idx) == 0:
+        return "(no live genes)"
+    w = pool.weight[p, idx]
+    order = idx[torch.argsort(w, descending=True, stable=True)][:k]
+    lines = []
+    for g in order.tolist():
+        a = pool.alpha[p, g]
+        norm = a.abs().sum()
+        nz = torch.nonzero(a).flatten()
+        nz = nz[torch.argsort(a[nz].abs(), descending=True, stable=True)]
+        parts = []
+        for j, i in enumerate(nz[:terms].tolist()):
+            v = float(a[i] / norm)
+            sign = ("-" if v < 0 else "") if j == 0 else (" - " if v < 0 else " + ")
+            parts.append(f"{sign}{abs(v):.2f} {names[i]}")
+        more = len(nz) - terms
+        cond = "".join(parts) + (f" + ... ({more} more)" if more > 0 else "")
+        zone = "active" if bool(pool.active[p, g]) else "incubating"
+        age = int(pool.age[p, g])
+        lines.append(f"IF {cond} THEN {ACTIONS[int(pool.action[p, g])]}   (w = {float(pool.weight[p, g]):.2f}, age {age:,}, {zone})")
+    return "\n".join(lines)
+
+
+__all__ = [
+    "GenePool", "atomic_save", "check_pool", "check_spec", "describe", "empty_pool", "load_pool", "naive_alpha",
+    "naive_pool", "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "transfer_pool",
+]

@@ -1,0 +1,773 @@
+"""Predicates: tensor feature extractors ``O -> [-1, 1]`` (SPEC section 4; the paper's "Policy model").
+
+A predicate *family* is a :class:`torch.nn.Module` with ``names: list[str]`` (one stable, printable
+name per predicate) and ``forward(obs: Observation) -> [B, n_i] float32``, every value in ``[-1, 1]``.
+A :class:`PredicateSet` concatenates families in a fixed order into ``b [B, n]``; genes are
+``alpha [G, n]`` vectors over that layout. :func:`predicate_set` builds the configured presets.
+
+Conventions (see :mod:`torchnav`): the memory map is ``[B, H, W] int8`` with ``-1 free / 0 unknown /
++1 occupied``; positions are ``(row, col)``, the paper's ``(x, y)`` is ``(col, row)``; headings
+``0 = N (row - 1), 1 = E, 2 = S, 3 = W``; actions ``0 forward, 1 left, 2 right``. Off the grid counts
+as occupied.
+
+Families and names, in the order of the presets:
+
+=============  =========================================  =========================================
+family         names (``n``)                              value
+=============  =========================================  =========================================
+``vision``     ``vision[r,c]``, row-major (``H * W``)     ``m[r, c]``
+``position``   ``position.x[x]`` (``W``) then             ``(p_x - x) / W``, ``(p_y - y) / H``
+               ``position.y[y]`` (``H``)
+``heading``    ``heading[north|east|south|west]`` (4)     ``d . d'``
+``goal``       ``goal.x[x]`` then ``goal.y[y]`` (W + H)   as position with the goal
+``distance``   ``distance`` (1)                           ``1 - 2 ||p - g||_2 / sqrt(H^2 + W^2)``
+``naive``      ``naive[forward|left|right]`` (3)          ``2 [pi_0 = a] - 1``
+``predictive`` ``predictive[forward]`` (1)                see :class:`Predictive`
+``deadend``    ``deadend[ahead]`` (1)                     see :class:`DeadEnd`
+``obstacle``   ``obstacle[ahead|left|right]`` (3)         ``1 - 2 (k - 1) / r``, or -1
+``ego``        ``ego[dr,dc]``, row-major ((2w+1)^2)       see :class:`Egocentric`
+=============  =========================================  =========================================
+
+Presets (:data:`PRESETS`; the family order is part of the gene layout and never changes):
+
+* ``"B0"``: vision, position, heading, goal (the paper's base model ``G_0``);
+* ``"heuristic"``: distance, naive, predictive, deadend, obstacle (every heuristic predicate);
+* ``"paper"``: vision, position, heading, goal, naive, deadend, distance, obstacle (the paper's
+  experiment model: ``G_0`` + naive + dead end + distance + obstacles ahead/left/right, no predictive);
+* ``"paper+predictive"``: ``"paper"`` then predictive (so ``"paper"`` is a prefix of it);
+* ``"ego"``: ego (window ``w = floor(radius)``), heading, naive, deadend, distance, obstacle: the
+  experiment model with the allocentric vision/position/goal blocks replaced by an egocentric window
+  (its size does not depend on the map size).
+
+``radius`` (default 5, the paper's vision radius) is the ``r`` of the obstacle and dead-end
+predicates and sets the egocentric window.
+
+Devices: the memory, pose and goal tensors of an :class:`Observation` live on ``world.device``; the
+distance fields ``lower``/``upper`` stay where the :class:`~torchnav.world.planning.MemoryField` keeps them
+(CPU, shared with the numba kernels, not copied), and :class:`Predictive` gathers its four numbers
+per robot there. :class:`DeadEnd` runs its numba flood fill on a CPU copy of the memory when the world
+is on an accelerator. Every output is on ``obs.memory.device``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from torchnav.policy import predicate_kernels
+from torchnav.errors import ConfigError
+
+__all__ = [
+    "DeadEnd",
+    "Distance",
+    "Egocentric",
+    "Family",
+    "Goal",
+    "Heading",
+    "HEADING_NAMES",
+    "Naive",
+    "Observation",
+    "Obstacles",
+    "Position",
+    "PRESETS",
+    "PredicateSet",
+    "Predictive",
+    "Vision",
+    "make_observation",
+    "predicate_set",
+]
+
+HEADING_NAMES = ("north", "east", "south", "west")
+ACTION_NAMES = ("forward", "left", "right")
+_DR = (-1, 0, 1, 0)
+_DC = (0, 1, 0, -1)
+
+
+# --------------------------------------------------------------------------------------------------
+# observation
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a policy may know at one step, for ``B`` robots.
+
+    Attributes:
+        memory: ``[B, H, W] int8`` the accumulated memory map (``-1 free / 0 unknown / +1 occupied``).
+        pos: ``[B, 2] int64`` ``(row, col)``.
+        heading: ``[B] int64`` in ``0..3`` (N, E, S, W).
+        goal: ``[B, 2] int64`` ``(row, col)`` of the goal.
+        naive: ``[B] int64`` the naive policy's action ``pi_0`` (0 forward, 1 left, 2 right).
+        lower: ``[B, H, W, 4] int32`` the lower-bound field ``L`` (memory with unknown as free;
+            :data:`torchnav.world.kernels.INF` where unreachable), usually a live view of a
+            :class:`~torchnav.world.planning.MemoryField`'s ``dist_t``: evaluate predicates before the field
+            is next updated.
+        upper: ``[B, H, W, 4] int32`` the upper-bound field ``U`` (unknown as occupied), or None. Only
+            :class:`Predictive` reads it.
+        size: ``[B, 2] int64`` each robot's domain's own ``(H_b, W_b)`` (smaller than ``(H, W)`` for a
+            padded domain), or None for unpadded ``(H, W)``. The position, goal and distance
+            predicates normalise by it, as the paper's formulas do by the domain's size, so a domain's
+            predicates do not depend on the batch it is padded into.
+
+    ``memory, pos, heading, goal, naive`` share one device; ``lower``/``upper`` may live on the CPU.
+    :meth:`take` selects robots (every predicate of robot ``b`` depends on row ``b`` only, so
+    ``pset(obs.take(b)) == pset(obs)[b : b + 1]``).
+    """
+
+    memory: torch.Tensor
+    pos: torch.Tensor
+    heading: torch.Tensor
+    goal: torch.Tensor
+    naive: torch.Tensor
+    lower: torch.Tensor
+    upper: torch.Tensor | None = None
+    size: torch.Tensor | None = None
+
+    @property
+    def batch_size(self) -> int:
+        return self.memory.shape[0]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(H, W)``."""
+        return tuple(self.memory.shape[1:])
+
+    @property
+    def device(self) -> torch.device:
+        return self.memory.device
+
+    def sizes(self) -> torch.Tensor:
+        """``[B, 2] float32`` each robot's domain size ``(H_b, W_b)`` (see ``size``)."""
+        if self.size is not None:
+            return self.size.to(device=self.memory.device, dtype=torch.float32)
+        H, W = self.shape
+        return torch.tensor([[H, W]], dtype=torch.float32, device=self.memory.device).expand(self.batch_size, 2)
+
+    def take(self, idx) -> "Observation":
+        """The observation of the robots ``idx`` (an int, a slice, or ``[B'] int64 / bool``), batched."""
+        if isinstance(idx, int):
+            idx = slice(idx, idx + 1)
+
+        def sel(t):
+            if t is None:
+                return None
+            i = idx.to(t.device) if isinstance(idx, torch.Tensor) else idx
+            return t[i]
+
+        return Observation(
+            memory=sel(self.memory), pos=sel(self.pos), heading=sel(self.heading), goal=sel(self.goal),
+            naive=sel(self.naive), lower=sel(self.lower), upper=sel(self.upper), size=sel(self.size),
+        )
+
+
+def make_observation(world, state, lower_field, upper_field=None) -> Observation:
+    """Build the :class:`Observation` of every robot of ``state``.
+
+    Args:
+        world: the :class:`~torchnav.world.env.World` (its ``goal`` and device).
+        state: the current :class:`~torchnav.world.env.State`.
+        lower_field: the :class:`~torchnav.world.planning.MemoryField` with ``unknown="free"`` (``L``); it
+            also gives ``pi_0``'s actions (:meth:`~torchnav.world.planning.MemoryField.naive_actions`).
+        upper_field: the field with ``unknown="occupied"`` (``U``), needed by :class:`Predictive` only.
+
+    ``lower``/``upper`` are the fields' own CPU tensors (no copy); everything else is on
+    ``world.device``.
+    """
+    if getattr(lower_field, "unknown", "free") != "free":
+        raise ConfigError("lower_field", f"must be a MemoryField with unknown='free', got unknown={lower_field.unknown!r}")
+    if upper_field is not None and getattr(upper_field, "unknown", "occupied") != "occupied":
+        raise ConfigError(
+            "upper_field", f"must be a MemoryField with unknown='occupied', got unknown={upper_field.unknown!r}"
+        )
+    dev = world.device
+    return Observation(
+        memory=state.memory,
+        pos=state.pos,
+        heading=state.heading,
+        goal=world.goal.to(dev),
+        naive=lower_field.naive_actions(state).to(dev),
+        lower=lower_field.dist_t,
+        upper=None if upper_field is None else upper_field.dist_t,
+        size=world.size.to(dev),
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------------
+
+
+def _check_hw(H, W):
+    for field, v in (("H", H), ("W", W)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v <= 0:
+            raise ConfigError(field, f"must be a positive integer, got {v!r}")
+    return int(H), int(W)
+
+
+def _check_radius(radius, field="radius"):
+    if isinstance(radius, bool) or not isinstance(radius, (int, float, np.integer, np.floating)):
+        raise ConfigError(field, f"must be a positive number, got {radius!r}")
+    if not math.isfinite(float(radius)) or radius <= 0:
+        raise ConfigError(field, f"must be a positive number, got {radius!r}")
+    return float(radius)
+
+
+def _check_obs(obs: Observation, H: int, W: int, family: str):
+    if tuple(obs.memory.shape[1:]) != (H, W):
+        raise ConfigError(
+            "predicates", f"{family} was built for {H} x {W} maps, got memory of shape {tuple(obs.memory.shape)}"
+        )
+
+
+class Family(nn.Module):
+    """Base class of a predicate family: ``names`` and ``forward(obs) -> [B, n] float32``.
+
+    Class attributes: ``family_name`` (the key in :attr:`PredicateSet.slices`), ``needs_upper``
+    (reads ``obs.upper``).
+    """
+
+    family_name = "family"
+    needs_upper = False
+
+    def __init__(self):
+        super().__init__()
+        self.names: list[str] = []
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    def write(self, obs: Observation, out: torch.Tensor) -> None:
+        """Write ``forward(obs)`` into ``out [B, n] float32`` (a view, e.g. a column slice of a set's
+        output); families override it to skip the intermediate tensor."""
+        out.copy_(self.forward(obs))
+
+    def spec(self) -> dict:
+        """The settings that fix this family's layout and values."""
+        return {"family": self.family_name}
+
+    def extra_repr(self) -> str:
+        return f"n={self.n}"
+
+
+# --------------------------------------------------------------------------------------------------
+# the base set B0
+# --------------------------------------------------------------------------------------------------
+
+
+class Vision(Family):
+    """``vision[r,c] = m[r, c]`` for every cell, row-major: ``[B, H, W] -> [B, H * W]``.
+
+    Predicate ``r * W + c`` is cell ``(r, c)``.
+    """
+
+    family_name = "vision"
+
+    def __init__(self, H: int, W: int):
+        super().__init__()
+        self.H, self.W = _check_hw(H, W)
+        self.names = [f"vision[{r},{c}]" for r in range(self.H) for c in range(self.W)]
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, H * W] float32``."""
+        _check_obs(obs, self.H, self.W, "vision")
+        return obs.memory.reshape(obs.memory.shape[0], -1).to(torch.float32)
+
+    def write(self, obs: Observation, out: torch.Tensor) -> None:
+        _check_obs(obs, self.H, self.W, "vision")
+        out.copy_(obs.memory.reshape(obs.memory.shape[0], -1))  # int8 -> float32 in one pass
+
+    def spec(self):
+        return {"family": self.family_name, "H": self.H, "W": self.W}
+
+
+class _Coords(Family):
+    """``prefix.x[x] = (q_x - x) / W`` for ``x = 0..W-1`` then ``prefix.y[y] = (q_y - y) / H``, with
+    ``H, W`` the robot's own domain size (:meth:`Observation.sizes`)."""
+
+    def __init__(self, H: int, W: int):
+        super().__init__()
+        self.H, self.W = _check_hw(H, W)
+        p = self.family_name
+        self.names = [f"{p}.x[{x}]" for x in range(self.W)] + [f"{p}.y[{y}]" for y in range(self.H)]
+        self.register_buffer("xs", torch.arange(self.W, dtype=torch.float32), persistent=False)
+        self.register_buffer("ys", torch.arange(self.H, dtype=torch.float32), persistent=False)
+
+    def _point(self, obs: Observation) -> torch.Tensor:
+        raise NotImplementedError
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, W + H] float32``."""
+        _check_obs(obs, self.H, self.W, self.family_name)
+        q = self._point(obs).to(torch.float32)  # [B, 2] (row, col)
+        xs, ys = self.xs.to(q.device), self.ys.to(q.device)
+        hw = obs.sizes()
+        bx = (q[:, 1:2] - xs[None, :]) / hw[:, 1:2]
+        by = (q[:, 0:1] - ys[None, :]) / hw[:, 0:1]
+        return torch.cat([bx, by], dim=1)
+
+    def spec(self):
+        return {"family": self.family_name, "H": self.H, "W": self.W}
+
+
+class Position(_Coords):
+    """``position.x[x] = (p_x - x) / W`` (``x = 0..W-1``), then ``position.y[y] = (p_y - y) / H``.
+
+    ``p_x`` is the robot's column, ``p_y`` its row. ``[B, W + H]``; values in ``(-1, 1)``.
+    """
+
+    family_name = "position"
+
+    def _point(self, obs):
+        return obs.pos
+
+
+class Goal(_Coords):
+    """``goal.x[x] = (g_x - x) / W`` then ``goal.y[y] = (g_y - y) / H``: :class:`Position` with the goal."""
+
+    family_name = "goal"
+
+    def _point(self, obs):
+        return obs.goal
+
+
+class Heading(Family):
+    """``heading[d'] = d . d'`` for ``d' = north, east, south, west`` (unit vectors): ``[B, 4]``.
+
+    Facing north gives ``(1, 0, -1, 0)``; in general predicate ``j`` is ``cos(90 deg * (h - j))``.
+    """
+
+    family_name = "heading"
+
+    def __init__(self):
+        super().__init__()
+        self.names = [f"heading[{d}]" for d in HEADING_NAMES]
+        table = torch.tensor([[_DR[h] * _DR[j] + _DC[h] * _DC[j] for j in range(4)] for h in range(4)],
+                             dtype=torch.float32)
+        self.register_buffer("table", table, persistent=False)
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, 4] float32``."""
+        return self.table.to(obs.heading.device)[obs.heading]
+
+
+# --------------------------------------------------------------------------------------------------
+# heuristic predicates
+# --------------------------------------------------------------------------------------------------
+
+
+class Distance(Family):
+    """``distance = 1 - 2 ||p - g||_2 / sqrt(H^2 + W^2)``: ``[B, 1]``, in ``(-1, 1]`` (1 on the goal);
+    ``H, W`` are the robot's own domain size (:meth:`Observation.sizes`)."""
+
+    family_name = "distance"
+
+    def __init__(self, H: int, W: int):
+        super().__init__()
+        self.H, self.W = _check_hw(H, W)
+        self.names = ["distance"]
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, 1] float32``."""
+        d = (obs.pos - obs.goal).to(torch.float32)
+        dist = torch.sqrt((d * d).sum(dim=1, keepdim=True))
+        diag = torch.sqrt((obs.sizes() ** 2).sum(dim=1, keepdim=True))
+        return 1.0 - 2.0 * dist / diag
+
+    def spec(self):
+        return {"family": self.family_name, "H": self.H, "W": self.W}
+
+
+class Naive(Family):
+    """``naive[a] = 2 [pi_0 = a] - 1`` for ``a = forward, left, right``: ``[B, 3]``, one +1 per row."""
+
+    family_name = "naive"
+
+    def __init__(self):
+        super().__init__()
+        self.names = [f"naive[{a}]" for a in ACTION_NAMES]
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, 3] float32``."""
+        a = obs.naive.to(torch.int64)
+        return 2.0 * torch.nn.functional.one_hot(a, 3).to(torch.float32) - 1.0
+
+
+def _ahead(obs: Observation):
+    """Cell ahead ``(ar, ac) [B]`` (unclamped) and its in-grid mask ``[B] bool``."""
+    H, W = obs.memory.shape[1:]
+    dev = obs.heading.device
+    dr = torch.tensor(_DR, device=dev)[obs.heading]
+    dc = torch.tensor(_DC, device=dev)[obs.heading]
+    ar = obs.pos[:, 0] + dr
+    ac = obs.pos[:, 1] + dc
+    inb = (ar >= 0) & (ar < H) & (ac >= 0) & (ac < W)
+    return ar, ac, inb
+
+
+class Predictive(Family):
+    """``predictive[forward]``: "forward surely increases (+1) / surely decreases (-1) the true distance".
+
+    With ``L`` the lower-bound field (unknown as free), ``U`` the upper-bound field (unknown as
+    occupied; both :class:`~torchnav.world.planning.MemoryField` distances, so ``L <= true <= U``), ``s`` the
+    robot's state and ``s'`` the state after forward:
+
+    * ``+1`` if ``L(s') > U(s)``, ``-1`` if ``U(s') < L(s)``, else ``0``;
+    * :data:`torchnav.world.kernels.INF` is +infinity: ``U(s) = INF`` (no known-free path to the goal yet)
+      never gives +1, ``L(s') = INF`` with a finite ``U(s)`` gives +1;
+    * cell ahead known occupied or off the grid: ``s' = s``, which gives 0 (``L <= U``);
+    * cell ahead unknown (only with a vision stencil that misses the adjacent cells): 0, since forward
+      may either move or be blocked (a blocked forward leaves the distance unchanged, so neither claim
+      is sure). The goal cell counts as known free, as in the fields.
+
+    ``[B, 1]``; reads ``obs.lower`` and ``obs.upper`` (required) on their own device.
+    """
+
+    family_name = "predictive"
+    needs_upper = True
+
+    def __init__(self):
+        super().__init__()
+        self.names = ["predictive[forward]"]
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, 1] float32``."""
+        if obs.upper is None:
+            raise ConfigError("upper_field", "the predictive predicate needs the upper-bound field U "
+                              "(make_observation(..., upper_field=MemoryField(world, state, 'occupied')))")
+        B, H, W = obs.memory.shape
+        dev = obs.memory.device
+        ar, ac, inb = _ahead(obs)
+        arc, acc = ar.clamp(0, H - 1), ac.clamp(0, W - 1)
+        b = torch.arange(B, device=dev)
+        ahead_mem = obs.memory[b, arc, acc]
+        at_goal = (ar == obs.goal[:, 0]) & (ac == obs.goal[:, 1])
+        moves = inb & ((ahead_mem < 0) | at_goal)
+        fdev = obs.lower.device
+        L, U = obs.lower, obs.upper.to(fdev)
+        bf = b.to(fdev)
+        r, c, h = obs.pos[:, 0].to(fdev), obs.pos[:, 1].to(fdev), obs.heading.to(fdev)
+        rp, cp = arc.to(fdev), acc.to(fdev)
+        Ls, Us = L[bf, r, c, h], U[bf, r, c, h]
+        Lp, Up = L[bf, rp, cp, h], U[bf, rp, cp, h]
+        val = (Lp > Us).to(torch.float32) - (Up < Ls).to(torch.float32)
+        val = val.to(dev)
+        return torch.where(moves, val, torch.zeros_like(val))[:, None]
+
+
+class DeadEnd(Family):
+    """``deadend[ahead]``: is the region behind the cell ahead a closed pocket? ``[B, 1]`` in ``{-1, 0, 1}``.
+
+    Definition (SPEC 4, made precise). Let ``a`` be the cell ahead and ``R`` the *known region through
+    a*: the cells reached by a 4-connected breadth-first flood fill from ``a`` over known-free cells
+    (memory ``-1``; the goal cell always counts as known free), never entering the robot's own cell.
+    The fill distance of a cell is its number of steps from the robot (the robot 0, ``a`` 1). A cell
+    that is not known free but unknown (memory ``0``) and adjacent to ``R`` (or ``a`` itself) is
+    *reached* at fill distance one more than its neighbour in ``R``, but the fill does not go through it.
+
+    * ``+1`` (dead end): ``a`` is off the grid or known occupied (forward cannot enter anything; the
+      empty region is vacuously a closed pocket), or the fill ends without reaching the goal or any
+      unknown cell: ``R`` is fully known, bounded by known obstacles, the grid edge and the robot,
+      and holds no goal.
+    * ``-1`` (open): the fill reaches the goal cell (anywhere), or reaches an unknown cell at fill
+      distance ``<= radius`` (the unknown space opens within ``radius`` steps of walking).
+    * ``0`` otherwise: the only unknown cells reached are farther than ``radius`` steps, or ``R`` has
+      more than ``max_cells`` cells before either answer is decided (a very large region is not
+      called a pocket).
+
+    "Within the vision radius" is measured by fill (walking) distance, not Euclidean distance: an
+    unknown cell behind a wall right beside the robot does not make the way ahead open. Breadth-first
+    order makes the -1 by a near unknown cell exact under the cap (``max_cells`` must hold the
+    ``2 r (r + 1) + 1`` cells within walking distance ``r``); only the goal test and the +1 are
+    affected by the cap.
+
+    Cost: at most ``max_cells`` cells per robot per step (default 2048, about a 45 x 45 room), usually
+    a few dozen: the fill stops at the first near unknown cell. A numba kernel
+    (:func:`torchnav.policy.predicate_kernels.deadend_batch`) over robot chunks in parallel; its scratch is
+    allocated on the first call and reused while ``(H, W)`` and the thread count stay the same.
+    """
+
+    family_name = "deadend"
+
+    def __init__(self, radius: float = 5, max_cells: int = 2048):
+        super().__init__()
+        self.radius = _check_radius(radius)
+        need = 2 * int(math.floor(self.radius)) * (int(math.floor(self.radius)) + 1) + 1
+        if isinstance(max_cells, bool) or not isinstance(max_cells, (int, np.integer)) or max_cells < need:
+            raise ConfigError("max_cells", f"must be an integer >= {need} (the cells within walking distance "
+                              f"{self.radius:g}), got {max_cells!r}")
+        self.max_cells = int(max_cells)
+        self.names = ["deadend[ahead]"]
+        self._scratch = None
+        self._scratch_key = None
+
+    def _get_scratch(self, H, W):
+        import numba
+
+        n_chunks = 4 * numba.get_num_threads()
+        key = (n_chunks, H, W)
+        if self._scratch_key != key:
+            self._scratch = predicate_kernels.make_deadend_scratch(n_chunks, H, W, self.max_cells)
+            self._scratch_key = key
+        return self._scratch
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, 1] float32``."""
+        B, H, W = obs.memory.shape
+        dev = obs.memory.device
+        cpu = lambda t: np.ascontiguousarray(t.detach().cpu().numpy())  # noqa: E731
+        mem = cpu(obs.memory)
+        if mem.dtype != np.int8:
+            mem = mem.astype(np.int8)
+        out = np.empty(B, dtype=np.float32)
+        mark, queue, qdist, stamps = self._get_scratch(H, W)
+        predicate_kernels.deadend_batch(
+            mem, cpu(obs.pos).astype(np.int64, copy=False), cpu(obs.heading).astype(np.int64, copy=False),
+            cpu(obs.goal).astype(np.int64, copy=False), self.radius, self.max_cells,
+            mark, queue, qdist, stamps, out,
+        )
+        return torch.from_numpy(out).to(dev)[:, None]
+
+    def spec(self):
+        return {"family": self.family_name, "radius": self.radius, "max_cells": self.max_cells}
+
+    def __getstate__(self):  # scratch is a cache, not state
+        d = self.__dict__.copy()
+        d["_scratch"] = None
+        d["_scratch_key"] = None
+        return d
+
+
+class Obstacles(Family):
+    """``obstacle[ahead|left|right]``: nearest known obstacle along a ray, ``[B, 3]``.
+
+    The rays point along the heading (ahead), ``(h + 3) % 4`` (left) and ``(h + 1) % 4`` (right). With
+    ``k >= 1`` the number of steps from the robot to the first cell on the ray that is known occupied
+    (memory ``+1``) or off the grid: ``1 - 2 (k - 1) / r`` for ``k <= r`` (``k = 1``, adjacent: +1),
+    ``-1`` when there is none within ``r`` steps. Unknown cells do not stop the ray.
+    """
+
+    family_name = "obstacle"
+
+    def __init__(self, radius: float = 5):
+        super().__init__()
+        self.radius = _check_radius(radius)
+        self.kmax = int(math.floor(self.radius))
+        self.names = ["obstacle[ahead]", "obstacle[left]", "obstacle[right]"]
+        ks = torch.arange(1, self.kmax + 1, dtype=torch.int64)
+        self.register_buffer("ks", ks, persistent=False)
+        vals = torch.cat([1.0 - 2.0 * (ks.to(torch.float64) - 1) / self.radius, torch.tensor([-1.0], dtype=torch.float64)])
+        self.register_buffer("vals", vals.to(torch.float32), persistent=False)
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, 3] float32``."""
+        B, H, W = obs.memory.shape
+        dev = obs.memory.device
+        if self.kmax == 0:
+            return torch.full((B, 3), -1.0, device=dev)
+        dr = torch.tensor(_DR, device=dev)
+        dc = torch.tensor(_DC, device=dev)
+        h = obs.heading
+        dirs = torch.stack([h, (h + 3) % 4, (h + 1) % 4], dim=1)  # [B, 3]
+        ks = self.ks.to(dev)
+        r = obs.pos[:, 0, None, None] + dr[dirs][:, :, None] * ks  # [B, 3, k]
+        c = obs.pos[:, 1, None, None] + dc[dirs][:, :, None] * ks
+        inb = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+        flat = (torch.arange(B, device=dev)[:, None, None] * H + r.clamp(0, H - 1)) * W + c.clamp(0, W - 1)
+        occ = (obs.memory.reshape(-1)[flat] > 0) | ~inb  # [B, 3, k]
+        any_ = occ.any(dim=2)
+        first = torch.where(any_, occ.to(torch.int8).argmax(dim=2), torch.full_like(any_, self.kmax, dtype=torch.int64))
+        return self.vals.to(dev)[first]
+
+    def spec(self):
+        return {"family": self.family_name, "radius": self.radius}
+
+
+class Egocentric(Family):
+    """``ego[dr,dc]``: a ``(2w+1) x (2w+1)`` window of the memory around the robot, heading up.
+
+    ``dr, dc`` in ``-w..w`` (row-major names) are egocentric: ``dr < 0`` is ahead, ``dc > 0`` to the
+    robot's right. ``ego[dr,dc] = m[p + (-dr) * f + dc * q]`` with ``f`` the heading's unit step and
+    ``q`` the right-hand one (``(h + 1) % 4``); facing north this is ``m[p_r + dr, p_c + dc]``.
+    Off-grid cells read +1 (occupied). ``[B, (2w+1)^2]``; ``ego[0,0]`` is the robot's cell (-1).
+    """
+
+    family_name = "ego"
+
+    def __init__(self, window: int = 5):
+        super().__init__()
+        if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 0:
+            raise ConfigError("window", f"must be a non-negative integer, got {window!r}")
+        self.window = w = int(window)
+        offs = [(dr, dc) for dr in range(-w, w + 1) for dc in range(-w, w + 1)]
+        self.names = [f"ego[{dr},{dc}]" for dr, dc in offs]
+        o = torch.tensor(offs, dtype=torch.int64)  # [K, 2]
+        world = []
+        for h in range(4):
+            f = torch.tensor([_DR[h], _DC[h]])
+            q = torch.tensor([_DR[(h + 1) % 4], _DC[(h + 1) % 4]])
+            world.append(-o[:, 0:1] * f + o[:, 1:2] * q)
+        self.register_buffer("world_offsets", torch.stack(world), persistent=False)  # [4, K, 2]
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, (2w+1)^2] float32``."""
+        B, H, W = obs.memory.shape
+        dev = obs.memory.device
+        off = self.world_offsets.to(dev)[obs.heading]  # [B, K, 2]
+        r = obs.pos[:, 0, None] + off[..., 0]
+        c = obs.pos[:, 1, None] + off[..., 1]
+        inb = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+        flat = (torch.arange(B, device=dev)[:, None] * H + r.clamp(0, H - 1)) * W + c.clamp(0, W - 1)
+        v = obs.memory.reshape(-1)[flat].to(torch.float32)
+        return torch.where(inb, v, torch.ones_like(v))
+
+    def spec(self):
+        return {"family": self.family_name, "window": self.window}
+
+
+# --------------------------------------------------------------------------------------------------
+# predicate sets
+# --------------------------------------------------------------------------------------------------
+
+
+class PredicateSet(nn.Module):
+    """An ordered composition of predicate families: ``forward(obs) -> b [B, n] float32``.
+
+    Attributes:
+        families: ``nn.ModuleDict`` family name -> module, in layout order.
+        names: ``list[str]`` all ``n`` predicate names, concatenated in family order (unique).
+        slices: ``dict[str, slice]`` family name -> its columns of ``b``.
+        n: the number of predicates.
+        needs_upper: some family reads ``obs.upper`` (build the observation with an upper field).
+        preset, H, W, radius: how the set was built (see :meth:`spec`).
+    """
+
+    def __init__(self, families: Sequence[Family], H: int, W: int, radius: float = 5, preset: str | None = None):
+        super().__init__()
+        self.H, self.W = _check_hw(H, W)
+        self.radius = _check_radius(radius)
+        self.preset = preset
+        self.families = nn.ModuleDict()
+        self.slices: dict[str, slice] = {}
+        self.names: list[str] = []
+        for fam in families:
+            key = fam.family_name
+            if key in self.families:
+                raise ConfigError("predicates", f"family {key!r} appears twice (expected each family at most once)")
+            self.families[key] = fam
+            self.slices[key] = slice(len(self.names), len(self.names) + fam.n)
+            self.names.extend(fam.names)
+        if len(set(self.names)) != len(self.names):
+            raise ConfigError("predicates", "predicate names are not unique")
+        self._index = {nm: i for i, nm in enumerate(self.names)}
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    @property
+    def needs_upper(self) -> bool:
+        return any(f.needs_upper for f in self.families.values())
+
+    def family(self, name: str) -> Family | None:
+        """The family module called ``name`` (``"vision"``, ``"position"``, ...), or None if absent."""
+        return self.families[name] if name in self.families else None
+
+    def index(self, name: str) -> int:
+        """Column of the predicate ``name`` in ``b`` (e.g. ``index("naive[forward]")``)."""
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"no predicate {name!r} in this set ({self.n} predicates, families "
+                           f"{list(self.families)})") from None
+
+    def forward(self, obs: Observation, out: torch.Tensor | None = None) -> torch.Tensor:
+        """``b [B, n] float32``, every value in ``[-1, 1]``, on ``obs.memory.device``.
+
+        ``out``: an optional ``[B, n] float32`` buffer on that device to write into (and return).
+        Reusing one buffer across steps avoids the page faults of a fresh ``B * n`` allocation, which
+        at ``B = 1024`` on 100 x 100 maps (``n ~ 10^4``) cost more than the predicates themselves.
+        """
+        if tuple(obs.memory.shape[1:]) != (self.H, self.W):
+            raise ConfigError("predicates", f"set built for {self.H} x {self.W} maps, got memory of shape "
+                              f"{tuple(obs.memory.shape)}")
+        B = obs.memory.shape[0]
+        if out is None:
+            out = torch.empty((B, self.n), dtype=torch.float32, device=obs.memory.device)
+        elif out.shape != (B, self.n) or out.dtype != torch.float32 or out.device != obs.memory.device:
+            raise ConfigError("out", f"expected a [{B}, {self.n}] float32 tensor on {obs.memory.device}, got "
+                              f"{tuple(out.shape)} {out.dtype} on {out.device}")
+        for key, fam in self.families.items():
+            fam.write(obs, out[:, self.slices[key]])
+        return out
+
+    def spec(self) -> dict:
+        """A plain dict that fixes the layout and meaning of ``b`` (store it beside a gene pool)."""
+        return {
+            "preset": self.preset,
+            "H": self.H,
+            "W": self.W,
+            "radius": self.radius,
+            "n": self.n,
+            "families": [f.spec() for f in self.families.values()],
+        }
+
+    def check_spec(self, spec: dict, source: str | None = None) -> None:
+        """Raise :class:`~torchnav.errors.ConfigError` if ``spec`` (from :meth:`spec`, e.g. read from a
+        saved gene pool) describes a different layout than this set."""
+        mine = self.spec()
+        for key in ("preset", "H", "W", "radius", "n", "families"):
+            if spec.get(key) != mine[key]:
+                raise ConfigError("predicates", f"{key} is {spec.get(key)!r} in the saved spec but {mine[key]!r} "
+                                  "in this predicate set (expected the same predicate layout)", source)
+
+    def extra_repr(self) -> str:
+        return f"preset={self.preset!r}, H={self.H}, W={self.W}, radius={self.radius:g}, n={self.n}"
+
+
+def _b0(H, W, radius):
+    return [Vision(H, W), Position(H, W), Heading(), Goal(H, W)]
+
+
+def _heuristic(H, W, radius):
+    return [Distance(H, W), Naive(), Predictive(), DeadEnd(radius), Obstacles(radius)]
+
+
+def _paper(H, W, radius):
+    return _b0(H, W, radius) + [Naive(), DeadEnd(radius), Distance(H, W), Obstacles(radius)]
+
+
+def _paper_predictive(H, W, radius):
+    return _paper(H, W, radius) + [Predictive()]
+
+
+def _ego(H, W, radius):
+    return [Egocentric(int(math.floor(radius))), Heading(), Naive(), DeadEnd(radius), Distance(H, W), Obstacles(radius)]
+
+
+#: preset name -> family builder ``(H, W, radius) -> list of families`` (order = gene layout).
+PRESETS = {
+    "B0": _b0,
+    "heuristic": _heuristic,
+    "paper": _paper,
+    "paper+predictive": _paper_predictive,
+    "ego": _ego,
+}
+
+
+def predicate_set(name: str, H: int, W: int, radius: float = 5) -> PredicateSet:
+    """The preset predicate set ``name`` (see :data:`PRESETS` and the module docstring) for ``H x W`` maps.
+
+    Raises :class:`~torchnav.errors.ConfigError` (field ``predicates``) for an unknown name, and for a
+    bad ``H``, ``W`` or ``radius``.
+    """
+    if name not in PRESETS:
+        raise ConfigError("predicates", f"unknown predicate set {name!r} (expected one of {', '.join(PRESETS)})")
+    H, W = _check_hw(H, W)
+    radius = _check_radius(radius)
+    return PredicateSet(PRESETS[name](H, W, radius), H, W, radius, preset=name)

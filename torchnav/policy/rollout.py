@@ -1,0 +1,83 @@
+"""Rollouts of a fixed gene pool: predicates -> conditions -> fusion -> step, batched.
+
+A world of ``B = P * R`` robots runs ``P`` pools, pool-major (see :mod:`torchnav.policy.conditions`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from torchnav.policy.conditions import Conditions, dense_conditions
+from torchnav.world.env import State, World, reset, step
+from torchnav.policy.fusion import fuse
+from torchnav.policy.genes import GenePool
+from torchnav.world.planning import MemoryField
+
+
+@dataclass
+class Rollout:
+    """A stateful episode driver (``Policy`` state lives in the fields and the condition cache).
+
+    Attributes: ``world``, ``state``, ``seen``, ``lower`` / ``upper`` (:class:`MemoryField`),
+    ``cond`` (:class:`Conditions`).
+    """
+
+    world: World
+    pset: object
+    pool: GenePool
+    fusion: str = "vote"
+    dense: bool = False
+
+    def __post_init__(self):
+        P = self.pool.shape[0]
+        if self.world.batch_size % P:
+            raise ValueError(f"batch of {self.world.batch_size} robots does not split into {P} pools")
+        self.R = self.world.batch_size // P
+        self.cond = Conditions(self.pset, self.pool, self.R)
+        self.reset()
+
+    def reset(self) -> State:
+        self.state, self.seen = reset(self.world)
+        self.lower = MemoryField(self.world, self.state, "free")
+        self.upper = MemoryField(self.world, self.state, "occupied") if self.pset.needs_upper else None
+        self.cond.reset(self.state.memory)
+        return self.state
+
+    def observation(self):
+        from torchnav.policy.predicates import make_observation
+
+        return make_observation(self.world, self.state, self.lower, self.upper)
+
+    def decide(self):
+        """``(obs, c [P, R, G], actions [B], info)`` for the current state."""
+        obs = self.observation()
+        c = dense_conditions(self.pset, self.pool, obs) if self.dense else self.cond(obs)
+        p = self.pool
+        actions, info = fuse(self.fusion, c, p.weight, p.action, p.active)
+        return obs, c, actions.reshape(-1), info
+
+    def advance(self, actions: torch.Tensor) -> State:
+        """Step the world and every cache with ``actions [B]``."""
+        self.state, self.seen = step(self.world, self.state, actions)
+        self.lower.update(self.seen)
+        if self.upper is not None:
+            self.upper.update(self.seen)
+        self.cond.update(self.seen)
+        return self.state
+
+
+def rollout_pool(world: World, pset, pool: GenePool, fusion: str = "vote", record: bool = False, dense: bool = False):
+    """Run a fixed pool to the end of every episode.
+
+    Returns ``(state, trajectory)`` with ``trajectory [T + 1, B, 3]`` (row, col, heading) if ``record``.
+    """
+    ro = Rollout(world, pset, pool, fusion, dense)
+    traj = [torch.cat([ro.state.pos, ro.state.heading[:, None]], 1)] if record else None
+    while not bool(ro.state.done.all()):
+        _, _, actions, _ = ro.decide()
+        ro.advance(actions)
+        if record:
+            traj.append(torch.cat([ro.state.pos, ro.state.heading[:, None]], 1))
+    return ro.state, (torch.stack(traj) if record else None)

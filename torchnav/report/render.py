@@ -1,0 +1,90 @@
+"""Pictures of domains and paths (matplotlib, Agg backend; nothing here needs a display).
+
+Paths are ``[T, 3] int`` arrays of ``(row, col, heading)``, as :func:`torchnav.world.planning.naive_rollout`
+records them (one column of its ``[T + 1, B, 3]`` trajectory).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+# marker per heading: N, E, S, W (row 0 is drawn at the top)
+_MARKERS = ("^", ">", "v", "<")
+_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange")
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def trim_path(path) -> np.ndarray:
+    """Drop the frozen tail of a recorded path (repeats after the episode ended). ``[T, 3] -> [T', 3]``."""
+    p = np.asarray(path)
+    if len(p) <= 1:
+        return p
+    same = (p[1:] == p[:-1]).all(axis=1)
+    # the last index where the state changed
+    changed = np.flatnonzero(~same)
+    end = changed[-1] + 2 if len(changed) else 1
+    return p[:end]
+
+
+def draw_domain(ax, occupied, start=None, goal=None, memory=None, paths: Sequence[dict] = (), triangles=False, title=None):
+    """Draw a grid and paths on a matplotlib axis.
+
+    Args:
+        occupied: ``[H, W] bool`` true map (obstacles dark).
+        start, goal: ``(row, col)`` cells, drawn as a circle and a star.
+        memory: optional ``[H, W] int8`` memory map; cells never seen are drawn lighter.
+        paths: dicts with ``path [T, 3]`` (row, col, heading) and optional ``label``, ``color``.
+        triangles: draw a triangle per step pointing along the heading (the paper's Figure 1 style).
+    """
+    occ = np.asarray(occupied, dtype=bool)
+    img = np.where(occ, 0.15, 1.0)
+    if memory is not None:
+        mem = np.asarray(memory)
+        img = np.where(mem == 0, np.where(occ, 0.55, 0.9), img)
+    ax.imshow(img, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    for i, spec in enumerate(paths):
+        p = trim_path(spec["path"])
+        color = spec.get("color", _COLORS[i % len(_COLORS)])
+        ax.plot(p[:, 1], p[:, 0], "-", color=color, lw=1.5, label=spec.get("label"), alpha=0.9)
+        if triangles:
+            for h in range(4):
+                sel = p[:, 2] == h
+                ax.scatter(p[sel, 1], p[sel, 0], marker=_MARKERS[h], s=14, color=color, linewidths=0)
+    if start is not None:
+        ax.scatter([start[1]], [start[0]], marker="o", s=60, color="gold", edgecolors="black", zorder=5, label="start")
+    if goal is not None:
+        ax.scatter([goal[1]], [goal[0]], marker="*", s=120, color="gold", edgecolors="black", zorder=5, label="goal")
+    ax.set_xlim(-0.5, occ.shape[1] - 0.5)
+    ax.set_ylim(occ.shape[0] - 0.5, -0.5)
+    ax.set_xlabel("column (x)")
+    ax.set_ylabel("row (y)")
+    if title:
+        ax.set_title(title)
+    if paths or start is not None:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, framealpha=0.8, borderaxespad=0)
+    return ax
+
+
+def save_domain_png(out, occupied, start=None, goal=None, paths=(), triangles=False, title=None, memory=None, size=6.0):
+    """Draw one domain (see :func:`draw_domain`) into the PNG file ``out``; returns its path."""
+    plt = _plt()
+    H, W = np.asarray(occupied).shape
+    fig, ax = plt.subplots(figsize=(size * max(W / H, 0.5) + 1.8, size))
+    draw_domain(ax, occupied, start, goal, memory=memory, paths=paths, triangles=triangles, title=title)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out

@@ -1,0 +1,106 @@
+"""TensorBoard logging for training runs (real event files under ``runs/<name>/``).
+
+Only the trainer calls this module; library code returns metric dicts. Tags are namespaced:
+``cost/mean/<pool>``, ``cost/std/<pool>``, ``cost_domain/<pool>/<domain>``, ``success/<pool>``,
+``genes/live/<pool>``, ``genes/active/<pool>``, ``genes/weights/<pool>`` (histogram),
+``learn/M/<pool>``, ``learn/credit_pos/<pool>``, ``learn/credit_neg/<pool>``,
+``learn/deviation_rate/<pool>`` (share of steps whose action differed from pi_0),
+``heldout/mean/<pool>``, ``perf/robot_steps_per_s``; text ``config`` and ``genes/<pool>``;
+image ``paths/<pool>``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+class RunLogger:
+    """A :class:`torch.utils.tensorboard.SummaryWriter` with the run's tag layout.
+
+    ``purge_step`` (on resume) drops events at or after that generation, so a run that died between
+    logging and checkpointing leaves no duplicate points.
+    """
+
+    def __init__(self, run_dir, purge_step: int | None = None):
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.run_dir = Path(run_dir)
+        self.writer = SummaryWriter(log_dir=str(self.run_dir), purge_step=purge_step)
+
+    def log_config(self, cfg) -> None:
+        from torchnav.learn.config import to_dict
+
+        d = to_dict(cfg)
+        flat = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                for k2, v2 in v.items():
+                    flat[f"{k}.{k2}"] = v2
+            elif k == "pools":
+                flat["pools"] = ", ".join(f"{p['name']}:{p['potential']}" for p in v)
+            else:
+                flat[k] = v
+        table = "| key | value |\n|---|---|\n" + "\n".join(f"| {k} | {json.dumps(v)} |" for k, v in flat.items())
+        self.writer.add_text("config", table, 0)
+        hp = {k: (v if isinstance(v, (int, float, str, bool)) else json.dumps(v)) for k, v in flat.items()}
+        self.writer.add_hparams(hp, {"hparam/final_mean_cost": 0.0}, run_name="hparams")
+        (self.run_dir / "config.json").write_text(json.dumps(d, indent=2))
+
+    def log_generation(self, m: dict, pool, names, pool_names, domain_names) -> None:
+        from torchnav.policy.genes import describe
+
+        g = m["generation"]
+        w = self.writer
+        w.add_scalar("perf/robot_steps_per_s", m["robot_steps_per_s"], g)
+        w.add_scalar("perf/seconds_per_generation", m["seconds"], g)
+        for p, name in enumerate(pool_names):
+            s = m["pools"][name]
+            for key in ("mean", "std", "min", "max"):
+                w.add_scalar(f"cost/{key}/{name}", s[f"{key}_cost"], g)
+            w.add_scalar(f"success/{name}", s["success_rate"], g)
+            for dn, c in zip(domain_names, s["costs"]):
+                w.add_scalar(f"cost_domain/{name}/{dn}", c, g)
+            w.add_scalar(f"genes/live/{name}", s["live"], g)
+            w.add_scalar(f"genes/active/{name}", s["active"], g)
+            alive = pool.alive[p]
+            if bool(alive.any()):
+                w.add_histogram(f"genes/weights/{name}", pool.weight[p][alive].detach().cpu().numpy(), g)
+            w.add_scalar(f"learn/M/{name}", s["M"], g)
+            w.add_scalar(f"learn/credit_pos/{name}", s["credit_pos"], g)
+            w.add_scalar(f"learn/credit_neg/{name}", s["credit_neg"], g)
+            if "deviation_rate" in s:
+                w.add_scalar(f"learn/deviation_rate/{name}", s["deviation_rate"], g)
+            if "heldout" in s:
+                w.add_scalar(f"heldout/mean/{name}", s["heldout"]["mean_cost"], g)
+                w.add_scalar(f"heldout/success/{name}", s["heldout"]["success_rate"], g)
+            text = describe(pool, names, k=10, p=p)
+            w.add_text(f"genes/{name}", "    " + text.replace("\n", "\n    "), g)
+
+    def log_paths(self, trainer, g: int, k: int = 3) -> None:
+        """A PNG per pool of the first ``k`` training domains' paths (fixed pool, no learning)."""
+        from torchnav.report.render import _plt, draw_domain
+
+        plt = _plt()
+        doms = trainer.train_domains[:k]
+        res = trainer.evaluate(doms, record=True)
+        for name, r in res.items():
+            fig, axes = plt.subplots(1, len(doms), figsize=(4 * len(doms), 4))
+            axes = np.atleast_1d(axes)
+            for i, d in enumerate(doms):
+                traj = r["trajectory"][:, i].cpu().numpy()
+                draw_domain(axes[i], d.occupied, d.start, d.goal, paths=[{"path": traj, "label": name}],
+                            title=f"{d.name}: C = {r['domains'][i]['cost']:.2f}")
+            fig.tight_layout()
+            fig.canvas.draw()
+            img = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+            self.writer.add_image(f"paths/{name}", img, g, dataformats="HWC")
+            plt.close(fig)
+
+    def flush(self) -> None:
+        self.writer.flush()
+
+    def close(self) -> None:
+        self.writer.close()

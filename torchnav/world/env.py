@@ -1,0 +1,319 @@
+"""The batched, partially observable grid world (SPEC sections 1-2).
+
+Functional core: :func:`make_world` builds the static batch (true maps, goals, ``|p*|``, caps),
+:func:`reset` and :func:`step` map a :class:`State` to the next one without writing into their
+inputs, and each returns a :class:`Seen` record of what the robot's vision revealed (the planner's
+incremental distance repair consumes it). :class:`Env` is a small stateful wrapper for notebooks.
+
+Every tensor lives on ``world.device``. Shapes use the package glossary (``B, H, W, K``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from torchnav.world import kernels
+from torchnav.world.domain import Domain
+from torchnav.errors import ConfigError, MapFormatError
+
+FORWARD, LEFT, RIGHT = 0, 1, 2
+ACTIONS = ("forward", "left", "right")
+VISIONS = ("paper", "disk")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Static world settings.
+
+    Attributes:
+        radius: vision radius ``r > 0`` (default 5, the paper's).
+        vision: ``"paper"``: cells with ``dr^2 + dc^2 <= r`` (the paper's formula as written; 21 cells
+            at r = 5); ``"disk"``: ``dr^2 + dc^2 <= r^2`` (81 cells at r = 5).
+        cap_factor: an episode fails after ``ceil(cap_factor * |p*|)`` actions (default 10).
+    """
+
+    radius: float = 5
+    vision: str = "paper"
+    cap_factor: float = 10.0
+
+    def __post_init__(self):
+        if not isinstance(self.radius, (int, float)) or not math.isfinite(self.radius) or self.radius <= 0:
+            raise ConfigError("radius", f"must be a positive number, got {self.radius!r}")
+        if self.vision not in VISIONS:
+            raise ConfigError("vision", f"must be one of {VISIONS}, got {self.vision!r}")
+        if not isinstance(self.cap_factor, (int, float)) or not self.cap_factor > 0:
+            raise ConfigError("cap_factor", f"must be a positive number, got {self.cap_factor!r}")
+
+
+def vision_offsets(radius: float, vision: str = "paper") -> torch.Tensor:
+    """``[K, 2] int64`` offsets ``(dr, dc)`` of the visible cells, in row-major order, ``(0, 0)`` included."""
+    EnvConfig(radius=radius, vision=vision)  # validates
+    bound = radius if vision == "paper" else radius * radius
+    R = int(math.floor(math.sqrt(bound)))
+    offs = [(dr, dc) for dr in range(-R, R + 1) for dc in range(-R, R + 1) if dr * dr + dc * dc <= bound]
+    return torch.tensor(offs, dtype=torch.int64)
+
+
+@dataclass(frozen=True)
+class World:
+    """The static part of a batch of ``B`` episodes (one domain per robot, padded to a common ``H x W``).
+
+    A domain smaller than ``H x W`` is padded at the bottom/right. Every cell outside a domain's own
+    grid behaves exactly like an off-grid cell: it is occupied in the true map and *known* occupied in
+    the robot's memory from the start (:func:`reset`), so the planner fields, the predicates and the
+    potentials see a wall where the map ends, as they do at the batch's own edge. A domain's results
+    therefore never depend on the other domains of its batch (tested on every shipped map).
+
+    Attributes:
+        occupied: ``[B, H, W] bool`` true maps (padding is occupied).
+        size: ``[B, 2] int64`` each domain's own ``(rows, cols)`` before padding.
+        start: ``[B, 2] int64`` start ``(row, col)``; start_heading ``[B] int64``.
+        goal: ``[B, 2] int64`` goal ``(row, col)``.
+        true_dist: ``[B, H, W, 4] int32`` exact state distance to the goal on the true map (``kernels.INF``
+            on obstacles); ``pstar = true_dist`` at the start state.
+        pstar: ``[B] int64`` ``|p*|``, the fewest actions from the start state to the goal cell.
+        cap: ``[B] int64`` step cap ``ceil(cap_factor * |p*|)``.
+        offsets: ``[K, 2] int64`` the vision stencil.
+        names: the domains' names.
+        config: the :class:`EnvConfig`.
+    """
+
+    occupied: torch.Tensor
+    size: torch.Tensor
+    start: torch.Tensor
+    start_heading: torch.Tensor
+    goal: torch.Tensor
+    true_dist: torch.Tensor
+    pstar: torch.Tensor
+    cap: torch.Tensor
+    offsets: torch.Tensor
+    names: tuple
+    config: EnvConfig
+
+    @property
+    def device(self) -> torch.device:
+        return self.occupied.device
+
+    @property
+    def batch_size(self) -> int:
+        return self.occupied.shape[0]
+
+    def outside(self) -> torch.Tensor:
+        """``[B, H, W] bool``: the cells outside each domain's own grid (its padding)."""
+        B, H, W = self.occupied.shape
+        rows = torch.arange(H, device=self.device)[None, :, None] >= self.size[:, 0, None, None]
+        cols = torch.arange(W, device=self.device)[None, None, :] >= self.size[:, 1, None, None]
+        return rows | cols
+
+    def initial_memory(self) -> torch.Tensor:
+        """``[B, H, W] int8`` the memory before the first observation: 0 (unknown) on each domain's own
+        grid, +1 (known occupied, like off-grid) on its padding."""
+        return self.outside().to(torch.int8)
+
+
+@dataclass(frozen=True)
+class State:
+    """The dynamic state of ``B`` robots.
+
+    Attributes:
+        pos: ``[B, 2] int64`` ``(row, col)``.
+        heading: ``[B] int64`` in ``0..3`` (N, E, S, W).
+        memory: ``[B, H, W] int8`` accumulated map, ``-1 free / 0 unknown / +1 occupied``.
+        steps: ``[B] int64`` actions taken, ``|p|`` (turns and blocked forwards count).
+        done: ``[B] bool`` the episode is over (goal reached or cap hit); done robots ignore actions.
+        success: ``[B] bool`` the robot entered its goal cell.
+    """
+
+    pos: torch.Tensor
+    heading: torch.Tensor
+    memory: torch.Tensor
+    steps: torch.Tensor
+    done: torch.Tensor
+    success: torch.Tensor
+
+
+@dataclass(frozen=True)
+class Seen:
+    """What one observation revealed. ``cells [B, K, 2] int64`` are the stencil cells (clamped to the
+    grid), ``new_occupied [B, K] bool`` / ``new_free [B, K] bool`` flag cells that were unknown before
+    this observation and are now known occupied / free."""
+
+    cells: torch.Tensor
+    new_occupied: torch.Tensor
+    new_free: torch.Tensor
+
+
+def pad_domains(domains: Sequence[Domain], shape: tuple[int, int] | None = None) -> np.ndarray:
+    """``[B, H, W] bool`` true maps, each padded at the bottom/right with occupied cells to ``shape``
+    (default: the largest ``H`` and ``W`` in the list)."""
+    if len(domains) == 0:
+        raise ConfigError("domains", "need at least one domain")
+    H = max(d.occupied.shape[0] for d in domains) if shape is None else shape[0]
+    W = max(d.occupied.shape[1] for d in domains) if shape is None else shape[1]
+    out = np.ones((len(domains), H, W), dtype=bool)
+    for b, d in enumerate(domains):
+        h, w = d.occupied.shape
+        if h > H or w > W:
+            raise MapFormatError(d.source or d.name, f"map is {h} x {w}, larger than the batch size {H} x {W}")
+        out[b, :h, :w] = d.occupied
+    return out
+
+
+def make_world(domains: Sequence[Domain], config: EnvConfig = EnvConfig(), device="cpu", shape=None) -> World:
+    """Batch ``domains`` (padded to a common ``H x W``) and compute ``|p*|`` and the true distance fields."""
+    device = torch.device(device)
+    occ = pad_domains(domains, shape)
+    for d in domains:
+        if d.start == d.goal:
+            raise MapFormatError(d.source or d.name, f"start equals goal {d.start} (expected distinct cells)")
+    B, H, W = occ.shape
+    goals = np.array([d.goal for d in domains], dtype=np.int64)
+    dist = np.empty((B, H, W, 4), dtype=np.int32)
+    kernels.bfs_batch(occ.view(np.uint8), goals, dist)
+    start = np.array([d.start for d in domains], dtype=np.int64)
+    heading = np.array([d.start_heading for d in domains], dtype=np.int64)
+    pstar = dist[np.arange(B), start[:, 0], start[:, 1], heading].astype(np.int64)
+    for b, d in enumerate(domains):
+        if pstar[b] >= kernels.INF:
+            raise MapFormatError(d.source or d.name, "goal is unreachable from the start")
+    cap = np.ceil(config.cap_factor * pstar).astype(np.int64)
+    size = np.array([d.occupied.shape for d in domains], dtype=np.int64)
+    t = lambda a: torch.from_numpy(a).to(device)  # noqa: E731
+    return World(
+        occupied=t(occ),
+        size=t(size),
+        start=t(start),
+        start_heading=t(heading),
+        goal=t(goals),
+        true_dist=t(dist),
+        pstar=t(pstar),
+        cap=t(cap),
+        offsets=vision_offsets(config.radius, config.vision).to(device),
+        names=tuple(d.name for d in domains),
+        config=config,
+    )
+
+
+_DR = (-1, 0, 1, 0)
+_DC = (0, 1, 0, -1)
+
+
+@functools.lru_cache(maxsize=None)
+def _dirs(device):
+    """``([4], [4]) int64`` row and column step of each heading on ``device`` (built once per device)."""
+    return torch.tensor(_DR, device=device), torch.tensor(_DC, device=device)
+
+
+def observe(world: World, memory: torch.Tensor, pos: torch.Tensor) -> tuple[torch.Tensor, Seen]:
+    """Impose the vision from ``pos [B, 2]`` on ``memory [B, H, W] int8``; returns ``(new memory, Seen)``."""
+    B, H, W = memory.shape
+    cells = pos[:, None, :] + world.offsets[None, :, :]  # [B, K, 2]
+    r, c = cells[..., 0], cells[..., 1]
+    valid = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+    rc, cc = r.clamp(0, H - 1), c.clamp(0, W - 1)
+    flat = (torch.arange(B, device=memory.device)[:, None] * H + rc) * W + cc  # [B, K]
+    # cells off the grid write the robot's own (free, always visible) cell instead of a clamped one
+    own = ((torch.arange(B, device=memory.device) * H + pos[:, 0]) * W + pos[:, 1])[:, None]
+    flat = torch.where(valid, flat, own)
+    truth = world.occupied.reshape(-1)[flat]  # [B, K] bool
+    old = memory.reshape(-1)[flat]
+    unknown = old == 0
+    new_mem = memory.clone()
+    new_mem.view(-1)[flat] = torch.where(truth, 1, -1).to(torch.int8)
+    seen = Seen(
+        cells=torch.stack([rc, cc], dim=-1),
+        new_occupied=unknown & truth & valid,
+        new_free=unknown & ~truth & valid,
+    )
+    return new_mem, seen
+
+
+def reset(world: World) -> tuple[State, Seen]:
+    """Robots at their start states with a memory holding only the first observation (and, as known
+    occupied, the cells outside each domain's own grid: :meth:`World.initial_memory`)."""
+    B = world.batch_size
+    dev = world.device
+    memory, seen = observe(world, world.initial_memory(), world.start)
+    z = torch.zeros(B, dtype=torch.int64, device=dev)
+    f = torch.zeros(B, dtype=torch.bool, device=dev)
+    state = State(pos=world.start.clone(), heading=world.start_heading.clone(), memory=memory, steps=z, done=f, success=f)
+    return state, seen
+
+
+def forward_cell(world: World, pos: torch.Tensor, heading: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The cell ahead of each robot and whether a forward can enter it (on the grid and free on the
+    true map): ``(cell [B, 2] int64, free [B] bool)`` for ``pos [B, 2]``, ``heading [B]``."""
+    B, H, W = world.occupied.shape
+    dr, dc = _dirs(pos.device)
+    tr = pos[:, 0] + dr[heading]
+    tc = pos[:, 1] + dc[heading]
+    inb = (tr >= 0) & (tr < H) & (tc >= 0) & (tc < W)
+    free = inb & ~world.occupied[torch.arange(B, device=pos.device), tr.clamp(0, H - 1), tc.clamp(0, W - 1)]
+    return torch.stack([tr, tc], dim=1), free
+
+
+def step(world: World, state: State, actions: torch.Tensor) -> tuple[State, Seen]:
+    """Apply ``actions [B] int64`` (0 forward, 1 left, 2 right) to every robot that is not done.
+
+    A forward into an occupied or off-grid cell leaves the state unchanged and still counts. A robot
+    entering its goal cell succeeds; one whose step count reaches its cap fails. Both are then done.
+    """
+    a = actions.to(device=state.pos.device, dtype=torch.int64)
+    if a.shape != state.heading.shape:
+        raise ConfigError("actions", f"expected shape {tuple(state.heading.shape)}, got {tuple(a.shape)}")
+    if bool(((a < 0) | (a > 2)).any()):
+        raise ConfigError("actions", "action indices must be 0 (forward), 1 (left) or 2 (right)")
+    active = ~state.done
+    h = state.heading
+    ahead, free = forward_cell(world, state.pos, h)
+    move = active & (a == FORWARD) & free
+    pos = torch.where(move[:, None], ahead, state.pos)
+    turn = torch.where(a == LEFT, 3, torch.where(a == RIGHT, 1, 0))
+    heading = torch.where(active, (h + turn) % 4, h)
+    steps = state.steps + active.to(torch.int64)
+    memory, seen = observe(world, state.memory, pos)
+    at_goal = (pos == world.goal).all(dim=1)
+    success = state.success | (active & at_goal)
+    done = state.done | success | (steps >= world.cap)
+    return State(pos=pos, heading=heading, memory=memory, steps=steps, done=done, success=success), seen
+
+
+def episode_cost(world: World, state: State) -> torch.Tensor:
+    """``[B] float64`` SPEC cost ``C = |p| / |p*|``; a failed (or unfinished) episode costs ``cap / |p*|``."""
+    length = torch.where(state.success, state.steps, world.cap)
+    return length.double() / world.pstar.double()
+
+
+class Env:
+    """A stateful convenience wrapper: ``env = Env(domains); env.reset(); env.step(actions)``.
+
+    Holds ``world``, ``state`` and the last ``seen``; the functional API underneath is the reference.
+    """
+
+    def __init__(self, domains: Sequence[Domain], config: EnvConfig = EnvConfig(), device="cpu"):
+        self.world = make_world(domains, config, device)
+        self.state, self.seen = reset(self.world)
+
+    def reset(self) -> State:
+        self.state, self.seen = reset(self.world)
+        return self.state
+
+    def step(self, actions) -> State:
+        self.state, self.seen = step(self.world, self.state, torch.as_tensor(actions))
+        return self.state
+
+    @property
+    def done(self) -> bool:
+        return bool(self.state.done.all())
+
+
+__all__ = [
+    "ACTIONS", "Env", "EnvConfig", "FORWARD", "LEFT", "RIGHT", "Seen", "State", "World",
+    "episode_cost", "make_world", "observe", "pad_domains", "reset", "step", "vision_offsets",
+]

@@ -1,0 +1,57 @@
+"""Episode costs and summaries in the form the CLI prints (SPEC section 2).
+
+Library functions return plain dicts; only the CLI and the trainer format or log them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from torchnav.world.env import State, World, episode_cost
+
+
+def domain_results(world: World, state: State) -> list[dict]:
+    """One dict per robot: ``name, pstar, length, cost, success``.
+
+    ``length`` is ``|p|`` for a success and the cap for a failure (so ``cost = length / pstar`` always).
+    """
+    cost = episode_cost(world, state).cpu().tolist()
+    length = torch.where(state.success, state.steps, world.cap).cpu().tolist()
+    pstar = world.pstar.cpu().tolist()
+    succ = state.success.cpu().tolist()
+    return [
+        {"name": n, "pstar": int(p), "length": int(l), "cost": float(c), "success": bool(s)}
+        for n, p, l, c, s in zip(world.names, pstar, length, cost, succ)
+    ]
+
+
+def summarize(results: list[dict]) -> dict:
+    """``mean_cost, std_cost, min_cost, max_cost, success_rate`` over the domains (population std)."""
+    costs = [r["cost"] for r in results]
+    n = len(costs)
+    mean = sum(costs) / n
+    std = math.sqrt(sum((c - mean) ** 2 for c in costs) / n)
+    return {
+        "mean_cost": mean,
+        "std_cost": std,
+        "min_cost": min(costs),
+        "max_cost": max(costs),
+        "success_rate": sum(r["success"] for r in results) / n,
+    }
+
+
+def format_table(results: list[dict], summary: dict, title: str | None = None) -> str:
+    """A fixed-width per-domain table and a summary line."""
+    w = max([len("domain")] + [len(r["name"]) for r in results])
+    lines = [title] if title else []
+    lines.append(f"{'domain':<{w}}  {'|p*|':>6}  {'|p|':>6}  {'C':>6}  success")
+    for r in results:
+        lines.append(f"{r['name']:<{w}}  {r['pstar']:>6}  {r['length']:>6}  {r['cost']:>6.3f}  {'yes' if r['success'] else 'NO'}")
+    s = summary
+    lines.append(
+        f"mean C = {s['mean_cost']:.3f}  std {s['std_cost']:.3f}  min {s['min_cost']:.3f}  "
+        f"max {s['max_cost']:.3f}  success {100 * s['success_rate']:.0f}% over {len(results)} domains"
+    )
+    return "\n".join(lines)
