@@ -42,6 +42,10 @@ def test_maps_written_give_the_same_numbers(tmp_path):
     assert a == b
 
 
+needs_maps = pytest.mark.skipif(not SHARED_MAPS.is_dir(), reason="../shared/maps (the benchmark maps) is not present")
+
+
+@needs_maps
 def test_naive_on_real_maps_and_disk_vision():
     out = json.loads(run("naive", str(SHARED_MAPS / "movingai" / "maze-32-32-4.map"), str(SHARED_MAPS / "office"), "--json", "--vision", "disk", "--radius", "3").stdout)
     names = [d["name"] for d in out["domains"]]
@@ -113,6 +117,13 @@ def test_tune_then_eval_the_pool(tmp_path):
         (["naive", "--radius", "0"], "radius"),
         (["naive", "--radius", "-1"], "radius"),
         (["naive", "--cap-factor", "0"], "cap_factor"),
+        (["naive", "--n", "1", "--cap-factor", "0.5"], "cap_factor"),
+        (["naive", "--n", "1", "--device", "foo"], "'foo' is not a torch device"),
+        (["maps", "--out", "maps-out", "--n", "0"], "--n"),
+        (["train", "--config", "configs/quick.toml", "--name", "../escape"], "plain folder name"),
+        (["train", "--config", "configs/quick.toml", "--name", ""], "run name is empty"),
+        (["train", "--config", "configs/quick.toml", "--resume", "--overwrite"], "cannot be combined with --overwrite"),
+        (["eval", "naive", "--n", "1", "--heldout"], "--heldout: needs a run folder"),
         (["naive", "--n", "0"], "--n"),
         (["naive", "--n", "1", "--unknown-cost", "0"], "unknown_cost"),
         (["naive", "does/not/exist.map"], "exist.map"),
@@ -132,3 +143,78 @@ def test_bad_map_file_names_file_and_line(tmp_path):
     f.write_text("type octile\nheight 2\nwidth 3\nmap\n...\n..\n")
     p = run("naive", str(f), ok=False)
     assert p.returncode == 2 and "bad.map:6" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_without_cuda_is_one_line():
+    p = run("naive", "--n", "1", "--device", "cuda", ok=False)
+    assert p.returncode == 2 and "CUDA is not available" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_unreadable_pool_files_are_one_line(tmp_path):
+    (tmp_path / "x.txt").write_text("hello\n")
+    (tmp_path / "p.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(100))
+    run("eval", "naive", "--n", "1")  # warm the kernels' cache
+    good = tmp_path / "good.pt"
+    from torchnav.policy.genes import naive_pool, save_pool
+    from torchnav.policy.predicates import predicate_set
+
+    save_pool(naive_pool(predicate_set("paper", 10, 10)), good)
+    (tmp_path / "trunc.pt").write_bytes(good.read_bytes()[:300])
+    for name in ("x.txt", "p.png", "trunc.pt"):
+        p = run("eval", str(tmp_path / name), "--n", "1", ok=False)
+        assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1 and name in p.stderr and "not a torchnav pool file" in p.stderr
+    out = tmp_path / "file"
+    out.write_text("")
+    p = run("maps", "--out", str(out), "--n", "1", ok=False)
+    assert p.returncode == 2 and "not a folder" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_options_after_positionals_and_scenarios_from_a_glob(tmp_path):
+    run("maps", "--out", str(tmp_path / "m"), "--n", "2")
+    maps = sorted((tmp_path / "m").iterdir())  # what a shell glob m/* hands over: .map and .map.scen
+    assert len(maps) == 4
+    out = json.loads(run("naive", str(maps[0]), "--json", *map(str, maps[1:])).stdout)
+    assert [d["name"] for d in out["domains"]] == ["office-s0-00", "office-s0-01"]
+    ev = json.loads(run("eval", "naive", *map(str, maps), "--json").stdout)
+    assert ev["summary"] == out["summary"]
+
+
+def test_subfolders_need_recursive(tmp_path):
+    run("maps", "--out", str(tmp_path / "a" / "b"), "--n", "1")
+    (tmp_path / "a" / "b" / "README.txt").write_text("These maps were written by torchnav maps.\n")
+    p = run("naive", str(tmp_path / "a"), ok=False)
+    assert p.returncode == 2 and "--recursive" in p.stderr
+    out = json.loads(run("naive", str(tmp_path / "a"), "-r", "--json").stdout)
+    assert [d["name"] for d in out["domains"]] == ["office-s0-00"]  # the README.txt is not a map
+
+
+def test_render_says_the_path_it_wrote(tmp_path):
+    p = run("render", "--n", "1", "--out", str(tmp_path / "noext"))
+    assert p.stdout.strip() == f"wrote {tmp_path / 'noext.png'}"
+    assert (tmp_path / "noext.png").exists() and not (tmp_path / "noext").exists()
+
+
+def test_eval_of_runs_shows_naive_and_genes_prints_rules(tmp_path):
+    runs = tmp_path / "runs"
+    small = [x for t in ("train_domains", "heldout_domains") for k in ("height", "width") for x in ("--set", f"{t}.{k}=40")]
+    small += ["--set", "train_domains.n=2", "--set", "heldout_domains.n=1"]
+    run("train", "--config", "configs/quick.toml", "--runs", str(runs), "--name", "t", "--set", "generations=1", *small)
+    run("tune", "--config", "configs/tune.toml", "--runs", str(runs), "--name", "g", "--set", "tune.rounds=1",
+        "--set", "tune.steps=2", *small)
+    again = run("tune", "--config", "configs/tune.toml", "--runs", str(runs), "--name", "g", *small, ok=False)
+    assert again.returncode == 2 and "--overwrite" in again.stderr and "--resume" not in again.stderr
+    for name in ("t", "g"):
+        out = json.loads(run("eval", str(runs / name), "--heldout", "--json").stdout)
+        assert len(out["naive"]["domains"]) == 1 and len(out["pools"][0]["domains"]) == 1
+        assert out["naive"]["domains"][0]["name"] == out["pools"][0]["domains"][0]["name"]
+        table = run("eval", str(runs / name)).stdout
+        assert "naive C" in table and "naive: mean C" in table
+    p = run("eval", str(runs / "t"), "--n", "3", ok=False)
+    assert p.returncode == 2 and "own world settings" in p.stderr
+    genes = run("genes", str(runs / "t"), "--pool", "supervised", "--top", "2").stdout
+    assert "supervised:" in genes and genes.count("IF ") == 2 and "THEN" in genes
+    assert run("genes", str(runs / "g")).stdout.count("THEN") >= 3
+    bad = run("genes", str(runs / "t"), "--pool", "nope", ok=False)
+    assert bad.returncode == 2 and "supervised" in bad.stderr

@@ -1,14 +1,28 @@
 """torchnav: evolving rule-based navigation policies in partially observable grid worlds.
 
 A PyTorch reproduction of Borisyak & Ustyuzhanin, "A genetic algorithm for autonomous navigation in
-partially observable domain". ``shared/SPEC.md`` fixes the model; the README records every choice
-made where the SPEC is silent.
+partially observable domain". ``docs/model.md`` writes the model down (state, vision, costs,
+predicates, genes, fusion, learning rules, and where torchnav departs from the paper); the README
+records every other design choice.
+
+Layers (each imports only the ones above it in this list; ``tests/test_layout.py`` checks it):
+
+* :mod:`torchnav.errors`  the error types
+* :mod:`torchnav.world`   domains, map files, office generator, batched simulator, planners, costs
+* :mod:`torchnav.policy`  predicates, gene pools, conditions, fusion, rollouts of a fixed pool
+* :mod:`torchnav.report`  drawings, TensorBoard logging, the paper's figures
+* :mod:`torchnav.learn`   run configs, credit, selection and genetic operators, trainer, tuner, runs
+* :mod:`torchnav.cli`     the ``torchnav`` command
+
+The common names are importable from here (``from torchnav import office, make_world, Trainer``);
+they load their module on first use.
 
 Glossary of dimensions (used in every docstring of the package)
 -----------------------------------------------------------------
 ``B``      robots / episodes in a batch (each robot lives in its own domain)
 ``P``      independent gene pools trained side by side
 ``G``      gene slots per pool (fixed capacity, masked)
+``R``      robots per pool (``B = P * R``, pool-major)
 ``n``      predicates in a predicate set
 ``A = 3``  actions: ``0 = forward``, ``1 = turn left``, ``2 = turn right``
 ``H, W``   grid rows and columns (row 0 at the top; the paper's ``(x, y)`` is ``(col, row)``)
@@ -19,13 +33,90 @@ Cells: ``occupied [H, W] bool`` (True = obstacle) for true maps; memory maps are
 ``[B, H, W] int8`` with ``-1 free / 0 unknown / +1 occupied``. Headings are ``0 = north (row - 1),
 1 = east, 2 = south, 3 = west``; a state is ``(row, col, heading)``.
 
-Import direction: domain/io/office -> env -> planning -> predicates -> genes/fusion -> learning ->
-logging -> cli.
+Threads
+-------
+torchnav's tensor ops are small and its graph work runs in numba kernels with their own threads. On
+small machines torch's default OpenMP settings then spend milliseconds per op waking threads (measured
+on 2 cores: 6-33x slower steps). So importing torchnav, before anything else touches torch, sets
+``OMP_WAIT_POLICY=PASSIVE`` (unless the environment already sets it, and only if torch is not yet
+imported) and gives torch one intra-op thread. ``TORCHNAV_TORCH_THREADS=N`` before the import
+chooses ``N`` threads instead, ``TORCHNAV_TORCH_THREADS=keep`` leaves torch's setting alone.
 """
 
-from torchnav.errors import ConfigError, MapFormatError, TorchnavError
-from torchnav.world.domain import Domain
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+
+def _configure_threads() -> None:
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    import torch
+
+    want = os.environ.get("TORCHNAV_TORCH_THREADS", "1").strip().lower()
+    if want == "keep":
+        return
+    try:
+        n = int(want)
+    except ValueError:
+        raise ValueError(f"TORCHNAV_TORCH_THREADS must be a positive integer or 'keep', got {want!r}") from None
+    if n < 1:
+        raise ValueError(f"TORCHNAV_TORCH_THREADS must be a positive integer or 'keep', got {want!r}")
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+
+
+_configure_threads()
+
+from torchnav.errors import ConfigError, MapFormatError, TorchnavError  # noqa: E402
 
 __version__ = "0.1.0"
 
-__all__ = ["ConfigError", "Domain", "MapFormatError", "TorchnavError", "__version__"]
+#: public name -> the module that defines it (loaded on first access)
+_PUBLIC = {
+    # world
+    "Domain": "torchnav.world.domain", "make_domain": "torchnav.world.domain",
+    "load": "torchnav.world.maps", "load_many": "torchnav.world.maps", "parse_ascii": "torchnav.world.maps",
+    "write_movingai": "torchnav.world.maps",
+    "office": "torchnav.world.office", "OfficeParams": "torchnav.world.office",
+    "DomainsConfig": "torchnav.world.sets", "load_sets": "torchnav.world.sets",
+    "EnvConfig": "torchnav.world.env", "Env": "torchnav.world.env", "make_world": "torchnav.world.env",
+    "reset": "torchnav.world.env", "step": "torchnav.world.env", "episode_cost": "torchnav.world.env",
+    "MemoryField": "torchnav.world.planning", "naive_rollout": "torchnav.world.planning",
+    "cautious_rollout": "torchnav.world.planning", "shortest_path": "torchnav.world.planning",
+    "domain_results": "torchnav.world.metrics", "summarize": "torchnav.world.metrics",
+    "format_table": "torchnav.world.metrics",
+    # policy
+    "predicate_set": "torchnav.policy.predicates", "make_observation": "torchnav.policy.predicates",
+    "PredicateSet": "torchnav.policy.predicates", "Family": "torchnav.policy.predicates",
+    "GenePool": "torchnav.policy.genes", "naive_pool": "torchnav.policy.genes", "empty_pool": "torchnav.policy.genes",
+    "seed_naive": "torchnav.policy.genes", "describe": "torchnav.policy.genes", "load_pool": "torchnav.policy.genes",
+    "save_pool": "torchnav.policy.genes",
+    "Conditions": "torchnav.policy.conditions", "dense_conditions": "torchnav.policy.conditions",
+    "fuse_vote": "torchnav.policy.fusion", "fuse_max": "torchnav.policy.fusion",
+    "Rollout": "torchnav.policy.rollout", "rollout_pool": "torchnav.policy.rollout",
+    "evaluate_pools": "torchnav.policy.rollout",
+    # report
+    "draw_domain": "torchnav.report.render", "domain_figure": "torchnav.report.render",
+    # learn
+    "TrainConfig": "torchnav.learn.config", "LearnConfig": "torchnav.learn.config", "TuneConfig": "torchnav.learn.config",
+    "PoolSpec": "torchnav.learn.config", "load_config": "torchnav.learn.config",
+    "Trainer": "torchnav.learn.train", "Tuner": "torchnav.learn.gradient",
+    "load_run": "torchnav.learn.runs", "prepare_run_dir": "torchnav.learn.runs",
+}
+
+__all__ = ["ConfigError", "MapFormatError", "TorchnavError", "__version__", *sorted(_PUBLIC)]
+
+
+def __getattr__(name: str):
+    if name in _PUBLIC:
+        value = getattr(importlib.import_module(_PUBLIC[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'torchnav' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_PUBLIC))

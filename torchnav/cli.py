@@ -1,98 +1,128 @@
-"""The ``torchnav`` command line: ``naive``, ``maps``, ``render``, ``eval``, ``train``, ``figures``.
+"""The ``torchnav`` command line: ``naive``, ``maps``, ``render``, ``eval``, ``genes``, ``train``,
+``tune``, ``figures``.
 
-Every subcommand takes map files or folders, or, without them, the built-in office set
-(``--n``, ``--seed``). Bad input exits with status 2 and a one-line message, never a traceback.
+Map arguments are files or folders, or, without them, the built-in office set (``--n``, ``--seed``).
+Options may come before or after positional arguments. Bad input exits with status 2 and one line
+naming the file, line or option, never a traceback. Long work shows a progress bar (tqdm) on a
+terminal and one line per generation or round otherwise.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
+CHUNK = 128  # domains per naive batch: bounded memory, and progress for long sets
 
-def _setup_threads() -> None:
-    # 2-thread torch under default OpenMP spends milliseconds per op on this kind of machine; the
-    # heavy lifting is in numba kernels that run their own threads.
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    import torch
-
-    torch.set_num_threads(1)
+WORLD_DEFAULTS = {"n": 20, "seed": 0, "vision": "paper", "radius": 5.0, "cap_factor": 10.0}
 
 
-def _add_world_args(p: argparse.ArgumentParser, maps: bool = True) -> None:
-    if maps:
-        p.add_argument("maps", nargs="*", help="map files (.map with .map.scen, .txt ASCII, .yaml ROS) or folders")
-    p.add_argument("--n", type=int, default=20, help="number of generated office maps (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="office generator seed (default 0)")
-    p.add_argument("--vision", choices=["paper", "disk"], default="paper", help="vision rule (default paper)")
-    p.add_argument("--radius", type=float, default=5, help="vision radius r (default 5)")
-    p.add_argument("--cap-factor", type=float, default=10.0, help="step cap = factor * |p*| (default 10)")
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+# --------------------------------------------------------------------------------------------------
+# shared arguments
+# --------------------------------------------------------------------------------------------------
+def _add_maps(p: argparse.ArgumentParser) -> None:
+    p.add_argument("maps", nargs="*", help="map files (.map with .map.scen, .txt ASCII, .yaml ROS) or folders")
+    p.add_argument("-r", "--recursive", action="store_true", help="also read maps in subfolders of folder arguments")
 
 
-def _domains(args):
+def _add_world_args(p: argparse.ArgumentParser) -> None:
+    """The world options; their defaults are None so that a run's own settings can refuse them."""
+    p.add_argument("--n", type=int, default=None, help="number of generated office maps (default 20)")
+    p.add_argument("--seed", type=int, default=None, help="office generator seed (default 0)")
+    p.add_argument("--vision", choices=["paper", "disk"], default=None, help="vision rule (default paper)")
+    p.add_argument("--radius", type=float, default=None, help="vision radius r (default 5)")
+    p.add_argument("--cap-factor", type=float, default=None, help="step cap = factor * |p*|, >= 1 (default 10)")
+    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N (default cpu)")
+
+
+def _world(args, name: str):
+    return getattr(args, name) if getattr(args, name) is not None else WORLD_DEFAULTS[name]
+
+
+def _check_n(args):
     from torchnav.errors import ConfigError
 
-    if getattr(args, "maps", None):
+    n = _world(args, "n")
+    if n < 1:
+        raise ConfigError("--n", f"must be >= 1, got {n}")
+    return n
+
+
+def _domain_chunks(args):
+    """``(total, iterator of domain lists)``: the MAPS given, or the office set generated chunk by chunk."""
+    if args.maps:
         from torchnav.world.maps import load_many
 
-        return load_many(args.maps)
+        doms = load_many(args.maps, recursive=args.recursive)
+        return len(doms), (doms[i : i + CHUNK] for i in range(0, len(doms), CHUNK))
     from torchnav.world.office import office
 
-    if args.n < 1:
-        raise ConfigError("--n", f"must be >= 1, got {args.n}")
-    return office(n=args.n, seed=args.seed)
+    n, seed = _check_n(args), _world(args, "seed")
+    return n, (office(n=min(CHUNK, n - i), seed=seed, start=i) for i in range(0, n, CHUNK))
+
+
+def _domains(args) -> list:
+    return [d for chunk in _domain_chunks(args)[1] for d in chunk]
 
 
 def _env_config(args):
     from torchnav.world.env import EnvConfig
 
-    r = int(args.radius) if float(args.radius).is_integer() else args.radius
-    return EnvConfig(radius=r, vision=args.vision, cap_factor=args.cap_factor)
+    r = _world(args, "radius")
+    r = int(r) if float(r).is_integer() else r
+    return EnvConfig(radius=r, vision=_world(args, "vision"), cap_factor=_world(args, "cap_factor"))
 
 
-def _run_naive(domains, config, device, record=False, chunk=128):
-    """Roll out pi_0 (the fused engine) in chunks of domains with a progress bar.
+def _bar(total: int, desc: str, unit: str):
+    """A tqdm bar on stderr that fits the terminal; disabled (None) when stderr is not a terminal."""
+    from tqdm.auto import tqdm
 
-    Returns ``(results, trajectory of the first chunk or None, world of the first chunk, state of it)``.
-    """
+    bar = tqdm(total=total, desc=desc, unit=unit, dynamic_ncols=True, leave=True, disable=None, file=sys.stderr)
+    return bar
+
+
+# --------------------------------------------------------------------------------------------------
+# naive, maps, render
+# --------------------------------------------------------------------------------------------------
+def _naive_results(chunks, total, config, device, desc="naive"):
+    """pi_0 (the fused engine) over the domain chunks, with a progress bar; returns the result rows."""
     from torchnav.world.env import make_world
     from torchnav.world.metrics import domain_results
     from torchnav.world.planning import naive_rollout
-    from torchnav.progress import Progress
 
-    bar = Progress(len(domains), "naive")
-    results, first = [], None
-    for i in range(0, len(domains), chunk):
-        world = make_world(domains[i : i + chunk], config, device)
-        state, traj = naive_rollout(world, record=record)
-        results += domain_results(world, state)
-        if first is None:
-            first = (world, state, traj)
-        bar.update(len(results), force=True)
-    bar.close()
-    return results, first
+    results = []
+    with _bar(total, desc, "map") as bar:
+        for doms in chunks:
+            world = make_world(doms, config, device)
+            state, _ = naive_rollout(world)
+            results += domain_results(world, state)
+            bar.update(len(doms))
+    return results
 
 
 def cmd_naive(args) -> int:
     from torchnav.world.metrics import format_table, summarize
 
-    domains = _domains(args)
+    config = _env_config(args)
+    total, chunks = _domain_chunks(args)
     if args.unknown_cost is not None and args.unknown_cost != 1:
         from torchnav.world.env import make_world
         from torchnav.world.metrics import domain_results
         from torchnav.world.planning import cautious_rollout
 
-        world = make_world(domains, _env_config(args), args.device)
-        state, _ = cautious_rollout(world, args.unknown_cost)
-        results = domain_results(world, state)
-        title = f"cautious planner (unknown cells cost {args.unknown_cost:g}), vision={args.vision}, r={args.radius:g}"
+        results = []
+        with _bar(total, "cautious", "map") as bar:
+            for doms in chunks:
+                world = make_world(doms, config, args.device)
+                state, _ = cautious_rollout(world, args.unknown_cost)
+                results += domain_results(world, state)
+                bar.update(len(doms))
+        title = f"cautious planner (unknown cells cost {args.unknown_cost:g}), vision={config.vision}, r={config.radius:g}"
     else:
-        results, _ = _run_naive(domains, _env_config(args), args.device)
-        title = f"naive planner pi_0, vision={args.vision}, r={args.radius:g}"
+        results = _naive_results(chunks, total, config, args.device)
+        title = f"naive planner pi_0, vision={config.vision}, r={config.radius:g}"
     summary = summarize(results)
     if args.json:
         print(json.dumps({"domains": results, "summary": summary}, indent=2))
@@ -102,27 +132,37 @@ def cmd_naive(args) -> int:
 
 
 def cmd_maps(args) -> int:
+    from torchnav.errors import ConfigError
     from torchnav.world.maps import write_movingai
     from torchnav.world.office import office
 
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", f"{out} exists and is not a folder (expected a folder to write the maps into)")
+    n = _check_n(args)
     out.mkdir(parents=True, exist_ok=True)
-    for d in office(n=args.n, seed=args.seed):
-        write_movingai(d, out / f"{d.name}.map")
-    print(f"wrote {args.n} office maps (seed {args.seed}) to {out}/ as .map + .map.scen")
+    seed = _world(args, "seed")
+    with _bar(n, "maps", "map") as bar:
+        for i in range(0, n, CHUNK):
+            for d in office(n=min(CHUNK, n - i), seed=seed, start=i):
+                write_movingai(d, out / f"{d.name}.map")
+                bar.update(1)
+    print(f"wrote {n} office maps (seed {seed}) to {out}/ as .map + .map.scen")
     return 0
 
 
 def cmd_render(args) -> int:
     from torchnav.errors import ConfigError
-    from torchnav.world.planning import shortest_path
     from torchnav.report.render import save_domain_png
+    from torchnav.world.env import make_world
+    from torchnav.world.planning import naive_rollout, shortest_path
 
     domains = _domains(args)
     if not 0 <= args.index < len(domains):
         raise ConfigError("--index", f"must be in 0..{len(domains) - 1}, got {args.index}")
     d = domains[args.index]
-    _, (world, state, traj) = _run_naive([d], _env_config(args), args.device, record=True)
+    world = make_world([d], _env_config(args), args.device)
+    state, traj = naive_rollout(world, record=True)
     paths = [{"path": traj[:, 0].cpu().numpy(), "label": f"naive |p| = {int(state.steps[0])}", "color": "tab:red"}]
     if args.shortest:
         paths.append({"path": shortest_path(world, 0), "label": f"shortest |p*| = {int(world.pstar[0])}", "color": "tab:blue"})
@@ -136,119 +176,197 @@ def cmd_render(args) -> int:
     return 0
 
 
-def _print_results(results, summary, title):
-    from torchnav.world.metrics import format_table
+# --------------------------------------------------------------------------------------------------
+# eval and genes: a pool file, the built-in naive pool, or a run folder
+# --------------------------------------------------------------------------------------------------
+def _is_run(target: Path) -> bool:
+    return target.is_dir() or target.name == "checkpoint.pt"
 
-    print(format_table(results, summary, title=title))
+
+def _refuse_world_args_for_run(args) -> None:
+    from torchnav.errors import ConfigError
+
+    for name, flag in (("n", "--n"), ("seed", "--seed"), ("vision", "--vision"), ("radius", "--radius"),
+                       ("cap_factor", "--cap-factor")):
+        if getattr(args, name) is not None:
+            raise ConfigError(flag, "a run is evaluated with its own world settings and domains "
+                              "(give map files to evaluate it elsewhere, or --heldout)")
+
+
+def _pool_file(target: Path, device):
+    """``(pool, predicate set)`` of a pool file."""
+    from torchnav.policy.genes import load_pool
+    from torchnav.policy.predicates import predicate_set
+
+    pool = load_pool(target, device=device)
+    spec = pool.spec
+    pset = predicate_set(spec.get("preset") or "paper", int(spec["H"]), int(spec["W"]), radius=spec["radius"])
+    pset.check_spec(spec, source=str(target))
+    return pool, pset
+
+
+def _run_pset(run):
+    from torchnav.world.sets import load_sets
+
+    train, held, shape = load_sets(run.cfg.train_domains, run.cfg.heldout_domains)
+    return run.cfg.predicate_set(shape), train, held
 
 
 def cmd_eval(args) -> int:
-    """Evaluate a fixed pool: a pool file, the built-in ``naive``, a run folder or a checkpoint."""
-    from torchnav.world.env import make_world
-    from torchnav.policy.genes import load_pool, naive_pool
-    from torchnav.world.metrics import domain_results, summarize
-    from torchnav.policy.rollout import rollout_pool
-    from torchnav.policy.predicates import predicate_set
+    """Evaluate a fixed pool (a pool file, ``naive``, a run folder or a checkpoint) next to pi_0."""
+    from torchnav.errors import ConfigError
+    from torchnav.policy.rollout import evaluate_pools
 
     target = Path(args.pool)
-    if args.pool != "naive" and (target.is_dir() or target.name.endswith("checkpoint.pt")):
+    if args.pool != "naive" and _is_run(target):
         return _eval_run(args, target)
+    if args.heldout:
+        raise ConfigError("--heldout", "needs a run folder (its held-out domains); for a pool file or 'naive' "
+                          "give the maps (files, or --n / --seed)")
     fusion = args.fusion or "vote"
     domains = _domains(args)
     config = _env_config(args)
-    world = make_world(domains, config, args.device)
-    H, W = world.occupied.shape[1:]
     if args.pool == "naive":
-        pset = predicate_set(args.predicates, H, W, radius=config.radius)
+        from torchnav.policy.genes import naive_pool
+        from torchnav.policy.predicates import predicate_set
+        from torchnav.world.sets import common_shape
+
+        pset = predicate_set(args.predicates, *common_shape(domains), radius=config.radius)
         pool = naive_pool(pset, device=args.device)
     else:
-        pool = load_pool(target, device=args.device)
-        spec = pool.spec
-        pset = predicate_set(spec.get("preset") or args.predicates, int(spec["H"]), int(spec["W"]), radius=spec["radius"])
-        pset.check_spec(spec, source=str(target))
-        if (H, W) != (pset.H, pset.W):
-            world = make_world(domains, config, args.device, shape=(pset.H, pset.W))
+        pool, pset = _pool_file(target, args.device)
+    res = evaluate_pools(pset, pool, domains, config, fusion, args.device)
+    naive = None if args.pool == "naive" else _naive_results([domains], len(domains), config, args.device)
     P = pool.shape[0]
-    if P > 1:
-        from torchnav.learn.train import pool_major
-
-        world = make_world(pool_major(domains, P), config, args.device, shape=tuple(world.occupied.shape[1:]))
-    state, _ = rollout_pool(world, pset, pool, fusion)
-    res = domain_results(world, state)
-    D = len(domains)
-    pools = []
-    for p in range(P):
-        r = res[p * D : (p + 1) * D]
-        pools.append({"name": f"{args.pool}[{p}]" if P > 1 else args.pool, "fusion": fusion, "summary": summarize(r), "domains": r})
-    if args.json:
-        out = {"domains": pools[0]["domains"], "summary": pools[0]["summary"]} if P == 1 else {"pools": pools}
-        print(json.dumps(out, indent=2))
-    else:
-        for pl in pools:
-            _print_results(pl["domains"], pl["summary"], f"pool {pl['name']}, fusion {fusion}")
+    pools = [{"name": f"{args.pool}[{p}]" if P > 1 else args.pool, "fusion": fusion, **res[p]} for p in range(P)]
+    _print_pools(args, pools, naive, lambda pl: f"pool {pl['name']}, fusion {fusion}")
     return 0
 
 
 def _eval_run(args, target: Path) -> int:
-    from torchnav.learn.train import Trainer
+    from torchnav.learn.runs import load_run
+    from torchnav.policy.rollout import evaluate_pools
 
-    tr = Trainer.resume(target, log=False)
+    _refuse_world_args_for_run(args)
+    run = load_run(target)
+    pset, train, held = _run_pset(run)
     if args.maps:
         from torchnav.world.maps import load_many
 
-        domains = load_many(args.maps)
-    elif args.heldout:
-        domains = tr.heldout_domains
+        domains = load_many(args.maps, recursive=args.recursive)
+        if args.heldout:
+            from torchnav.errors import ConfigError
+
+            raise ConfigError("--heldout", "cannot be combined with map files (evaluate on one or the other)")
     else:
-        domains = tr.train_domains
-    res = tr.evaluate(domains, fusion=args.fusion)
+        domains = held if args.heldout else train
+    fusion = args.fusion or run.cfg.learn.fusion
+    res = evaluate_pools(pset, run.pool, domains, run.cfg.env, fusion, args.device)
+    naive = _naive_results([domains], len(domains), run.cfg.env, args.device)
     pools = []
-    for spec in tr.cfg.pools:
-        r = res[spec.name]
+    for spec, r in zip(run.cfg.pools, res):
         pools.append({"name": spec.name, "potential": spec.potential, "M0": spec.M0, "dM": spec.dM,
-                      "fusion": args.fusion or tr.cfg.learn.fusion, "generation": tr.generation,
-                      "summary": r["summary"], "domains": r["domains"]})
-    if args.json:
-        print(json.dumps({"pools": pools}, indent=2))
-    else:
-        for pl in pools:
-            _print_results(pl["domains"], pl["summary"], f"pool {pl['name']} ({pl['potential']}), generation {pl['generation']}")
+                      "fusion": fusion, "kind": run.kind, "generation": run.generation, **r})
+    what = "generation" if run.kind == "train" else "rounds"
+    _print_pools(args, pools, naive, lambda pl: f"pool {pl['name']} ({pl['potential']}), {what} {pl['generation']}")
     return 0
 
 
+def _print_pools(args, pools, naive, title) -> None:
+    from torchnav.world.metrics import format_table, summarize
+
+    if args.json:
+        out = {"pools": pools}
+        if len(pools) == 1 and "potential" not in pools[0]:
+            out = {"domains": pools[0]["domains"], "summary": pools[0]["summary"]}
+        if naive is not None:
+            out["naive"] = {"domains": naive, "summary": summarize(naive)}
+        print(json.dumps(out, indent=2))
+        return
+    for pl in pools:
+        print(format_table(pl["domains"], pl["summary"], title=title(pl), naive=naive))
+        print()
+
+
+def cmd_genes(args) -> int:
+    """Print a run's (or pool file's) learned genes as readable rules, strongest first."""
+    from torchnav.errors import ConfigError
+    from torchnav.policy.genes import describe
+
+    target = Path(args.run)
+    if _is_run(target):
+        from torchnav.learn.runs import load_run
+
+        run = load_run(target)
+        pool, names = run.pool, run.pool_names
+        pset = _run_pset(run)[0]
+        head = f"{target}: {run.kind} run, {'generation' if run.kind == 'train' else 'rounds'} {run.generation}"
+    else:
+        pool, pset = _pool_file(target, "cpu")
+        names = [f"{target.name}[{p}]" for p in range(pool.shape[0])]
+        head = f"{target}: pool file"
+    if args.pool is not None and args.pool not in names:
+        raise ConfigError("--pool", f"no pool {args.pool!r} (expected one of {names})")
+    if args.top < 1:
+        raise ConfigError("--top", f"must be >= 1, got {args.top}")
+    print(head)
+    for p, name in enumerate(names):
+        if args.pool is not None and name != args.pool:
+            continue
+        live, active = int(pool.alive[p].sum()), int(pool.active[p].sum())
+        print(f"\n{name}: {live} live genes, {active} active; the {min(args.top, live)} heaviest:")
+        print(describe(pool, pset.names, k=args.top, p=p, terms=args.terms))
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------
+# train, tune, figures
+# --------------------------------------------------------------------------------------------------
 def _run_config(args):
     """``(config, run name)`` of ``train``/``tune``: the TOML file, ``--set`` and ``--device``
-    overrides, and ``--name`` (default: the config's name)."""
+    overrides, and ``--name`` (default: the config's name; a plain folder name inside ``--runs``)."""
     from dataclasses import replace
 
     from torchnav.learn.config import load_config
+    from torchnav.learn.runs import check_run_name
 
     overrides = list(args.set or [])
     if args.device:
         overrides.append(f'device="{args.device}"')
     cfg = load_config(args.config, overrides)
-    name = args.name or cfg.name
+    name = check_run_name(args.name if args.name is not None else cfg.name, "--name" if args.name is not None else "name")
     return replace(cfg, name=name), name
 
 
+def _costs_line(pools: dict) -> str:
+    parts = []
+    for k, v in pools.items():
+        held = f"/{v['heldout']['mean_cost']:.3f}" if "heldout" in v else ""
+        parts.append(f"{k} {v['mean_cost']:.3f}{held}")
+    return " ".join(parts)
+
+
 def cmd_train(args) -> int:
-    from torchnav.progress import Progress
-    from torchnav.learn.train import Trainer, prepare_run_dir
+    from torchnav.learn.runs import check_run_dir, prepare_run_dir
+    from torchnav.learn.train import Trainer
 
     cfg, name = _run_config(args)
-    run_dir = prepare_run_dir(Path(args.runs) / name, args.resume, args.overwrite)
-    if args.resume and (run_dir / "checkpoint.pt").exists():
-        tr = Trainer.resume(run_dir, cfg)
-    else:
-        tr = Trainer(cfg, run_dir)
-    bar = Progress(cfg.generations, f"train {name}")
-    bar.update(tr.generation, force=True)
+    run_dir = Path(args.runs) / name
+    check_run_dir(run_dir, args.resume, args.overwrite)
+    # the trainer validates the config and loads the maps; it writes nothing before its first generation
+    tr = Trainer.resume(run_dir, cfg) if args.resume and (run_dir / "checkpoint.pt").exists() else Trainer(cfg, run_dir)
+    prepare_run_dir(run_dir, args.resume, args.overwrite)
+    bar = _bar(cfg.generations, f"train {name}", "gen")
+    bar.update(tr.generation)
 
     def report(m):
-        costs = "  ".join(f"{k} C {v['mean_cost']:.3f} dev {100 * v['deviation_rate']:.1f}%" for k, v in m["pools"].items())
-        bar.update(m["generation"] + 1, extra=costs, force=True)
-        if not bar.enabled:
-            print(f"generation {m['generation']:3d}  {costs}  ({m['robot_steps_per_s']:.0f} robot-steps/s)", flush=True)
+        line = _costs_line(m["pools"])
+        bar.set_postfix_str(f"C {line}", refresh=False)
+        bar.update(1)
+        if bar.disable:
+            devs = " ".join(f"{k} {100 * v['deviation_rate']:.1f}%" for k, v in m["pools"].items())
+            print(f"generation {m['generation']:3d}  C {line}  deviations {devs}  "
+                  f"({m['robot_steps_per_s']:.0f} robot-steps/s)", flush=True)
 
     tr.train(callback=report)
     bar.close()
@@ -258,39 +376,53 @@ def cmd_train(args) -> int:
 
 def cmd_tune(args) -> int:
     from torchnav.learn.gradient import Tuner
-    from torchnav.learn.train import prepare_run_dir
+    from torchnav.learn.runs import check_run_dir, prepare_run_dir
 
     cfg, name = _run_config(args)
     run_dir = Path(args.runs) / name
-    tuner = Tuner(cfg, run_dir)  # validates the config and loads the maps before anything is touched
-    prepare_run_dir(run_dir, False, args.overwrite)
+    check_run_dir(run_dir, False, args.overwrite, can_resume=False)
+    tuner = Tuner(cfg, run_dir)  # validates the config and loads the maps; writes nothing before run()
+    prepare_run_dir(run_dir, False, args.overwrite, can_resume=False)
+    bar = _bar(cfg.tune.rounds + 1, f"tune {name}", "round")
 
     def report(m):
         parts = []
         for k, v in m["pools"].items():
             held = f" heldout {v['heldout']['mean_cost']:.3f}" if "heldout" in v else ""
             parts.append(f"{k} C {v['mean_cost']:.3f}{held} dev {100 * v['deviation_rate']:.1f}%")
-        print(f"round {m['round']:2d}  " + "  ".join(parts) + f"  ({m['seconds']:.1f} s)", flush=True)
+        bar.set_postfix_str(_costs_line(m["pools"]), refresh=False)
+        bar.update(1)
+        if bar.disable:
+            print(f"round {m['round']:2d}  " + "  ".join(parts) + f"  ({m['seconds']:.1f} s)", flush=True)
 
     tuner.run(callback=report)
-    print(f"run {name}: best pools in {run_dir / 'pool.pt'} (torchnav eval {run_dir / 'pool.pt'}), "
+    bar.close()
+    print(f"run {name}: best pools in {run_dir / 'pool.pt'} (torchnav eval {run_dir}), "
           f"TensorBoard events and history.json in {run_dir}/")
     return 0
 
 
 def cmd_figures(args) -> int:
+    from torchnav.learn.runs import load_run
     from torchnav.report.figures import draw_run_figures
+    from torchnav.world.sets import load_sets
 
-    for f in draw_run_figures(args.run, args.out, pool=args.pool):
+    run = load_run(args.run)
+    train, _, shape = load_sets(run.cfg.train_domains, run.cfg.heldout_domains)
+    for f in draw_run_figures(run.history, train[0], run.cfg.env, shape, args.out, pool=args.pool):
         print(f"wrote {f}")
     return 0
 
 
+# --------------------------------------------------------------------------------------------------
+# the parser
+# --------------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="torchnav", description="Evolving LCS navigation policies in partially observable grids.")
-    sub = ap.add_subparsers(dest="command", required=True)
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("naive", help="evaluate the naive freespace planner pi_0")
+    _add_maps(p)
     _add_world_args(p)
     p.add_argument("--unknown-cost", type=float, default=None, metavar="K",
                    help="plan with unknown cells costing K (> 0) instead of 1: the cautious planner, not pi_0 "
@@ -300,21 +432,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("maps", help="write the generated office maps as Moving AI .map + .map.scen")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--n", type=int, default=20)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n", type=int, default=None, help="number of maps (default 20)")
+    p.add_argument("--seed", type=int, default=None, help="generator seed (default 0)")
     p.set_defaults(func=cmd_maps)
 
     p = sub.add_parser("render", help="draw a domain with the naive path as a PNG (the paper's Figure 2)")
+    _add_maps(p)
     _add_world_args(p)
     p.add_argument("--index", type=int, default=0, help="which domain of the set (default 0)")
-    p.add_argument("--out", required=True, help="PNG file to write")
+    p.add_argument("--out", required=True, help="PNG file to write ('.png' is added if missing)")
     p.add_argument("--triangles", action="store_true", help="mark each step with a heading triangle")
     p.add_argument("--shortest", action="store_true", help="also draw a shortest path")
     p.add_argument("--memory", action="store_true", help="shade the cells the robot never saw")
     p.set_defaults(func=cmd_render)
 
-    p = sub.add_parser("eval", help="evaluate a fixed gene pool (file, 'naive', run folder or checkpoint)")
-    p.add_argument("pool", help="a pool file, 'naive' (the 3 naive genes), a run folder or a checkpoint.pt")
+    p = sub.add_parser("eval", help="evaluate a fixed gene pool (file, 'naive', run folder or checkpoint) next to pi_0")
+    p.add_argument("pool", help="a pool file, 'naive' (the 3 naive genes), a run folder (train or tune) or a checkpoint.pt")
+    _add_maps(p)
     _add_world_args(p)
     p.add_argument("--fusion", choices=["max", "vote"], default=None,
                    help="fusion rule (default: vote for pool files, the run's own rule for runs)")
@@ -323,10 +457,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=cmd_eval)
 
+    p = sub.add_parser("genes", help="print a run's (or pool file's) genes as readable rules")
+    p.add_argument("run", help="a run folder (train or tune), a checkpoint.pt or a pool file")
+    p.add_argument("--pool", default=None, help="only this pool of the run (default: every pool)")
+    p.add_argument("--top", type=int, default=10, help="genes per pool, heaviest first (default 10)")
+    p.add_argument("--terms", type=int, default=4, help="terms printed per condition (default 4)")
+    p.set_defaults(func=cmd_genes)
+
     p = sub.add_parser("train", help="train gene pools (TensorBoard events and checkpoints in runs/NAME/)")
     p.add_argument("--config", required=True, help="TOML run file, e.g. configs/paper.toml")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable), e.g. learn.beta=2")
-    p.add_argument("--name", default=None, help="run name (default: the config's name)")
+    p.add_argument("--name", default=None, help="run name, a folder inside --runs (default: the config's name)")
     p.add_argument("--runs", default="runs", help="folder of runs (default runs/)")
     p.add_argument("--resume", action="store_true", help="continue an existing run")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run")
@@ -336,7 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("tune", help="tune alpha by gradient on the true-map regret (DAgger); pools in runs/NAME/pool.pt")
     p.add_argument("--config", required=True, help="TOML run file (its [tune] table), e.g. configs/tune.toml")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable), e.g. tune.lr=0.1")
-    p.add_argument("--name", default=None, help="run name (default: the config's name)")
+    p.add_argument("--name", default=None, help="run name, a folder inside --runs (default: the config's name)")
     p.add_argument("--runs", default="runs", help="folder of runs (default runs/)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run")
     p.add_argument("--device", default=None, help="torch device (overrides the config)")
@@ -344,17 +485,32 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("figures", help="draw the paper's figures (PNG) from a finished run")
     p.add_argument("run", help="a run folder (runs/NAME) or its checkpoint.pt")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True, help="output folder (files of the same names there are replaced)")
     p.add_argument("--pool", default=None, help="pool whose paths Figure 1 shows (default: the first)")
     p.set_defaults(func=cmd_figures)
     return ap
 
 
+def parse_args(argv=None) -> argparse.Namespace:
+    """Parse ``argv``; options may follow positional arguments (``naive A.map --json B.map``).
+
+    argparse's intermixed parsing does not combine with subcommands, so the command picks its own
+    subparser, which then parses the rest intermixed.
+    """
+    ap = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
+    if argv and argv[0] in sub.choices:
+        args = sub.choices[argv[0]].parse_intermixed_args(argv[1:])
+        args.command = argv[0]
+        return args
+    return ap.parse_args(argv)  # help, version, or an unknown command: argparse's own message
+
+
 def main(argv=None) -> int:
+    args = parse_args(argv)
     from torchnav.errors import TorchnavError
 
-    args = build_parser().parse_args(argv)
-    _setup_threads()
     try:
         return args.func(args)
     except TorchnavError as e:
@@ -363,6 +519,14 @@ def main(argv=None) -> int:
     except FileNotFoundError as e:
         print(f"torchnav: error: {e.filename or e}: no such file", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the output was piped into e.g. `head`, which stopped reading
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except KeyboardInterrupt:
+        print("torchnav: interrupted (checkpoints and pool files are written atomically)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

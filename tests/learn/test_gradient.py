@@ -139,7 +139,7 @@ def test_tuning_pool_starts_as_pi0():
     pool = tuning_pool(pset, 2, TuneConfig(extra_per_action=3), 1.0, torch.Generator().manual_seed(1))
     assert pool.shape[:2] == (2, 12) and bool(pool.alive.all())
     check_columns(pool, family_columns(pset, FAMS))
-    from torchnav.learn.train import pool_major
+    from torchnav.policy.rollout import pool_major
 
     _, _, dev = collect(make_world(pool_major(doms, 2), EnvConfig()), pset, pool, FAMS)
     assert dev.tolist() == [0, 0]
@@ -251,7 +251,7 @@ def test_tune_config_errors_name_the_key_and_file(tmp_path):
         TuneConfig(max_samples=0)
     with pytest.raises(ConfigError, match="tune.rounds"):
         TuneConfig(rounds=True)
-    from torchnav.learn.genetic import LearnConfig
+    from torchnav.learn.config import LearnConfig
 
     with pytest.raises(ConfigError, match="learn.fusion"):
         Tuner(replace(_tiny_cfg(), learn=LearnConfig(fusion="max")))

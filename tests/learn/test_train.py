@@ -7,11 +7,15 @@ from dataclasses import replace
 import pytest
 import torch
 
+from conftest import REPO
 from torchnav.learn.config import DomainsConfig, PoolSpec, TrainConfig, apply_overrides, from_dict, load_config, to_dict
 from torchnav.errors import ConfigError
-from torchnav.learn.genetic import LearnConfig, delta_cost, field_at, vote_shares
+from torchnav.learn.config import LearnConfig
+from torchnav.learn.credit import delta_cost, field_at, vote_shares
 from torchnav.policy.rollout import Rollout
-from torchnav.learn.train import Trainer, initial_pool, learning_episode, load_checkpoint, pool_major, prepare_run_dir
+from torchnav.learn.runs import load_checkpoint, prepare_run_dir
+from torchnav.learn.train import Trainer, initial_pool, learning_episode
+from torchnav.policy.rollout import pool_major
 
 SMALL = dict(n=3, height=40, width=40)
 
@@ -149,7 +153,7 @@ def test_bad_config_names_the_key_and_file(tmp_path):
 def test_shipped_configs_load():
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[2] / "configs"
+    root = REPO / "configs"
     paper = load_config(root / "paper.toml")
     assert paper.learn.fusion == "vote" and paper.predicates == "paper" and paper.env.radius == 5
     assert [p.potential for p in paper.pools] == ["supervised", "retrospective", "classical"]

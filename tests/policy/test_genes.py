@@ -85,7 +85,7 @@ def test_load_bad_files(tmp_path):
     with pytest.raises(ConfigError, match="no such pool file"):
         load_pool(tmp_path / "missing.pt")
     torch.save({"format": "something-else"}, tmp_path / "other.pt")
-    with pytest.raises(ConfigError, match="not a torchnav gene pool"):
+    with pytest.raises(ConfigError, match="not a torchnav pool file"):
         load_pool(tmp_path / "other.pt")
 
 

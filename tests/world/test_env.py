@@ -140,7 +140,8 @@ def test_env_wrapper():
 @pytest.mark.parametrize(
     "kwargs, field",
     [({"radius": 0}, "radius"), ({"radius": -2}, "radius"), ({"vision": "eagle"}, "vision"),
-     ({"cap_factor": 0}, "cap_factor"), ({"cap_factor": -1.0}, "cap_factor")],
+     ({"cap_factor": 0}, "cap_factor"), ({"cap_factor": -1.0}, "cap_factor"),
+     ({"cap_factor": 0.99}, "cap_factor")],
 )
 def test_bad_config_names_the_field(kwargs, field):
     with pytest.raises(ConfigError, match=field):

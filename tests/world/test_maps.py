@@ -12,6 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import SHARED_MAPS
 from torchnav.world.domain import SOUTH, default_placement, make_domain
 from torchnav.errors import MapFormatError
 from torchnav.world.maps import (
@@ -30,7 +31,7 @@ from torchnav.world.maps import (
     write_ros,
 )
 
-MAPS = Path(__file__).resolve().parents[3] / "shared" / "maps"
+MAPS = SHARED_MAPS
 needs_maps = pytest.mark.skipif(not MAPS.is_dir(), reason="shared/maps not present")
 
 # From shared/maps/README.md, "Summary": rows x cols, start (row, col), goal (row, col), path len.

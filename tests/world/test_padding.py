@@ -151,7 +151,7 @@ def test_learning_credit_is_the_same_alone_and_padded(potential):
     from dataclasses import replace
 
     from torchnav.learn.config import PoolSpec, TrainConfig
-    from torchnav.learn.genetic import LearnConfig
+    from torchnav.learn.config import LearnConfig
     from torchnav.learn.train import learning_episode
 
     rng = np.random.default_rng(7)

@@ -250,8 +250,11 @@ def test_fused_lazy_engine_equals_exact_step_engine(rng, vision, radius):
 
 
 def test_fused_engine_respects_the_cap(rng):
-    d = random_domain(rng, 20, 20, 0.3)
-    world = make_world([d], EnvConfig(cap_factor=0.5))  # cap below |p*|: must fail at the cap
+    for _ in range(100):  # a map where pi_0 is not optimal, so that a cap of exactly |p*| stops it
+        d = random_domain(rng, 20, 20, 0.3)
+        world = make_world([d], EnvConfig(cap_factor=1.0))
+        if not bool(naive_rollout(world)[0].success[0]):
+            break
     s1, t1 = naive_rollout(world, record=True, engine="fused")
     s2, t2 = naive_rollout(world, record=True, engine="step")
     assert not bool(s1.success[0]) and int(s1.steps[0]) == int(world.cap[0])

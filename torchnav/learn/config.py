@@ -12,46 +12,158 @@ import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from torchnav.world.env import EnvConfig
 from torchnav.errors import ConfigError
-from torchnav.learn.gradient import TuneConfig
-from torchnav.learn.genetic import POTENTIALS, LearnConfig
+from torchnav.world.env import EnvConfig
+from torchnav.world.sets import DomainsConfig
+
+POTENTIALS = ("supervised", "classical", "retrospective")
 
 
 @dataclass(frozen=True)
-class DomainsConfig:
-    """Where a run's domains come from.
+class LearnConfig:
+    """Learner settings shared by every pool of a run.
 
     Attributes:
-        n: number of generated office maps (ignored when ``paths`` is given); 0 = none.
-        seed: office generator seed.
-        height, width: office map size.
-        paths: map files or folders instead of generated maps.
+        fusion: ``"vote"`` (pi_2, the paper's choice) or ``"max"`` (pi_1).
+        beta: reward scale, ``R = beta * dC``.
+        capacity: gene slots ``G`` per pool.
+        active_size: ``N``, the size of the active zone.
+        min_life: steps a gene must live before it may become active.
+        w_seed: initial weight of the 3 naive seed genes (they start mature and active).
+        w0: initial weight of every child gene.
+        w_min: a gene whose weight falls to ``w_min`` or below dies.
+        n_new: random new genes per generation.
+        n_mutate: Gaussian alpha mutations per generation (children of weight-chosen parents).
+        sigma: standard deviation of the alpha mutation, relative to the gene's mean ``|alpha|``.
+        p_add_term: probability that a mutation also adds one new random term. Note that a condition
+            is invariant to the scale of ``alpha``, so Gaussian noise alone turns a one-term gene (the
+            naive seeds) into an exact clone, or, when the noise flips the sign, into its negation.
+        n_action_mutate: action mutations per generation.
+        n_crossover: crossovers per generation (two weight-chosen parents, uniform mask).
+        n_terms: terms of a new random gene.
+        gene_families: predicate families new random genes and added terms draw from
+            (empty = every predicate). Names are family names (``obstacle``, not ``obstacles``); an
+            unknown name is an error.
+        blocked_cost: charge for a step that leaves the state unchanged (a forward into an obstacle):
+            such a step gets ``dC = -blocked_cost / rho(s0)`` instead of the 0 that every potential
+            gives it (``s' = s``). Default 0 is the paper's reward ``R = beta * dC`` exactly. Why it
+            exists: under ``R = beta * dC`` a gene that drives a robot into a wall is never penalised,
+            and a stateless policy that blocks once blocks until the step cap (same state, same
+            decision). Under pi_2 such genes are easy to make (ties go to forward, so any forward gene
+            with ``c = 1`` beats a turning naive gene), and they were what made the untuned learner
+            collapse (almost all of its deviations from the naive action were blocked forwards). The
+            naive policy never walks into a known wall, so the charge never touches the naive genes,
+            and only blocked steps change.
+        keep_seeds: the 3 naive seed genes (slots 0..2 of a seeded pool) never die (their weight is
+            held at ``w_min``) and are always in the active zone (counted in ``N``). Default False (the
+            paper's rule: every gene can die). Why it exists: pi_2 has no fallback but forward, so if the
+            seed for some action dies, or is outranked out of the top ``N`` (weights are sums of credit,
+            and forward genes earn far more of it than turning genes), a state that needs that turn can
+            only be left by forward: the robot blocks until the cap, and with no voter for that step
+            nobody is ever charged for it. Kept seeds still only vote: their votes are averaged with
+            every other gene of their action, so they do not dictate the policy.
     """
 
-    n: int = 20
-    seed: int = 0
-    height: int = 100
-    width: int = 100
-    paths: tuple = ()
+    fusion: str = "vote"
+    beta: float = 1.0
+    capacity: int = 64
+    active_size: int = 32
+    min_life: int = 200
+    w_seed: float = 1.0
+    w0: float = 0.2
+    w_min: float = 0.01
+    n_new: int = 6
+    n_mutate: int = 6
+    sigma: float = 0.5
+    p_add_term: float = 0.3
+    n_action_mutate: int = 2
+    n_crossover: int = 4
+    n_terms: int = 2
+    gene_families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
+    blocked_cost: float = 0.0
+    keep_seeds: bool = False
 
     def __post_init__(self):
-        for f in ("n", "height", "width"):
+        if self.fusion not in ("vote", "max"):
+            raise ConfigError("learn.fusion", f"must be 'vote' or 'max', got {self.fusion!r}")
+        for f in ("beta", "w_seed", "w0", "sigma", "blocked_cost"):
+            v = getattr(self, f)
+            if not isinstance(v, (int, float)) or not v >= 0:
+                raise ConfigError(f"learn.{f}", f"must be a number >= 0, got {v!r}")
+        if not self.w_seed > self.w_min or not self.w0 > self.w_min:
+            raise ConfigError("learn.w_min", f"must be below w_seed and w0, got {self.w_min!r}")
+        if not isinstance(self.keep_seeds, bool):
+            raise ConfigError("learn.keep_seeds", f"must be true or false, got {self.keep_seeds!r}")
+        if not isinstance(self.gene_families, tuple) or not all(isinstance(f, str) for f in self.gene_families):
+            raise ConfigError("learn.gene_families", f"must be a list of predicate family names, got {self.gene_families!r}")
+        if not 0 <= self.p_add_term <= 1:
+            raise ConfigError("learn.p_add_term", f"must be in [0, 1], got {self.p_add_term!r}")
+        for f in ("capacity", "active_size", "n_terms"):
+            v = getattr(self, f)
+            if not isinstance(v, int) or v < 1:
+                raise ConfigError(f"learn.{f}", f"must be an integer >= 1, got {v!r}")
+        for f in ("min_life", "n_new", "n_mutate", "n_action_mutate", "n_crossover"):
             v = getattr(self, f)
             if not isinstance(v, int) or v < 0:
-                raise ConfigError(f, f"must be an integer >= 0, got {v!r}")
+                raise ConfigError(f"learn.{f}", f"must be an integer >= 0, got {v!r}")
+        if self.capacity < 3:
+            raise ConfigError("learn.capacity", f"must hold the 3 naive genes (>= 3), got {self.capacity}")
+        if self.keep_seeds and self.active_size < 3:
+            raise ConfigError("learn.active_size", f"must hold the 3 kept naive genes (>= 3) with keep_seeds, got {self.active_size}")
+        if self.active_size > self.capacity:
+            raise ConfigError("learn.active_size", f"N = {self.active_size} exceeds the capacity {self.capacity}")
 
-    def load(self):
-        """The list of :class:`~torchnav.world.domain.Domain` this describes."""
-        if self.paths:
-            from torchnav.world.maps import load_many
 
-            return load_many(list(self.paths))
-        if self.n == 0:
-            return []
-        from torchnav.world.office import office
+@dataclass(frozen=True)
+class TuneConfig:
+    """Settings of ``torchnav tune`` (the ``[tune]`` table of a run file).
 
-        return office(n=self.n, seed=self.seed, height=self.height, width=self.width)
+    Attributes:
+        rounds: DAgger rounds (roll out the hard policy, add its states, tune).
+        steps: Adam steps per round.
+        lr: Adam learning rate on ``alpha``.
+        tau: temperature of the relaxation (:func:`soft_vote`); smaller is closer to pi_2.
+        families: predicate families whose columns are collected and tuned (names as in
+            ``learn.gene_families``).
+        extra_per_action: extra genes per action next to the 3 naive seeds, the free parameters
+            beyond the seeds. Each starts as its action's seed plus ``n_terms`` random terms over
+            ``families`` of total ``|alpha|`` mass ``init_scale`` (the seed term has mass 1), so the
+            initial hard policy is still pi_0 (a fully random gene usually is not: under pi_2 a
+            forward gene with ``c = 1`` ties with, and so beats, every naive turn).
+        n_terms: random terms of each extra gene's initial alpha.
+        init_scale: ``|alpha|`` mass of those random terms, relative to the seed term; below 1.
+        w_extra: weight of each extra gene (the seeds have ``learn.w_seed``). Weights are not tuned.
+        tune_seeds: also tune the seeds' alpha (else they stay one-hot on ``naive[a]``).
+        max_samples: keep at most this many collected states per pool (the newest).
+    """
+
+    rounds: int = 8
+    steps: int = 200
+    lr: float = 0.05
+    tau: float = 0.3
+    families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
+    extra_per_action: int = 4
+    n_terms: int = 3
+    init_scale: float = 0.1
+    w_extra: float = 0.5
+    tune_seeds: bool = True
+    max_samples: int = 400_000
+
+    def __post_init__(self):
+        for f, lo in (("rounds", 0), ("steps", 0), ("extra_per_action", 0), ("n_terms", 1), ("max_samples", 1)):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ConfigError(f"tune.{f}", f"must be an integer >= {lo}, got {v!r}")
+        if not isinstance(self.tune_seeds, bool):
+            raise ConfigError("tune.tune_seeds", f"must be true or false, got {self.tune_seeds!r}")
+        if isinstance(self.init_scale, bool) or not isinstance(self.init_scale, (int, float)) or not 0 <= self.init_scale < 1:
+            raise ConfigError("tune.init_scale", f"must be a number in [0, 1), got {self.init_scale!r}")
+        for f in ("lr", "tau", "w_extra"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
+                raise ConfigError(f"tune.{f}", f"must be a finite number > 0, got {v!r}")
+        if not isinstance(self.families, tuple) or not self.families or not all(isinstance(f, str) for f in self.families):
+            raise ConfigError("tune.families", f"must be a non-empty list of predicate family names, got {self.families!r}")
 
 
 @dataclass(frozen=True)
@@ -134,6 +246,12 @@ class TrainConfig:
 
         if self.predicates not in PRESETS:
             raise ConfigError("predicates", f"must be one of {sorted(PRESETS)}, got {self.predicates!r}")
+
+    def predicate_set(self, shape: tuple[int, int]):
+        """The run's predicate set (preset ``predicates``, radius ``env.radius``) for ``shape = (H, W)``."""
+        from torchnav.policy.predicates import predicate_set
+
+        return predicate_set(self.predicates, *shape, radius=self.env.radius)
 
 
 _SUB = {"env": EnvConfig, "train_domains": DomainsConfig, "heldout_domains": DomainsConfig, "learn": LearnConfig,

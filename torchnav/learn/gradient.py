@@ -29,62 +29,11 @@ from pathlib import Path
 import torch
 
 from torchnav.errors import ConfigError
+from torchnav.learn.config import TuneConfig
 from torchnav.policy.fusion import A
 from torchnav.policy.genes import GenePool, empty_pool, sample_alpha, seed_naive
 
 NO_VOTE = -1.0  # the soft score of an action nobody votes for: below every real vote (c > 0)
-
-
-@dataclass(frozen=True)
-class TuneConfig:
-    """Settings of ``torchnav tune`` (the ``[tune]`` table of a run file).
-
-    Attributes:
-        rounds: DAgger rounds (roll out the hard policy, add its states, tune).
-        steps: Adam steps per round.
-        lr: Adam learning rate on ``alpha``.
-        tau: temperature of the relaxation (:func:`soft_vote`); smaller is closer to pi_2.
-        families: predicate families whose columns are collected and tuned (names as in
-            ``learn.gene_families``).
-        extra_per_action: extra genes per action next to the 3 naive seeds, the free parameters
-            beyond the seeds. Each starts as its action's seed plus ``n_terms`` random terms over
-            ``families`` of total ``|alpha|`` mass ``init_scale`` (the seed term has mass 1), so the
-            initial hard policy is still pi_0 (a fully random gene usually is not: under pi_2 a
-            forward gene with ``c = 1`` ties with, and so beats, every naive turn).
-        n_terms: random terms of each extra gene's initial alpha.
-        init_scale: ``|alpha|`` mass of those random terms, relative to the seed term; below 1.
-        w_extra: weight of each extra gene (the seeds have ``learn.w_seed``). Weights are not tuned.
-        tune_seeds: also tune the seeds' alpha (else they stay one-hot on ``naive[a]``).
-        max_samples: keep at most this many collected states per pool (the newest).
-    """
-
-    rounds: int = 8
-    steps: int = 200
-    lr: float = 0.05
-    tau: float = 0.3
-    families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
-    extra_per_action: int = 4
-    n_terms: int = 3
-    init_scale: float = 0.1
-    w_extra: float = 0.5
-    tune_seeds: bool = True
-    max_samples: int = 400_000
-
-    def __post_init__(self):
-        for f, lo in (("rounds", 0), ("steps", 0), ("extra_per_action", 0), ("n_terms", 1), ("max_samples", 1)):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise ConfigError(f"tune.{f}", f"must be an integer >= {lo}, got {v!r}")
-        if not isinstance(self.tune_seeds, bool):
-            raise ConfigError("tune.tune_seeds", f"must be true or false, got {self.tune_seeds!r}")
-        if isinstance(self.init_scale, bool) or not isinstance(self.init_scale, (int, float)) or not 0 <= self.init_scale < 1:
-            raise ConfigError("tune.init_scale", f"must be a number in [0, 1), got {self.init_scale!r}")
-        for f in ("lr", "tau", "w_extra"):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
-                raise ConfigError(f"tune.{f}", f"must be a finite number > 0, got {v!r}")
-        if not isinstance(self.families, tuple) or not self.families or not all(isinstance(f, str) for f in self.families):
-            raise ConfigError("tune.families", f"must be a non-empty list of predicate family names, got {self.families!r}")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -146,7 +95,7 @@ def action_regret(world, pos: torch.Tensor, heading: torch.Tensor) -> torch.Tens
     ``rho(s'_a) - min_a' rho(s'_a')``, with ``rho`` the state distance to the goal (SPEC 2). The best
     action has regret 0 and leads to ``rho(s) - 1``, so off the goal the supervised reward of action
     ``a`` is ``beta * (1 - regret_a) / rho(s0)``."""
-    from torchnav.learn.genetic import field_at
+    from torchnav.learn.credit import field_at
 
     p3, h3 = next_states(world, pos, heading)
     td = world.true_dist
@@ -195,9 +144,7 @@ class Samples:
 
 def family_columns(pset, families) -> torch.Tensor:
     """``[k] int64`` the columns of ``pset`` that belong to ``families`` (unknown names are an error)."""
-    from torchnav.learn.train import allowed_mask
-
-    mask = allowed_mask(pset, tuple(families), "tune.families")
+    mask = pset.family_mask(tuple(families), "tune.families")
     if mask is None:
         raise ConfigError("tune.families", "must name at least one predicate family")
     return torch.nonzero(mask).flatten()
@@ -311,13 +258,11 @@ def tuning_pool(pset, P: int, cfg: TuneConfig, w_seed: float, generator: torch.G
     """``P`` pools of the 3 naive seeds plus ``extra_per_action`` genes per action (``G = 3 + 3 *
     extra_per_action``; ``alpha [P, G, n]``, ``action / weight [P, G]``), every gene alive and active;
     see :attr:`TuneConfig.extra_per_action`. The hard policy of the result is pi_0."""
-    from torchnav.learn.train import allowed_mask
-
     E = cfg.extra_per_action
     G = 3 + A * E
     pool = seed_naive(empty_pool(P, G, pset.spec(), device), pset.names, weight=w_seed)
     if E:
-        allowed = allowed_mask(pset, cfg.families, "tune.families")
+        allowed = pset.family_mask(cfg.families, "tune.families")
         alpha = pool.alpha.clone()
         noise = sample_alpha(generator, P * A * E, pset.n, cfg.n_terms, allowed).view(P, A * E, -1).to(device)
         noise = cfg.init_scale * noise / noise.abs().sum(-1, keepdim=True)
@@ -346,15 +291,17 @@ class Tuner:
     """
 
     def __init__(self, cfg, run_dir=None):
-        from torchnav.world.env import make_world
-        from torchnav.learn.train import pool_major, run_domains
+        from torchnav.policy.rollout import pool_major
+        from torchnav.world.env import make_world, resolve_device
+        from torchnav.world.sets import load_sets
 
         if cfg.learn.fusion != "vote":
             raise ConfigError("learn.fusion", f"the tuner relaxes pi_2 and needs 'vote', got {cfg.learn.fusion!r}")
         self.cfg, self.tc = cfg, cfg.tune
-        self.device = torch.device(cfg.device)
+        self.device = resolve_device(cfg.device)
         self.run_dir = Path(run_dir) if run_dir is not None else None
-        self.train_domains, self.heldout_domains, self.shape, self.pset = run_domains(cfg)
+        self.train_domains, self.heldout_domains, self.shape = load_sets(cfg.train_domains, cfg.heldout_domains)
+        self.pset = cfg.predicate_set(self.shape)
         self.P = len(cfg.pools)
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self.pool = tuning_pool(self.pset, self.P, self.tc, cfg.learn.w_seed, self.generator, self.device)

@@ -9,30 +9,22 @@ after another in a random order (the paper's schedule), ``P`` robots at a time.
 
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import torch
 
-from torchnav.learn.config import TrainConfig, from_dict, to_dict
-from torchnav.world.env import World, make_world
 from torchnav.errors import ConfigError
+from torchnav.learn.config import TrainConfig, from_dict, to_dict
+from torchnav.learn.credit import RetroBuffer, blocked_charge, credit, delta_cost, field_at, max_shares, vote_shares
+from torchnav.learn.genetic import apply_death, evolve, select_zones
+from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, load_checkpoint
 from torchnav.policy.genes import GenePool, atomic_save, empty_pool, pool_from_state_dict, seed_naive
-from torchnav.learn.genetic import (
-    RetroBuffer, apply_death, blocked_charge, credit, delta_cost, evolve, field_at, max_shares, select_zones, vote_shares,
-)
+from torchnav.policy.rollout import Rollout, evaluate_pools, pool_major
+from torchnav.world.env import World, make_world, resolve_device
 from torchnav.world.metrics import domain_results, summarize
-from torchnav.policy.rollout import Rollout, rollout_pool
-
-CHECKPOINT = "checkpoint.pt"
-CKPT_FORMAT = "torchnav-checkpoint"
-
-
-def pool_major(domains: list, P: int) -> list:
-    """The domain list of a ``P``-pool batch: every domain once per pool, pool-major."""
-    return [d for _ in range(P) for d in domains]
+from torchnav.world.sets import load_sets
 
 
 def initial_pool(cfg: TrainConfig, pset, device) -> GenePool:
@@ -57,41 +49,6 @@ def seed_mask(cfg: TrainConfig, device="cpu", G: int | None = None) -> torch.Ten
     m = torch.zeros(P, G, dtype=torch.bool, device=device)
     m[:, :3] = torch.tensor([p.seed_naive for p in cfg.pools], device=device)[:, None]
     return m
-
-
-def _family_names() -> set:
-    """Every predicate family name torchnav defines (``vision``, ``position``, ..., ``obstacle``, ``ego``)."""
-    from torchnav.policy.predicates import Family
-
-    out, todo = set(), list(Family.__subclasses__())
-    while todo:
-        cls = todo.pop()
-        todo.extend(cls.__subclasses__())
-        if cls.family_name != Family.family_name:
-            out.add(cls.family_name)
-    return out
-
-
-def allowed_mask(pset, families, field: str = "learn.gene_families") -> torch.Tensor | None:
-    """``[n] bool`` predicates new genes may draw from (None = all).
-
-    A name that is no predicate family at all (a typo such as ``"obstacles"`` for ``"obstacle"``) raises
-    ConfigError; a real family that this predicate set lacks is skipped.
-    """
-    if not families:
-        return None
-    known = _family_names()
-    unknown = [f for f in families if f not in known]
-    if unknown:
-        raise ConfigError(field, f"unknown predicate famil{'ies' if len(unknown) > 1 else 'y'} "
-                          f"{unknown} (expected some of {sorted(known)})")
-    mask = torch.zeros(pset.n, dtype=torch.bool)
-    for fam in families:
-        if fam in pset.slices:
-            mask[pset.slices[fam]] = True
-    if not bool(mask.any()):
-        raise ConfigError(field, f"none of {list(families)} is in the predicate set ({list(pset.slices)})")
-    return mask
 
 
 def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, generation: int):
@@ -170,19 +127,6 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                                "batch_steps": steps, "path0": path0}
 
 
-def run_domains(cfg: TrainConfig):
-    """A run's ``(train domains, held-out domains, (H, W), predicate set)``: the maps of both sets, the
-    common shape they are padded to, and the predicate set built for it. No training maps is an error."""
-    from torchnav.policy.predicates import predicate_set
-
-    train = cfg.train_domains.load()
-    if not train:
-        raise ConfigError("train_domains", "no training domains (set n > 0 or paths)")
-    heldout = cfg.heldout_domains.load()
-    shape = (max(d.shape[0] for d in train + heldout), max(d.shape[1] for d in train + heldout))
-    return train, heldout, shape, predicate_set(cfg.predicates, *shape, radius=cfg.env.radius)
-
-
 class Trainer:
     """Owns a run: its domains, predicate set, pools, RNG, history, logger and checkpoints.
 
@@ -192,10 +136,11 @@ class Trainer:
 
     def __init__(self, cfg: TrainConfig, run_dir=None, log: bool = True, progress: bool = False):
         self.cfg = cfg
-        self.device = torch.device(cfg.device)
+        self.device = resolve_device(cfg.device)
         self.run_dir = Path(run_dir) if run_dir is not None else None
-        self.train_domains, self.heldout_domains, self.shape, self.pset = run_domains(cfg)
-        self.allowed = allowed_mask(self.pset, cfg.learn.gene_families)
+        self.train_domains, self.heldout_domains, self.shape = load_sets(cfg.train_domains, cfg.heldout_domains)
+        self.pset = cfg.predicate_set(self.shape)
+        self.allowed = self.pset.family_mask(cfg.learn.gene_families)
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self.pool = initial_pool(cfg, self.pset, self.device)
         self.generation = 0
@@ -253,7 +198,7 @@ class Trainer:
 
             self._logger = RunLogger(self.run_dir, purge_step=self.generation if self.generation else None)
             if self.generation == 0:
-                self._logger.log_config(self.cfg)
+                self._logger.log_config(to_dict(self.cfg))
         return self._logger
 
     def train_generation(self) -> dict:
@@ -311,7 +256,7 @@ class Trainer:
             self.logger.log_generation(metrics, self.pool, self.pset.names, [s.name for s in cfg.pools],
                                        [d.name for d in self.train_domains])
             if cfg.paths_every and (g + 1) % cfg.paths_every == 0:
-                self.logger.log_paths(self, g)
+                self.logger.log_paths(self.train_domains[:3], self.evaluate(self.train_domains[:3], record=True), g)
         self.pool, _ = evolve(self.pool, cfg.learn, self.generator, self.allowed)
         self.generation += 1
         self.history.append(metrics)
@@ -332,56 +277,8 @@ class Trainer:
         return self.history
 
     def evaluate(self, domains, fusion: str | None = None, record: bool = False) -> dict:
-        """Evaluate every pool, fixed (no learning), on ``domains``: ``{pool name: {"summary", "domains"}}``.
-
-        Maps up to the run's ``H x W`` are padded to it; for larger maps the pools are re-expressed over
-        a predicate set of the larger size by predicate name (:func:`torchnav.policy.genes.transfer_pool`).
-        """
-        from torchnav.policy.genes import transfer_pool
-        from torchnav.policy.predicates import predicate_set
-
-        P, D = len(self.cfg.pools), len(domains)
-        shape = (max([self.shape[0]] + [d.shape[0] for d in domains]), max([self.shape[1]] + [d.shape[1] for d in domains]))
-        pset, pool = self.pset, self.pool
-        if shape != self.shape:
-            pset = predicate_set(self.cfg.predicates, *shape, radius=self.cfg.env.radius)
-            pool = transfer_pool(self.pool, self.pset.names, pset)
-        world = make_world(pool_major(domains, P), self.cfg.env, self.device, shape=shape)
-        state, traj = rollout_pool(world, pset, pool, fusion or self.cfg.learn.fusion, record=record)
-        res = domain_results(world, state)
-        out = {}
-        for p, spec in enumerate(self.cfg.pools):
-            r = res[p * D : (p + 1) * D]
-            out[spec.name] = {"summary": summarize(r), "domains": r}
-            if record:
-                out[spec.name]["trajectory"] = traj[:, p * D : (p + 1) * D]
-        return out
-
-
-def load_checkpoint(path) -> dict:
-    """Read and check a checkpoint file; a truncated or foreign file raises ConfigError naming it."""
-    path = Path(path)
-    if not path.exists():
-        raise ConfigError("checkpoint", f"no checkpoint at {path}")
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:
-        raise ConfigError("checkpoint", f"cannot read {path} (truncated or not a checkpoint): {type(e).__name__}") from None
-    if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
-        raise ConfigError("checkpoint", f"{path} is not a torchnav checkpoint")
-    return ck
-
-
-def prepare_run_dir(run_dir, resume: bool, overwrite: bool) -> Path:
-    """Refuse to touch an existing run unless ``resume`` or ``overwrite``; ``overwrite`` clears it."""
-    run_dir = Path(run_dir)
-    if run_dir.exists() and any(run_dir.iterdir()):
-        if resume:
-            return run_dir
-        if not overwrite:
-            raise ConfigError("--name", f"run {run_dir} already exists (use --resume to continue or --overwrite to replace it)")
-        shutil.rmtree(run_dir)
-    elif resume:
-        raise ConfigError("--resume", f"no run at {run_dir} to resume")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    return run_dir
+        """Evaluate every pool, frozen (no learning), on ``domains``: ``{pool name: {"summary", "domains"}}``
+        (and ``"trajectory"`` with ``record``); larger maps as in :func:`~torchnav.policy.rollout.evaluate_pools`."""
+        res = evaluate_pools(self.pset, self.pool, domains, self.cfg.env, fusion or self.cfg.learn.fusion,
+                             self.device, record)
+        return {spec.name: r for spec, r in zip(self.cfg.pools, res)}

@@ -1,0 +1,11 @@
+"""The policy model: predicates, gene pools, conditions, fusion rules and rollouts of a fixed pool.
+
+Built on :mod:`torchnav.world`; knows nothing of learning:
+
+* :mod:`~torchnav.policy.predicates`  predicate families (tensor feature extractors) and preset sets
+* :mod:`~torchnav.policy.predicate_kernels`  the compiled dead-end flood fill
+* :mod:`~torchnav.policy.genes`       the gene pool (a struct of tensors), pool files, readable genes
+* :mod:`~torchnav.policy.conditions`  gene conditions, incremental and dense
+* :mod:`~torchnav.policy.fusion`      the fusion rules pi_1 (max) and pi_2 (vote)
+* :mod:`~torchnav.policy.rollout`     episodes of a fixed pool, batched over pools and domains
+"""

@@ -207,17 +207,30 @@ def save_pool(pool: GenePool, path) -> Path:
     return atomic_save({"format": POOL_FORMAT, "version": 1, "pool": pool.state_dict()}, path)
 
 
-def load_pool(path, pset=None, device="cpu") -> GenePool:
-    """Read a pool file; with ``pset``, also check it was made for that predicate set."""
+def read_torch_file(path, what: str, fmt) -> dict:
+    """Read a torchnav file written by :func:`atomic_save` and check its ``format`` tag (``fmt``: one
+    tag, or a tuple of accepted tags).
+
+    Anything else (a missing file, a folder, a text file, a picture, a truncated or foreign torch
+    file) raises ConfigError with one line naming ``path`` and what was expected (``what``).
+    """
     path = Path(path)
     if not path.exists():
-        raise ConfigError("pool", f"no such pool file: {path}")
+        raise ConfigError(what, f"no such {what} file: {path}")
+    if not path.is_file():
+        raise ConfigError(what, f"{path} is not a file (expected a torchnav {what} file)")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # truncated or not a torch file
-        raise ConfigError("pool", f"cannot read {path}: {type(e).__name__}: {e}") from None
-    if not isinstance(obj, dict) or obj.get("format") != POOL_FORMAT:
-        raise ConfigError("format", f"{path} is not a torchnav gene pool file")
+    except Exception:  # truncated, not a torch file at all, or a pickle with foreign objects
+        raise ConfigError(what, f"cannot read {path}: not a torchnav {what} file (truncated, or another format)") from None
+    if not isinstance(obj, dict) or obj.get("format") not in ((fmt,) if isinstance(fmt, str) else tuple(fmt)):
+        raise ConfigError(what, f"{path} is not a torchnav {what} file")
+    return obj
+
+
+def load_pool(path, pset=None, device="cpu") -> GenePool:
+    """Read a pool file; with ``pset``, also check it was made for that predicate set."""
+    obj = read_torch_file(path, "pool", POOL_FORMAT)
     pool = pool_from_state_dict(obj["pool"], source=str(path))
     if pset is not None:
         check_spec(pool, pset, source=str(path))
@@ -277,5 +290,5 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
 
 __all__ = [
     "GenePool", "atomic_save", "check_pool", "check_spec", "describe", "empty_pool", "load_pool", "naive_alpha",
-    "naive_pool", "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "transfer_pool",
+    "naive_pool", "pool_from_state_dict", "read_torch_file", "sample_alpha", "save_pool", "seed_naive", "transfer_pool",
 ]

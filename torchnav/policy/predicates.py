@@ -66,6 +66,7 @@ __all__ = [
     "DeadEnd",
     "Distance",
     "Egocentric",
+    "FAMILIES",
     "Family",
     "Goal",
     "Heading",
@@ -678,6 +679,28 @@ class PredicateSet(nn.Module):
         """The family module called ``name`` (``"vision"``, ``"position"``, ...), or None if absent."""
         return self.families[name] if name in self.families else None
 
+    def family_mask(self, families, field: str = "learn.gene_families") -> torch.Tensor | None:
+        """``[n] bool`` the columns of the named families (None for an empty list: every predicate).
+
+        A name that is no predicate family at all (neither one of :data:`FAMILIES` nor a family of
+        this set; a typo such as ``"obstacles"`` for ``"obstacle"``) raises ConfigError naming
+        ``field``; a real family that this set lacks is skipped, but at least one must be present.
+        """
+        if not families:
+            return None
+        known = set(FAMILIES) | set(self.families)
+        unknown = [f for f in families if f not in known]
+        if unknown:
+            raise ConfigError(field, f"unknown predicate famil{'ies' if len(unknown) > 1 else 'y'} "
+                              f"{unknown} (expected some of {sorted(known)})")
+        mask = torch.zeros(self.n, dtype=torch.bool)
+        for fam in families:
+            if fam in self.slices:
+                mask[self.slices[fam]] = True
+        if not bool(mask.any()):
+            raise ConfigError(field, f"none of {list(families)} is in the predicate set ({list(self.slices)})")
+        return mask
+
     def index(self, name: str) -> int:
         """Column of the predicate ``name`` in ``b`` (e.g. ``index("naive[forward]")``)."""
         try:
@@ -749,6 +772,10 @@ def _paper_predictive(H, W, radius):
 def _ego(H, W, radius):
     return [Egocentric(int(math.floor(radius))), Heading(), Naive(), DeadEnd(radius), Distance(H, W), Obstacles(radius)]
 
+
+#: family name -> class: every predicate family torchnav defines.
+FAMILIES = {cls.family_name: cls for cls in (Vision, Position, Heading, Goal, Distance, Naive, Predictive, DeadEnd,
+                                             Obstacles, Egocentric)}
 
 #: preset name -> family builder ``(H, W, radius) -> list of families`` (order = gene layout).
 PRESETS = {

@@ -1,6 +1,9 @@
 """Rollouts of a fixed gene pool: predicates -> conditions -> fusion -> step, batched.
 
-A world of ``B = P * R`` robots runs ``P`` pools, pool-major (see :mod:`torchnav.policy.conditions`).
+A world of ``B = P * R`` robots runs ``P`` pools, pool-major (:func:`pool_major`; see
+:mod:`torchnav.policy.conditions`). :class:`Rollout` drives an episode step by step (the learners use
+it), :func:`rollout_pool` runs a fixed pool to the end, :func:`evaluate_pools` runs pools on any list
+of maps and returns their costs.
 """
 
 from __future__ import annotations
@@ -81,3 +84,42 @@ def rollout_pool(world: World, pset, pool: GenePool, fusion: str = "vote", recor
         if record:
             traj.append(torch.cat([ro.state.pos, ro.state.heading[:, None]], 1))
     return ro.state, (torch.stack(traj) if record else None)
+
+
+def pool_major(domains: list, P: int) -> list:
+    """The domain list of a ``P``-pool batch: every domain once per pool, pool-major (robots
+    ``p*D .. p*D + D - 1`` run pool ``p``)."""
+    return [d for _ in range(P) for d in domains]
+
+
+def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion: str = "vote", device="cpu",
+                   record: bool = False) -> list[dict]:
+    """Run every pool of ``pool`` (``P`` pools, fixed: no learning) once on every domain.
+
+    Maps up to the predicate set's ``H x W`` are padded to it; for a larger map the pools are
+    re-expressed by predicate name over a set of the larger size
+    (:func:`~torchnav.policy.genes.transfer_pool`, built by ``pset``'s preset and radius). Returns one
+    ``{"summary", "domains"}`` dict per pool (``torchnav.world.metrics`` records), plus
+    ``"trajectory" [T + 1, D, 3]`` with ``record``.
+    """
+    from torchnav.policy.genes import transfer_pool
+    from torchnav.policy.predicates import predicate_set
+    from torchnav.world.env import EnvConfig, make_world
+    from torchnav.world.metrics import domain_results, summarize
+    from torchnav.world.sets import common_shape
+
+    P, D = pool.shape[0], len(domains)
+    shape = common_shape(domains, at_least=(pset.H, pset.W))
+    if shape != (pset.H, pset.W):
+        bigger = predicate_set(pset.preset, *shape, radius=pset.radius)
+        pool, pset = transfer_pool(pool, pset.names, bigger), bigger
+    world = make_world(pool_major(domains, P), env_config or EnvConfig(), device, shape=shape)
+    state, traj = rollout_pool(world, pset, pool.to(world.device), fusion, record=record)
+    res = domain_results(world, state)
+    out = []
+    for p in range(P):
+        r = res[p * D : (p + 1) * D]
+        out.append({"summary": summarize(r), "domains": r})
+        if record:
+            out[-1]["trajectory"] = traj[:, p * D : (p + 1) * D]
+    return out

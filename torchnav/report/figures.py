@@ -1,7 +1,8 @@
 """PNG versions of the paper's figures, drawn from a finished run (``torchnav figures RUN --out DIR``).
 
-1. ``fig1_convergence.png``: on the run's first training domain, the path at generation 1, at
-   generation 10 and the shortest path, with triangles for position and heading.
+1. ``fig1_convergence.png``: on the run's first training domain, the path at the first generation,
+   at the generation with the lowest cost there (the paper shows the 10th), at the last, and the
+   shortest path, with triangles for position and heading (:func:`convergence_generations`).
 2. ``fig2_domain_naive.png``: a training domain with the naive path.
 3. ``fig3_single_domain_cost.png``: cost against generation on the first training domain (on a
    single-domain run this is the paper's Figure 3).
@@ -17,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from torchnav.report.render import _plt, draw_domain
+from torchnav.report.render import draw_domain, new_figure
 
 
 def _save_curves(series, ylabel: str, title: str, out, errors=None) -> Path:
     """One line (with optional error bars) per ``name -> (x, y)`` of ``series``, saved as a PNG."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig = new_figure(figsize=(7, 4.5))
+    ax = fig.add_subplot()
     for name, (x, y) in series.items():
         yerr = None if errors is None else errors[name]
         ax.errorbar(x, y, yerr=yerr, capsize=3 if yerr is not None else 0, marker="o", ms=3, label=name)
@@ -34,7 +35,6 @@ def _save_curves(series, ylabel: str, title: str, out, errors=None) -> Path:
     ax.legend()
     fig.tight_layout()
     fig.savefig(out, dpi=120)
-    plt.close(fig)
     return Path(out)
 
 
@@ -53,64 +53,69 @@ def fig_single_cost(history, out, domain: int = 0, domain_name: str = "") -> Pat
 
 
 def fig_convergence(domain, paths: list[tuple[str, np.ndarray]], out) -> Path:
-    plt = _plt()
-    fig, axes = plt.subplots(1, len(paths), figsize=(5 * len(paths), 5.2))
-    axes = np.atleast_1d(axes)
+    fig = new_figure(figsize=(5 * len(paths), 5.2))
+    axes = fig.subplots(1, len(paths), squeeze=False)[0]
     for ax, (title, p) in zip(axes, paths):
         draw_domain(ax, domain.occupied, domain.start, domain.goal, paths=[{"path": p, "label": title, "color": "tab:red"}],
                     triangles=True, title=f"{title}: |p| = {len(p) - 1}")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
-    plt.close(fig)
     return Path(out)
 
 
 def fig_domain_naive(domain, path: np.ndarray, cost: float, out) -> Path:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 6))
-    draw_domain(ax, domain.occupied, domain.start, domain.goal, paths=[{"path": path, "label": "naive", "color": "tab:red"}],
+    fig = new_figure(figsize=(6, 6))
+    draw_domain(fig.add_subplot(), domain.occupied, domain.start, domain.goal, paths=[{"path": path, "label": "naive", "color": "tab:red"}],
                 title=f"{domain.name}: naive path, C = {cost:.2f}")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
-    plt.close(fig)
     return Path(out)
 
 
-def draw_run_figures(run_dir, out_dir, pool: str | None = None) -> list[Path]:
-    """Draw all four figures of the run in ``run_dir`` into ``out_dir``; returns the files."""
+def convergence_generations(history, pool: str) -> list[int]:
+    """Which generations Figure 1 shows: the first, the one with the lowest cost on domain 0 (the
+    middle one when that is the first or the last) and the last; fewer for a short run."""
+    n = len(history)
+    costs = [m["pools"][pool]["costs"][0] for m in history]
+    best = min(range(n), key=lambda g: (costs[g], g))
+    if best in (0, n - 1):
+        best = n // 2
+    return sorted({0, best, n - 1})
 
-    from torchnav.world.env import make_world
+
+def draw_run_figures(history, domain, env_config, shape, out_dir, pool: str | None = None) -> list[Path]:
+    """Draw all four figures of a run into ``out_dir``; returns the files.
+
+    ``history`` is the run's per-generation metrics (``Trainer.history``), ``domain`` its first
+    training domain, ``env_config`` and ``shape`` the run's world settings and padded ``(H, W)``.
+    """
     from torchnav.errors import ConfigError
+    from torchnav.report.render import trim_path
+    from torchnav.world.env import make_world
     from torchnav.world.planning import naive_rollout, shortest_path
-    from torchnav.learn.train import Trainer
 
-    tr = Trainer.resume(run_dir, log=False)
-    hist = tr.history
-    if not hist:
-        raise ConfigError("run", f"{run_dir} has no finished generation")
+    if not history:
+        raise ConfigError("run", "the run has no finished generation")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    names = list(hist[0]["pools"])
+    names = list(history[0]["pools"])
     pool = pool or names[0]
     if pool not in names:
         raise ConfigError("--pool", f"no pool {pool!r} in the run (expected one of {names})")
-    d0 = tr.train_domains[0]
-    world = make_world([d0], tr.cfg.env, shape=tr.shape)
+    world = make_world([domain], env_config, shape=shape)
     _, naive_traj = naive_rollout(world, record=True)
-    from torchnav.report.render import trim_path
-
     naive_path = trim_path(naive_traj[:, 0].numpy())
-    files = []
     conv = []
-    for g in (1, 10):
-        if g < len(hist) and "path0" in hist[g]["pools"][pool]:
-            conv.append((f"{pool}, generation {g}", np.asarray(hist[g]["pools"][pool]["path0"])))
+    for g in convergence_generations(history, pool):
+        rec = history[g]["pools"][pool]
+        if "path0" in rec:
+            conv.append((f"{pool}, generation {g + 1}", np.asarray(rec["path0"])))
     if not conv:
         conv.append(("naive (generation 0)", naive_path))
     conv.append(("shortest path", shortest_path(world, 0)))
-    files.append(fig_convergence(d0, conv, out_dir / "fig1_convergence.png"))
+    files = [fig_convergence(domain, conv, out_dir / "fig1_convergence.png")]
     cost = (len(naive_path) - 1) / float(world.pstar[0])
-    files.append(fig_domain_naive(d0, naive_path, cost, out_dir / "fig2_domain_naive.png"))
-    files.append(fig_single_cost(hist, out_dir / "fig3_single_domain_cost.png", 0, d0.name))
-    files.append(fig_mean_std(hist, out_dir / "fig4_mean_std.png"))
+    files.append(fig_domain_naive(domain, naive_path, cost, out_dir / "fig2_domain_naive.png"))
+    files.append(fig_single_cost(history, out_dir / "fig3_single_domain_cost.png", 0, domain.name))
+    files.append(fig_mean_std(history, out_dir / "fig4_mean_std.png"))
     return files

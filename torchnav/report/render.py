@@ -1,4 +1,9 @@
-"""Pictures of domains and paths (matplotlib, Agg backend; nothing here needs a display).
+"""Pictures of domains and paths (matplotlib ``Figure`` objects; nothing here needs a display).
+
+Library code never touches pyplot or the matplotlib backend: figures are built as
+:class:`matplotlib.figure.Figure` objects (:func:`new_figure`) and saved or rasterised directly, so
+importing torchnav in a Jupyter kernel leaves its inline backend alone. In a notebook, draw on your
+own axes (``fig, ax = plt.subplots(); draw_domain(ax, ...)``) or show a returned ``Figure``.
 
 Paths are ``[T, 3] int`` arrays of ``(row, col, heading)``, as :func:`torchnav.world.planning.naive_rollout`
 records them (one column of its ``[T + 1, B, 3]`` trajectory).
@@ -16,13 +21,21 @@ _MARKERS = ("^", ">", "v", "<")
 _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange")
 
 
-def _plt():
-    import matplotlib
+def new_figure(figsize=(6.0, 6.0)):
+    """A :class:`matplotlib.figure.Figure` that belongs to no pyplot state or backend (it is freed when
+    dropped, and saving it uses the file format's own canvas)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    return Figure(figsize=figsize)
 
-    return plt
+
+def figure_rgb(fig) -> np.ndarray:
+    """``[H, W, 3] uint8`` the pixels of ``fig`` (rendered by the Agg canvas)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 def trim_path(path) -> np.ndarray:
@@ -76,15 +89,26 @@ def draw_domain(ax, occupied, start=None, goal=None, memory=None, paths: Sequenc
     return ax
 
 
-def save_domain_png(out, occupied, start=None, goal=None, paths=(), triangles=False, title=None, memory=None, size=6.0):
-    """Draw one domain (see :func:`draw_domain`) into the PNG file ``out``; returns its path."""
-    plt = _plt()
+def domain_figure(occupied, start=None, goal=None, paths=(), triangles=False, title=None, memory=None, size=6.0):
+    """One domain (see :func:`draw_domain`) as a :class:`~matplotlib.figure.Figure`."""
     H, W = np.asarray(occupied).shape
-    fig, ax = plt.subplots(figsize=(size * max(W / H, 0.5) + 1.8, size))
-    draw_domain(ax, occupied, start, goal, memory=memory, paths=paths, triangles=triangles, title=title)
+    fig = new_figure(figsize=(size * max(W / H, 0.5) + 1.8, size))
+    draw_domain(fig.add_subplot(), occupied, start, goal, memory=memory, paths=paths, triangles=triangles, title=title)
     fig.tight_layout()
+    return fig
+
+
+def save_png(fig, out) -> Path:
+    """Save ``fig`` as a PNG at ``out`` (a missing ``.png`` suffix is added); returns the path written."""
     out = Path(out)
+    if out.suffix.lower() != ".png":
+        out = out.with_name(out.name + ".png")
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+    fig.savefig(out, dpi=120, format="png")
     return out
+
+
+def save_domain_png(out, occupied, start=None, goal=None, paths=(), triangles=False, title=None, memory=None, size=6.0):
+    """Draw one domain (see :func:`draw_domain`) into the PNG file ``out``; returns the path written
+    (``out``, with ``.png`` added when it has another suffix or none)."""
+    return save_png(domain_figure(occupied, start, goal, paths, triangles, title, memory, size), out)

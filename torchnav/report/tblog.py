@@ -14,8 +14,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 
 class RunLogger:
     """A :class:`torch.utils.tensorboard.SummaryWriter` with the run's tag layout.
@@ -30,10 +28,9 @@ class RunLogger:
         self.run_dir = Path(run_dir)
         self.writer = SummaryWriter(log_dir=str(self.run_dir), purge_step=purge_step)
 
-    def log_config(self, cfg) -> None:
-        from torchnav.learn.config import to_dict
-
-        d = to_dict(cfg)
+    def log_config(self, d: dict) -> None:
+        """The run's configuration ``d`` (a plain dict, e.g. ``learn.config.to_dict(cfg)``): a text
+        table, the hparams plugin's table and ``config.json`` beside the events."""
         flat = {}
         for k, v in d.items():
             if isinstance(v, dict):
@@ -79,25 +76,20 @@ class RunLogger:
             text = describe(pool, names, k=10, p=p)
             w.add_text(f"genes/{name}", "    " + text.replace("\n", "\n    "), g)
 
-    def log_paths(self, trainer, g: int, k: int = 3) -> None:
-        """A PNG per pool of the first ``k`` training domains' paths (fixed pool, no learning)."""
-        from torchnav.report.render import _plt, draw_domain
+    def log_paths(self, domains, results: dict, g: int) -> None:
+        """A PNG per pool of its paths on ``domains``: ``results`` maps a pool name to an evaluation
+        with trajectories (:func:`torchnav.policy.rollout.evaluate_pools` with ``record=True``)."""
+        from torchnav.report.render import draw_domain, figure_rgb, new_figure
 
-        plt = _plt()
-        doms = trainer.train_domains[:k]
-        res = trainer.evaluate(doms, record=True)
-        for name, r in res.items():
-            fig, axes = plt.subplots(1, len(doms), figsize=(4 * len(doms), 4))
-            axes = np.atleast_1d(axes)
-            for i, d in enumerate(doms):
+        for name, r in results.items():
+            fig = new_figure(figsize=(4 * len(domains), 4))
+            axes = fig.subplots(1, len(domains), squeeze=False)[0]
+            for i, d in enumerate(domains):
                 traj = r["trajectory"][:, i].cpu().numpy()
                 draw_domain(axes[i], d.occupied, d.start, d.goal, paths=[{"path": traj, "label": name}],
                             title=f"{d.name}: C = {r['domains'][i]['cost']:.2f}")
             fig.tight_layout()
-            fig.canvas.draw()
-            img = np.asarray(fig.canvas.buffer_rgba())[..., :3]
-            self.writer.add_image(f"paths/{name}", img, g, dataformats="HWC")
-            plt.close(fig)
+            self.writer.add_image(f"paths/{name}", figure_rgb(fig), g, dataformats="HWC")
 
     def flush(self) -> None:
         self.writer.flush()

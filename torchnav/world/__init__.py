@@ -1,0 +1,13 @@
+"""The world: domains, map files, the office generator, the batched grid simulator, the planners.
+
+Bottom layer of torchnav (it imports nothing of the package but :mod:`torchnav.errors`):
+
+* :mod:`~torchnav.world.domain`   one navigation problem (true grid, start, goal, heading)
+* :mod:`~torchnav.world.maps`     Moving AI ``.map``/``.scen``, ASCII and ROS YAML + PGM files
+* :mod:`~torchnav.world.office`   the seeded office-floor generator (the default domains)
+* :mod:`~torchnav.world.sets`     domain sets of a run (generated or read from files)
+* :mod:`~torchnav.world.env`      ``World``/``State``, ``reset``/``step``: the batched simulator
+* :mod:`~torchnav.world.kernels`  compiled (numba) BFS, incremental distance repair, fused planners
+* :mod:`~torchnav.world.planning` memory-map distance fields, the naive planner pi_0, the cautious planner
+* :mod:`~torchnav.world.metrics`  episode costs and their summaries
+"""

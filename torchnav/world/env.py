@@ -35,7 +35,9 @@ class EnvConfig:
         radius: vision radius ``r > 0`` (default 5, the paper's).
         vision: ``"paper"``: cells with ``dr^2 + dc^2 <= r`` (the paper's formula as written; 21 cells
             at r = 5); ``"disk"``: ``dr^2 + dc^2 <= r^2`` (81 cells at r = 5).
-        cap_factor: an episode fails after ``ceil(cap_factor * |p*|)`` actions (default 10).
+        cap_factor: an episode fails after ``ceil(cap_factor * |p*|)`` actions (default 10; at least
+            1, so that the cap is never below ``|p*|`` and a failed episode, costed ``cap / |p*|``, never
+            looks cheaper than the shortest path).
     """
 
     radius: float = 5
@@ -47,8 +49,10 @@ class EnvConfig:
             raise ConfigError("radius", f"must be a positive number, got {self.radius!r}")
         if self.vision not in VISIONS:
             raise ConfigError("vision", f"must be one of {VISIONS}, got {self.vision!r}")
-        if not isinstance(self.cap_factor, (int, float)) or not self.cap_factor > 0:
-            raise ConfigError("cap_factor", f"must be a positive number, got {self.cap_factor!r}")
+        if isinstance(self.cap_factor, bool) or not isinstance(self.cap_factor, (int, float)) \
+                or not 1 <= self.cap_factor < math.inf:
+            raise ConfigError("cap_factor", f"must be a number >= 1 (a cap below |p*| would fail every episode), "
+                              f"got {self.cap_factor!r}")
 
 
 def vision_offsets(radius: float, vision: str = "paper") -> torch.Tensor:
@@ -165,9 +169,31 @@ def pad_domains(domains: Sequence[Domain], shape: tuple[int, int] | None = None)
     return out
 
 
+def resolve_device(device, field: str = "device") -> torch.device:
+    """``torch.device(device)``, or a ConfigError naming ``field`` when it is no device name or names an
+    accelerator this machine does not have (``cuda`` without CUDA, ``cuda:3`` on a 1-GPU machine)."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        raise ConfigError(field, f"{device!r} is not a torch device (expected cpu, cuda or cuda:N)") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError(field, f"{device!r}: CUDA is not available on this machine (this torch "
+                              f"{torch.__version__} {'has no CUDA support' if torch.version.cuda is None else 'finds no GPU'}); "
+                              "use cpu")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise ConfigError(field, f"{device!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
+    elif dev.type != "cpu":
+        try:
+            torch.empty(1, device=dev)
+        except Exception:
+            raise ConfigError(field, f"{device!r} is not usable on this machine (expected cpu or cuda)") from None
+    return dev
+
+
 def make_world(domains: Sequence[Domain], config: EnvConfig = EnvConfig(), device="cpu", shape=None) -> World:
     """Batch ``domains`` (padded to a common ``H x W``) and compute ``|p*|`` and the true distance fields."""
-    device = torch.device(device)
+    device = resolve_device(device)
     occ = pad_domains(domains, shape)
     for d in domains:
         if d.start == d.goal:
@@ -315,5 +341,5 @@ class Env:
 
 __all__ = [
     "ACTIONS", "Env", "EnvConfig", "FORWARD", "LEFT", "RIGHT", "Seen", "State", "World",
-    "episode_cost", "make_world", "observe", "pad_domains", "reset", "step", "vision_offsets",
+    "episode_cost", "make_world", "observe", "pad_domains", "reset", "resolve_device", "step", "vision_offsets",
 ]

@@ -746,8 +746,21 @@ def load(path: PathLike) -> Domain:
     return reader(path)
 
 
+_ASCII_MAP_CHARS = frozenset("#.SG\r\n \t")
+
+
 def _is_map_file(p: Path) -> bool:
-    return p.is_file() and p.suffix.lower() in _READERS
+    """A file a folder scan reads: a map suffix, and for the generic ``.txt`` only when the file holds
+    nothing but ASCII map characters (so a README or LICENSE.txt beside the maps is not a map)."""
+    if not p.is_file() or p.suffix.lower() not in _READERS:
+        return False
+    if p.suffix.lower() == ".txt":
+        try:
+            head = p.read_bytes()[:65536].decode("ascii")
+        except (OSError, UnicodeDecodeError):
+            return False
+        return bool(head.strip()) and set(head) <= _ASCII_MAP_CHARS
+    return True
 
 
 def load_many(paths: PathLike | Iterable[PathLike], recursive: bool = False) -> list[Domain]:
@@ -757,8 +770,12 @@ def load_many(paths: PathLike | Iterable[PathLike], recursive: bool = False) -> 
     ----------
     paths : a path or an iterable of paths. A file is read with :func:`load`; a folder contributes
         every map file in it (suffixes :data:`MAP_SUFFIXES`, so ``.scen`` / ``.pgm`` companions and
-        anything else are skipped), sorted by name.
+        anything else are skipped; a ``.txt`` only when it holds nothing but ``#.SG`` and
+        whitespace), sorted by name.
     recursive : also scan subfolders (sorted by path relative to the folder).
+
+    A ``NAME.map.scen`` given next to its ``NAME.map`` (as a shell glob ``*`` does) is skipped: the
+    scenario is read with its map.
 
     Returns
     -------
@@ -771,16 +788,20 @@ def load_many(paths: PathLike | Iterable[PathLike], recursive: bool = False) -> 
     """
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
+    paths = [Path(p) for p in paths]
+    given = {p.resolve() for p in paths if p.is_file()}
     out: list[Domain] = []
     for p in paths:
-        p = Path(p)
         if p.is_dir():
             found = p.rglob("*") if recursive else p.iterdir()
             files = sorted((f for f in found if _is_map_file(f)), key=lambda f: f.relative_to(p).parts)
             if not files:
-                raise MapFormatError(str(p), f"folder holds no map file (expected {', '.join(MAP_SUFFIXES)}"
-                                             f"{'' if recursive else '; subfolders need recursive=True'})")
+                sub = "" if recursive or not any(f.is_dir() for f in p.iterdir()) else \
+                    "; it has subfolders: scan them with recursive=True (the CLI's --recursive)"
+                raise MapFormatError(str(p), f"folder holds no map file (expected {', '.join(MAP_SUFFIXES)}{sub})")
             out.extend(load(f) for f in files)
+        elif p.is_file() and p.name.lower().endswith(".map.scen") and p.with_suffix("").resolve() in given:
+            continue  # a scenario handed over next to its map (a shell glob): read with the map
         elif p.exists():
             out.append(load(p))
         else:

@@ -42,16 +42,23 @@ def summarize(results: list[dict]) -> dict:
     }
 
 
-def format_table(results: list[dict], summary: dict, title: str | None = None) -> str:
-    """A fixed-width per-domain table and a summary line."""
+def format_table(results: list[dict], summary: dict, title: str | None = None, naive: list[dict] | None = None) -> str:
+    """A fixed-width per-domain table and a summary line; with ``naive`` (the naive planner's results
+    on the same domains, same order) a ``naive C`` column and a naive summary line too."""
     w = max([len("domain")] + [len(r["name"]) for r in results])
     lines = [title] if title else []
-    lines.append(f"{'domain':<{w}}  {'|p*|':>6}  {'|p|':>6}  {'C':>6}  success")
-    for r in results:
-        lines.append(f"{r['name']:<{w}}  {r['pstar']:>6}  {r['length']:>6}  {r['cost']:>6.3f}  {'yes' if r['success'] else 'NO'}")
-    s = summary
-    lines.append(
-        f"mean C = {s['mean_cost']:.3f}  std {s['std_cost']:.3f}  min {s['min_cost']:.3f}  "
-        f"max {s['max_cost']:.3f}  success {100 * s['success_rate']:.0f}% over {len(results)} domains"
-    )
+    lines.append(f"{'domain':<{w}}  {'|p*|':>6}  {'|p|':>6}  {'C':>6}  success" + ("  naive C" if naive else ""))
+    for i, r in enumerate(results):
+        extra = f"  {naive[i]['cost']:>7.3f}" if naive else ""
+        lines.append(f"{r['name']:<{w}}  {r['pstar']:>6}  {r['length']:>6}  {r['cost']:>6.3f}  "
+                     f"{'yes' if r['success'] else 'NO ':<7}{extra}")
+    lines.append(summary_line(summary, len(results)))
+    if naive:
+        lines.append("naive: " + summary_line(summarize(naive), len(naive)))
     return "\n".join(lines)
+
+
+def summary_line(s: dict, n: int) -> str:
+    """``mean C = ... std ... min ... max ... success ...% over n domains``."""
+    return (f"mean C = {s['mean_cost']:.3f}  std {s['std_cost']:.3f}  min {s['min_cost']:.3f}  "
+            f"max {s['max_cost']:.3f}  success {100 * s['success_rate']:.0f}% over {n} domains")

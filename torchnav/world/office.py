@@ -549,10 +549,17 @@ def office(
     height: int = 100,
     width: int = 100,
     params: OfficeParams = OfficeParams(),
+    start: int = 0,
 ) -> list[Domain]:
-    """``n`` office-like domains named ``office-s{seed}-{i:02d}``; map ``i`` depends only on ``(seed, i)``."""
+    """``n`` office-like domains named ``office-s{seed}-{i:02d}``; map ``i`` depends only on ``(seed, i)``.
+
+    ``start`` skips the first maps: ``office(n, seed, start=k)`` is maps ``k .. k + n - 1`` of
+    ``office(k + n, seed)`` (so a long set can be generated in chunks).
+    """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
         raise ConfigError("n", f"must be an integer >= 0, got {n!r}")
+    if isinstance(start, bool) or not isinstance(start, (int, np.integer)) or start < 0:
+        raise ConfigError("start", f"must be an integer >= 0, got {start!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError("seed", f"must be an integer >= 0, got {seed!r}")
     return [
@@ -563,7 +570,7 @@ def office(
             params,
             name=f"office-s{seed}-{i:02d}",
         )
-        for i in range(int(n))
+        for i in range(int(start), int(start) + int(n))
     ]
 
 

@@ -1,0 +1,142 @@
+"""Run folders: ``runs/<name>/`` of ``torchnav train`` and ``torchnav tune``, their checkpoints, and
+reading any of them back for evaluation.
+
+A training run holds ``checkpoint.pt`` (the whole training state, :data:`CHECKPOINT`), TensorBoard
+events and ``config.json``; a tuning run holds ``pool.pt`` (the best round's pools, :data:`POOL_FILE`),
+``history.json``, ``config.json`` and events. :func:`load_run` reads either (or a ``checkpoint.pt`` /
+pool file given directly) into one :class:`Run` record.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+from torchnav.errors import ConfigError
+from torchnav.learn.config import TrainConfig, from_dict
+from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict, read_torch_file
+
+CHECKPOINT = "checkpoint.pt"
+CKPT_FORMAT = "torchnav-checkpoint"
+POOL_FILE = "pool.pt"
+BEST_POOL = "best_pool.pt"
+
+
+def check_run_name(name: str, field: str = "--name") -> str:
+    """A run name is one plain folder name inside the runs folder: not empty, no path separator,
+    not ``.`` or ``..`` (so ``--name ../escape`` cannot write outside ``runs/``)."""
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(field, "run name is empty (expected a folder name such as 'paper')")
+    if name in (".", "..") or "/" in name or "\\" in name or name != name.strip():
+        raise ConfigError(field, f"run name {name!r} must be a plain folder name inside the runs folder "
+                          "(no '/', '..' or surrounding spaces)")
+    return name
+
+
+def load_checkpoint(path) -> dict:
+    """Read and check a checkpoint file; a missing, truncated or foreign file raises ConfigError naming it."""
+    return read_torch_file(path, "checkpoint", CKPT_FORMAT)
+
+
+def check_run_dir(run_dir, resume: bool, overwrite: bool, can_resume: bool = True) -> Path:
+    """Raise ConfigError unless :func:`prepare_run_dir` would succeed; touches nothing.
+
+    An existing, non-empty run needs ``resume`` or ``overwrite``; the two together are refused;
+    ``resume`` needs an existing run. ``can_resume=False`` (``torchnav tune``) leaves the ``--resume``
+    hint out of the message.
+    """
+    run_dir = Path(run_dir)
+    if resume and overwrite:
+        raise ConfigError("--resume", "cannot be combined with --overwrite (continue the run, or replace it)")
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ConfigError("--name", f"{run_dir} exists and is not a folder")
+    exists = run_dir.exists() and any(run_dir.iterdir())
+    if exists and not (resume or overwrite):
+        hint = "use --resume to continue or --overwrite to replace it" if can_resume else "use --overwrite to replace it"
+        raise ConfigError("--name", f"run {run_dir} already exists ({hint})")
+    if resume and not exists:
+        raise ConfigError("--resume", f"no run at {run_dir} to resume")
+    return run_dir
+
+
+def prepare_run_dir(run_dir, resume: bool, overwrite: bool, can_resume: bool = True) -> Path:
+    """Make ``run_dir`` ready for a run (see :func:`check_run_dir` for what is refused): an existing
+    run is kept with ``resume`` and cleared with ``overwrite``; a new one is created."""
+    run_dir = check_run_dir(run_dir, resume, overwrite, can_resume)
+    if run_dir.exists() and any(run_dir.iterdir()) and overwrite:
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return run_dir
+
+
+@dataclass
+class Run:
+    """A run read back from disk.
+
+    Attributes:
+        path: the folder (or file) it was read from.
+        kind: ``"train"`` (a checkpoint) or ``"tune"`` (a tuner's ``pool.pt`` + ``config.json``).
+        cfg: the run's :class:`~torchnav.learn.config.TrainConfig`.
+        pool: the pools (``P`` = the run's pool specs, in order).
+        generation: generations trained (train) or rounds run (tune).
+        history: per-generation (per-round) metric dicts.
+        checkpoint: the raw checkpoint dict (train runs; :meth:`Trainer.resume` continues from it).
+    """
+
+    path: Path
+    kind: str
+    cfg: TrainConfig
+    pool: GenePool
+    generation: int
+    history: list
+    checkpoint: dict | None = None
+
+    @property
+    def pool_names(self) -> list[str]:
+        return [s.name for s in self.cfg.pools]
+
+
+def _read_json(path: Path, what: str):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ConfigError(what, f"cannot read {path}: {e}") from None
+
+
+def load_run(path, best: bool = False) -> Run:
+    """Read a run folder of either kind, or a ``checkpoint.pt`` given directly.
+
+    ``best``: a training run's best frozen pool (:data:`BEST_POOL`, kept by the trainer) instead of its
+    last one. Anything else raises ConfigError saying what was expected.
+    """
+    path = Path(path)
+    if path.is_file() or (path / CHECKPOINT).exists():
+        ck = load_checkpoint(path if path.is_file() else path / CHECKPOINT)
+        folder = path.parent if path.is_file() else path
+        cfg = from_dict(ck["config"], source=str(path))
+        pool = pool_from_state_dict(ck["pool"], source=str(path))
+        if best:
+            pool = _best_pool(folder)
+        return Run(folder, "train", cfg, pool, int(ck["generation"]), list(ck["history"]), ck)
+    if (path / POOL_FILE).exists():
+        if best:
+            raise ConfigError("--best", f"{path} is a tuning run: its {POOL_FILE} already holds the best round")
+        cfg = from_dict(_read_json(path / "config.json", "config.json"), source=str(path / "config.json"))
+        obj = read_torch_file(path / POOL_FILE, "pool", POOL_FORMAT)
+        pool = pool_from_state_dict(obj["pool"], source=str(path / POOL_FILE))
+        hist = _read_json(path / "history.json", "history.json") if (path / "history.json").exists() else []
+        return Run(path, "tune", cfg, pool, len(hist), hist)
+    if path.is_dir():
+        raise ConfigError("run", f"{path} is not a run folder (expected {CHECKPOINT} from torchnav train or "
+                          f"{POOL_FILE} + config.json from torchnav tune)")
+    raise ConfigError("run", f"no such run folder or checkpoint: {path}")
+
+
+def _best_pool(folder: Path, last: GenePool) -> GenePool:
+    f = folder / BEST_POOL
+    if not f.exists():
+        raise ConfigError("--best", f"{folder} keeps no best pool ({BEST_POOL}); it was trained before the trainer kept one")
+    obj = read_torch_file(f, "pool", POOL_FORMAT)
+    return pool_from_state_dict(obj["pool"], source=str(f))

@@ -1,0 +1,67 @@
+"""Domain sets: where a run's maps come from (generated office floors or map files), and the common
+grid size a batch of them is padded to.
+
+:class:`DomainsConfig` is the ``[train_domains]`` / ``[heldout_domains]`` table of a run file;
+:func:`load_sets` reads a run's two sets at once; :func:`common_shape` is the ``(H, W)`` a list of
+domains is padded to (:func:`torchnav.world.env.make_world`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+from torchnav.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class DomainsConfig:
+    """Where a run's domains come from.
+
+    Attributes:
+        n: number of generated office maps (ignored when ``paths`` is given); 0 = none.
+        seed: office generator seed.
+        height, width: office map size.
+        paths: map files or folders instead of generated maps.
+    """
+
+    n: int = 20
+    seed: int = 0
+    height: int = 100
+    width: int = 100
+    paths: tuple = ()
+
+    def __post_init__(self):
+        for f in ("n", "height", "width"):
+            v = getattr(self, f)
+            if not isinstance(v, int) or v < 0:
+                raise ConfigError(f, f"must be an integer >= 0, got {v!r}")
+
+    def load(self):
+        """The list of :class:`~torchnav.world.domain.Domain` this describes."""
+        if self.paths:
+            from torchnav.world.maps import load_many
+
+            return load_many(list(self.paths))
+        if self.n == 0:
+            return []
+        from torchnav.world.office import office
+
+        return office(n=self.n, seed=self.seed, height=self.height, width=self.width)
+
+
+def common_shape(domains: Sequence, at_least: tuple[int, int] | None = None) -> tuple[int, int]:
+    """``(H, W)``: the largest rows and columns among ``domains`` (and ``at_least``, if given)."""
+    H = max([d.shape[0] for d in domains] + ([at_least[0]] if at_least else []))
+    W = max([d.shape[1] for d in domains] + ([at_least[1]] if at_least else []))
+    return int(H), int(W)
+
+
+def load_sets(train: DomainsConfig, heldout: DomainsConfig) -> tuple[list, list, tuple[int, int]]:
+    """A run's ``(training domains, held-out domains, (H, W))``; ``(H, W)`` is the common shape of
+    both sets, so one predicate set serves the two. No training domain is an error."""
+    train_d = train.load()
+    if not train_d:
+        raise ConfigError("train_domains", "no training domains (set n > 0 or paths)")
+    held_d = heldout.load()
+    return train_d, held_d, common_shape(train_d + held_d)
