@@ -44,13 +44,17 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--generations", type=int, default=2)
     ap.add_argument("--full", action="store_true", help="also time the full configs/paper.toml run")
+    ap.add_argument("--domains", type=int, default=20, help="training domains of the small batch (default 20)")
+    ap.add_argument("--big-domains", type=int, default=341, help="training domains of the large batch (default 341)")
+    ap.add_argument("--size", type=int, default=100, help="office map size (default 100)")
     args = ap.parse_args()
     cfg = load_config(ROOT / "configs" / "paper.toml")
-    cfg = replace(cfg, eval_every=0, paths_every=0)
-    out = {"benchmark": "train_throughput", "config": "configs/paper.toml"}
-    out["B60"] = rate(cfg, args.generations)
-    big = replace(cfg, train_domains=replace(cfg.train_domains, n=341))
-    out["B1023"] = rate(big, args.generations)
+    doms = replace(cfg.train_domains, height=args.size, width=args.size)
+    cfg = replace(cfg, eval_every=0, paths_every=0, heldout_domains=replace(cfg.heldout_domains, n=0))
+    out = {"benchmark": "train_throughput", "config": "configs/paper.toml", "map_size": args.size}
+    P = len(cfg.pools)
+    out[f"B{P * args.domains}"] = rate(replace(cfg, train_domains=replace(doms, n=args.domains)), args.generations)
+    out[f"B{P * args.big_domains}"] = rate(replace(cfg, train_domains=replace(doms, n=args.big_domains)), args.generations)
     if args.full:
         full = load_config(ROOT / "configs" / "paper.toml")
         t = time.perf_counter()

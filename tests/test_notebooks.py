@@ -1,4 +1,5 @@
-"""Every notebook runs top to bottom at a reduced size (its ``parameters`` cell is replaced)."""
+"""Every notebook runs top to bottom at a reduced size (its ``parameters`` cell is replaced), from a
+working directory outside the repository, and every figure cell shows its figure."""
 
 from __future__ import annotations
 
@@ -17,8 +18,28 @@ REDUCED = {
 }
 
 
+def figure_cells_without_png(nb) -> list[int]:
+    """Indices of the cells tagged ``figure`` whose outputs hold no ``image/png``."""
+    bad = []
+    for i, c in enumerate(nb.cells):
+        if c.cell_type == "code" and "figure" in c.metadata.get("tags", []):
+            if not any("image/png" in o.get("data", {}) for o in c.get("outputs", [])):
+                bad.append(i)
+    return bad
+
+
+def test_the_figure_check_catches_a_cell_without_an_image():
+    nb = nbformat.v4.new_notebook()
+    shown = nbformat.v4.new_code_cell("plt.show()", metadata={"tags": ["figure"]})
+    shown.outputs = [nbformat.v4.new_output("display_data", data={"image/png": "iVBOR", "text/plain": "<Figure>"})]
+    lost = nbformat.v4.new_code_cell("plt.show()", metadata={"tags": ["figure"]})
+    lost.outputs = [nbformat.v4.new_output("stream", name="stdout", text="")]  # what a switched backend leaves
+    nb.cells = [shown, lost, nbformat.v4.new_code_cell("1 + 1")]
+    assert figure_cells_without_png(nb) == [1]
+
+
 @pytest.mark.parametrize("name", sorted(REDUCED))
-def test_notebook_runs(name, tmp_path):
+def test_notebook_runs_and_shows_its_figures(name, tmp_path):
     nb = nbformat.read(REPO / "notebooks" / name, as_version=4)
     params = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
     assert len(params) == 1, "each notebook has exactly one parameters cell"
@@ -26,9 +47,14 @@ def test_notebook_runs(name, tmp_path):
     if small is None:
         overrides = ["generations=1", "train_domains.n=2", "heldout_domains.n=1", "eval_every=1", "paths_every=1"]
         overrides += [f"{t}.{k}=40" for t in ("train_domains", "heldout_domains") for k in ("height", "width")]
-        small = f"CONFIG = '../configs/quick.toml'\nOVERRIDES = {json.dumps(overrides)}\nRUNS = {str(tmp_path)!r}\nRUN_NAME = 'nb'\nTUNE_ROUNDS = 1"
+        small = (f"CONFIG = 'configs/quick.toml'\nOVERRIDES = {json.dumps(overrides)}\nRUNS = {str(tmp_path / 'runs')!r}\n"
+                 "RUN_NAME = 'nb'\nTUNE_ROUNDS = 1")
     params[0].source = small
     for c in nb.cells:
         if c.cell_type == "code":
             assert not c.outputs, f"{name}: outputs must be stripped in git"
-    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(REPO / "notebooks")}}).execute()
+    assert any("figure" in c.metadata.get("tags", []) for c in nb.cells) or name == "02_policy.ipynb"
+    cwd = tmp_path / "elsewhere"  # not the notebooks folder: paths must not depend on the working directory
+    cwd.mkdir()
+    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(cwd)}}).execute()
+    assert figure_cells_without_png(nb) == [], f"{name}: figure cells without an image"

@@ -37,10 +37,16 @@ Threads
 -------
 torchnav's tensor ops are small and its graph work runs in numba kernels with their own threads. On
 small machines torch's default OpenMP settings then spend milliseconds per op waking threads (measured
-on 2 cores: 6-33x slower steps). So importing torchnav, before anything else touches torch, sets
-``OMP_WAIT_POLICY=PASSIVE`` (unless the environment already sets it, and only if torch is not yet
-imported) and gives torch one intra-op thread. ``TORCHNAV_TORCH_THREADS=N`` before the import
-chooses ``N`` threads instead, ``TORCHNAV_TORCH_THREADS=keep`` leaves torch's setting alone.
+on 2 cores: 6-33x slower steps). So importing torchnav:
+
+* gives torch one intra-op thread (``TORCHNAV_TORCH_THREADS=N`` before the import chooses ``N``,
+  ``TORCHNAV_TORCH_THREADS=keep`` leaves torch's setting alone);
+* runs numba's parallel kernels on numba's own ``workqueue`` threads, not OpenMP: numba's OpenMP
+  layer resets the process-wide OpenMP thread count, which silently gave torch its threads back
+  (measured: a short training 9x slower when torch had been imported before torchnav). A
+  ``NUMBA_THREADING_LAYER`` in the environment is respected;
+* sets ``OMP_WAIT_POLICY=PASSIVE`` when torch is not imported yet (and the environment does not set
+  it), so that idle OpenMP threads sleep instead of spinning.
 """
 
 from __future__ import annotations
@@ -53,6 +59,10 @@ import sys
 def _configure_threads() -> None:
     if "torch" not in sys.modules:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    if "NUMBA_THREADING_LAYER" not in os.environ:
+        os.environ["NUMBA_THREADING_LAYER"] = "workqueue"
+        if "numba" in sys.modules:  # imported already: the layer is chosen at the first parallel launch
+            sys.modules["numba"].config.THREADING_LAYER = "workqueue"
     import torch
 
     want = os.environ.get("TORCHNAV_TORCH_THREADS", "1").strip().lower()
