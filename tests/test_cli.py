@@ -218,3 +218,43 @@ def test_eval_of_runs_shows_naive_and_genes_prints_rules(tmp_path):
     assert run("genes", str(runs / "g")).stdout.count("THEN") >= 3
     bad = run("genes", str(runs / "t"), "--pool", "nope", ok=False)
     assert bad.returncode == 2 and "supervised" in bad.stderr
+
+
+@pytest.mark.parametrize("columns", [80, 160])
+def test_progress_fits_the_terminal_and_gives_an_eta(columns, tmp_path):
+    """On a terminal ``torchnav train`` draws one tqdm bar, redrawn in place (no new line per
+    generation), never wider than the terminal, with an ETA."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, columns, 0, 0))
+    small = [x for t in ("train_domains", "heldout_domains") for k in ("height", "width") for x in ("--set", f"{t}.{k}=30")]
+    cmd = [sys.executable, "-m", "torchnav", "train", "--config", "configs/quick.toml", "--runs", str(tmp_path),
+           "--name", "p", "--set", "generations=3", "--set", "train_domains.n=2", "--set", "heldout_domains.n=1", *small]
+    p = subprocess.Popen(cmd, cwd=REPO, env=dict(ENV, COLUMNS=str(columns)), stdin=slave, stdout=slave, stderr=slave)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    assert p.wait(timeout=600) == 0
+    os.close(master)
+    text = b"".join(chunks).decode("utf-8", "replace")
+    import re
+
+    plain = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", text)
+    bar_lines = [seg for line in plain.split("\n") for seg in line.split("\r") if "train p" in seg]
+    assert bar_lines, text
+    assert max(len(s.rstrip()) for s in bar_lines) <= columns, max(bar_lines, key=len)
+    assert any("3/3" in s for s in bar_lines) and any(re.search(r"<\d\d:\d\d", s) for s in bar_lines)
+    assert "%%" not in plain
+    lines_with_bar = [line for line in plain.split("\n") if "train p" in line]
+    assert len(lines_with_bar) <= 2, "the bar is redrawn in place, not printed once per generation"

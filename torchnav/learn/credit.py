@@ -1,4 +1,4 @@
-"""Potentials and credit (SPEC section 6): what a step is worth, and which genes it is paid to.
+"""Potentials and credit (docs/model.md, section 6): what a step is worth, and which genes it is paid to.
 
 * potentials: :func:`delta_cost` (``dC = (rho(s) - rho(s')) / rho(s0)``), :func:`field_at`,
   :func:`blocked_charge`, and :class:`RetroBuffer`, which holds steps back ``M`` steps for the

@@ -1,4 +1,4 @@
-"""Selection and genetic operators (SPEC section 6): the active zone, death, and the operators that
+"""Selection and genetic operators (docs/model.md, section 6): the active zone, death, and the operators that
 add, mutate and cross genes once per generation.
 
 Randomness is drawn from an explicit ``torch.Generator`` (``pick_parents``, the draws in

@@ -92,7 +92,7 @@ def next_states(world, pos: torch.Tensor, heading: torch.Tensor):
 
 def action_regret(world, pos: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
     """``[B, 3] float32`` the true-map regret of forward, left, right at ``(pos [B, 2], heading [B])``:
-    ``rho(s'_a) - min_a' rho(s'_a')``, with ``rho`` the state distance to the goal (SPEC 2). The best
+    ``rho(s'_a) - min_a' rho(s'_a')``, with ``rho`` the state distance to the goal (docs/model.md, section 2). The best
     action has regret 0 and leads to ``rho(s) - 1``, so off the goal the supervised reward of action
     ``a`` is ``beta * (1 - regret_a) / rho(s0)``."""
     from torchnav.learn.credit import field_at

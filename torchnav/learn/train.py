@@ -1,5 +1,5 @@
 """The trainer: generations of batched learning episodes, genetic operators, evaluation, logging and
-checkpoints (SPEC section 6).
+checkpoints (docs/model.md, section 6).
 
 A generation is one episode in every training domain for every pool. In ``batch`` mode all
 ``P x D`` robots run as one batch (pool-major: robots ``p*D .. p*D + D - 1`` belong to pool ``p``)

@@ -1,4 +1,4 @@
-"""Gene conditions ``c = (alpha . b) / ||alpha||_1`` for all genes and robots at once (SPEC section 5).
+"""Gene conditions ``c = (alpha . b) / ||alpha||_1`` for all genes and robots at once (docs/model.md, section 5).
 
 Layout: the batch of ``B = P * R`` robots is pool-major: robots ``p*R .. p*R + R - 1`` run pool ``p``.
 Conditions are ``[P, R, G]``.

@@ -1,4 +1,4 @@
-"""Fusion rules: gene activations to actions, batched over pools and robots (SPEC section 5).
+"""Fusion rules: gene activations to actions, batched over pools and robots (docs/model.md, section 5).
 
 Shapes: conditions ``c [P, R, G]`` (pool ``p``'s ``R`` robots, ``G`` gene slots), gene tensors
 ``[P, G]``. Both rules return the actions ``[P, R] int64`` and what credit assignment needs.

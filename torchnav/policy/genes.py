@@ -1,4 +1,4 @@
-"""The gene pool: a struct of tensors for ``P`` independent pools of ``G`` gene slots (SPEC section 5).
+"""The gene pool: a struct of tensors for ``P`` independent pools of ``G`` gene slots (docs/model.md, section 5).
 
 A gene is a condition-action pair. The condition is ``c_g = (alpha_g . b) / ||alpha_g||_1`` over the
 predicate vector ``b [n]``; the action is an index in ``0..2``. Slots are fixed (``alive`` masks the

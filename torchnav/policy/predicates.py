@@ -1,4 +1,4 @@
-"""Predicates: tensor feature extractors ``O -> [-1, 1]`` (SPEC section 4; the paper's "Policy model").
+"""Predicates: tensor feature extractors ``O -> [-1, 1]`` (docs/model.md, section 4; the paper's "Policy model").
 
 A predicate *family* is a :class:`torch.nn.Module` with ``names: list[str]`` (one stable, printable
 name per predicate) and ``forward(obs: Observation) -> [B, n_i] float32``, every value in ``[-1, 1]``.
@@ -464,7 +464,7 @@ class Predictive(Family):
 class DeadEnd(Family):
     """``deadend[ahead]``: is the region behind the cell ahead a closed pocket? ``[B, 1]`` in ``{-1, 0, 1}``.
 
-    Definition (SPEC 4, made precise). Let ``a`` be the cell ahead and ``R`` the *known region through
+    Definition (docs/model.md, section 4, made precise). Let ``a`` be the cell ahead and ``R`` the *known region through
     a*: the cells reached by a 4-connected breadth-first flood fill from ``a`` over known-free cells
     (memory ``-1``; the goal cell always counts as known free), never entering the robot's own cell.
     The fill distance of a cell is its number of steps from the robot (the robot 0, ``a`` 1). A cell

@@ -104,7 +104,7 @@ def validate(d: Domain) -> None:
 
 
 def default_placement(occupied: np.ndarray) -> tuple[tuple[int, int], tuple[int, int]]:
-    """SPEC 7: start/goal for a map with no scenario.
+    """docs/model.md, section 7: start/goal for a map with no scenario.
 
     Start = the free cell of the largest 4-connected free region in the topmost row that has one,
     nearest the middle column (the lower column on a tie); goal = the same in the bottommost such row.

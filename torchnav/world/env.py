@@ -1,4 +1,4 @@
-"""The batched, partially observable grid world (SPEC sections 1-2).
+"""The batched, partially observable grid world (docs/model.md, sections 1-2).
 
 Functional core: :func:`make_world` builds the static batch (true maps, goals, ``|p*|``, caps),
 :func:`reset` and :func:`step` map a :class:`State` to the next one without writing into their
@@ -311,7 +311,7 @@ def step(world: World, state: State, actions: torch.Tensor) -> tuple[State, Seen
 
 
 def episode_cost(world: World, state: State) -> torch.Tensor:
-    """``[B] float64`` SPEC cost ``C = |p| / |p*|``; a failed (or unfinished) episode costs ``cap / |p*|``."""
+    """``[B] float64`` cost ``C = |p| / |p*|``; a failed (or unfinished) episode costs ``cap / |p*|``."""
     length = torch.where(state.success, state.steps, world.cap)
     return length.double() / world.pstar.double()
 

@@ -1,4 +1,4 @@
-"""Reading and writing map files (SPEC 7).
+"""Reading and writing map files (docs/model.md, section 7).
 
 Three formats, each read into a validated :class:`torchnav.world.domain.Domain` and written back so that
 ``read(write(d)) == d`` (occupancy, start, goal; see the notes on the heading below):

@@ -1,4 +1,4 @@
-"""Episode costs and summaries in the form the CLI prints (SPEC section 2).
+"""Episode costs and summaries in the form the CLI prints (docs/model.md, section 2).
 
 Library functions return plain dicts; only the CLI and the trainer format or log them.
 """

@@ -1,4 +1,4 @@
-"""Distances on memory maps and the naive freespace planner ``pi_0`` (SPEC sections 2-3).
+"""Distances on memory maps and the naive freespace planner ``pi_0`` (docs/model.md, sections 2-3).
 
 A :class:`MemoryField` keeps, for every robot of a batch, the exact state distance to the goal on its
 memory map with unknown cells taken as free (``unknown="free"``: the lower bound ``L`` that drives the
