@@ -17,6 +17,7 @@ TINY = {
     "policy_throughput.py": ["--B", "4", "--G", "8", "--steps", "2", "--dense-steps", "1"],
     "train_throughput.py": ["--generations", "1", "--domains", "2", "--big-domains", "3", "--size", "40"],
     "stateless_bound.py": ["--n", "2", "--candidates", "2"],
+    "gym_throughput.py": ["--num-envs", "2", "--steps", "3", "--n", "2", "--size", "30"],
 }
 
 

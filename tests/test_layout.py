@@ -13,7 +13,8 @@ from conftest import REPO
 
 
 #: bottom to top; a module may import its own layer (without circles) and the layers below it
-LAYERS = {"errors": 0, "world": 1, "policy": 2, "report": 3, "learn": 4, "cli": 5, "__main__": 5, "__init__": 5}
+LAYERS = {"errors": 0, "world": 1, "policy": 2, "report": 3, "envs": 4, "learn": 5, "cli": 6, "__main__": 6,
+          "__init__": 6}
 
 
 def _module_name(path: Path, root: Path) -> str:

@@ -11,6 +11,7 @@ Layers (each imports only the ones above it in this list; ``tests/test_layout.py
 * :mod:`torchnav.world`   domains, map files, office generator, batched simulator, planners, costs
 * :mod:`torchnav.policy`  predicates, gene pools, conditions, fusion, rollouts of a fixed pool
 * :mod:`torchnav.report`  drawings, TensorBoard logging, the paper's figures
+* :mod:`torchnav.envs`    gymnasium environments (the ``[gym]`` extra; registered on import)
 * :mod:`torchnav.learn`   run configs, credit, selection and genetic operators, trainer, tuner, runs
 * :mod:`torchnav.cli`     the ``torchnav`` command
 
@@ -52,6 +53,7 @@ on 2 cores: 6-33x slower steps). So importing torchnav:
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import os
 import sys
 
@@ -118,6 +120,17 @@ _PUBLIC = {
 }
 
 __all__ = ["ConfigError", "MapFormatError", "TorchnavError", "__version__", *sorted(_PUBLIC)]
+
+
+def _register_gym() -> None:
+    """Register the gymnasium ids (``torchnav/Office-v0``, ``torchnav/Map-v0``) when gymnasium is installed."""
+    if importlib.util.find_spec("gymnasium") is not None:
+        from torchnav.envs import register
+
+        register()
+
+
+_register_gym()
 
 
 def __getattr__(name: str):

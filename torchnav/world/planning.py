@@ -94,18 +94,37 @@ class MemoryField:
             raise ValueError(f"unknown must be 'free' or 'occupied', got {unknown!r}")
         self.world = world
         self.unknown = unknown
-        mem = state.memory.detach().cpu().numpy()
-        occ = (mem == 1) if unknown == "free" else (mem != -1)
-        goal = world.goal.cpu().numpy()
-        B = occ.shape[0]
-        occ[np.arange(B), goal[:, 0], goal[:, 1]] = False  # the goal is known to be free
-        self.occ = np.ascontiguousarray(occ.astype(np.uint8))
+        self.occ = self._occupancy(state.memory, world.goal)
         # the padding and the true obstacles are never free; for "occupied" everything unknown is blocked
         self.dist = np.empty(self.occ.shape + (4,), dtype=np.int32)
-        kernels.bfs_batch(self.occ, goal.astype(np.int64), self.dist)
+        kernels.bfs_batch(self.occ, world.goal.cpu().numpy().astype(np.int64), self.dist)
         self.dist_t = torch.from_numpy(self.dist)
+        B = self.occ.shape[0]
         self.revalued = np.zeros(B, dtype=np.int64)
         self._scratch = kernels.make_scratch(_chunks(B), *self.occ.shape[1:])
+
+    def _occupancy(self, memory: torch.Tensor, goal: torch.Tensor) -> np.ndarray:
+        """``[B', H, W] uint8`` the map the field is computed on, from ``memory [B', H, W]`` and
+        ``goal [B', 2]`` (the goal cell always counts as free)."""
+        mem = memory.detach().cpu().numpy()
+        occ = (mem == 1) if self.unknown == "free" else (mem != -1)
+        g = goal.cpu().numpy()
+        occ[np.arange(occ.shape[0]), g[:, 0], g[:, 1]] = False
+        return np.ascontiguousarray(occ.astype(np.uint8))
+
+    def reset_rows(self, state: State, rows: torch.Tensor) -> None:
+        """Recompute the field from scratch for the robots ``rows [k] int64`` (their episodes just
+        restarted, e.g. in a vector environment's autoreset); ``state`` and ``self.world`` must already
+        hold their new domains and first observations."""
+        r = rows.detach().cpu().numpy().astype(np.int64)
+        if len(r) == 0:
+            return
+        goal = self.world.goal[rows.to(self.world.device)]
+        occ = self._occupancy(state.memory[rows.to(state.memory.device)], goal)
+        dist = np.empty(occ.shape + (4,), dtype=np.int32)
+        kernels.bfs_batch(occ, goal.cpu().numpy().astype(np.int64), dist)
+        self.occ[r] = occ
+        self.dist[r] = dist
 
     def update(self, seen: Seen) -> None:
         """Repair the field after an observation (``seen`` from :func:`torchnav.world.env.step`)."""
