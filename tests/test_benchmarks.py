@@ -17,6 +17,10 @@ TINY = {
     "policy_throughput.py": ["--B", "4", "--G", "8", "--steps", "2", "--dense-steps", "1"],
     "train_throughput.py": ["--generations", "1", "--domains", "2", "--big-domains", "3", "--size", "40"],
     "stateless_bound.py": ["--n", "2", "--candidates", "2"],
+    "baselines.py": ["--budget", "2", "--methods", "naive,cautious,dagger,evo,xcsf", "--real", "",
+                     *[x for o in ("train_domains.n=2", "heldout_domains.n=1", "train_domains.height=30",
+                                   "train_domains.width=30", "heldout_domains.height=30", "heldout_domains.width=30")
+                       for x in ("--set", o)]],
     "gym_throughput.py": ["--num-envs", "2", "--steps", "3", "--n", "2", "--size", "30"],
 }
 

@@ -132,6 +132,19 @@ class NavBatch:
         ended = was & new.done
         return r.cpu().numpy(), (ended & new.success).cpu().numpy(), (ended & ~new.success).cpu().numpy()
 
+    def expert_actions(self) -> torch.Tensor:
+        """``[B] int64`` the true-map expert's action: the action whose successor state is nearest the
+        goal on the true map (ties forward, left, right). Privileged: it reads the true map, as the
+        supervised potential does; imitation learning uses it as the teacher."""
+        from torchnav.world.env import forward_cell
+
+        s = self.state
+        ahead, free = forward_cell(self.world, s.pos, s.heading)
+        fwd = torch.where(free[:, None], ahead, s.pos)
+        rho = torch.stack([self._rho(fwd, s.heading), self._rho(s.pos, (s.heading + 3) % 4),
+                           self._rho(s.pos, (s.heading + 1) % 4)], 1)
+        return rho.argmin(1)  # first minimum: forward, left, right
+
     # ---------------------------------------------------------------------------------- observations
     def naive_actions(self) -> torch.Tensor:
         """``[B] int64`` the naive planner's action for every robot now."""

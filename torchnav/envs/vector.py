@@ -6,6 +6,9 @@ spaces per robot). It does not loop over single environments: the robots share o
 repair per step. Autoreset follows gymnasium's default ``NEXT_STEP`` mode: the step after a robot's
 episode ends returns the first observation of its next episode (a new domain drawn from the vector
 environment's generator), with reward 0 and neither flag set, and ignores that robot's action.
+``autoreset_mode=AutoresetMode.SAME_STEP`` restarts a robot in the step that ends its episode instead
+and puts the last observation and info in ``infos["final_obs"]`` / ``infos["final_info"]`` (the
+convention of stable-baselines3 and other libraries).
 """
 
 from __future__ import annotations
@@ -28,9 +31,13 @@ class NavVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 8, render_mode: str | None = None, **options):
+    def __init__(self, num_envs: int = 8, render_mode: str | None = None,
+                 autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP, **options):
         if render_mode is not None:
             raise ConfigError("render_mode", "the vector environment does not render (use NavEnv)")
+        if autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ConfigError("autoreset_mode", f"must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
+        self.metadata = {**self.metadata, "autoreset_mode": autoreset_mode}
         self.core = make_batch(num_envs, **options)
         self.num_envs = num_envs
         self.single_observation_space = observation_space(self.core.shape, self.core.window, self.core.full_memory)
@@ -80,6 +87,25 @@ class NavVectorEnv(VectorEnv):
         if a.shape != (self.num_envs,) or bool(((a < 0) | (a > 2)).any()):
             raise ConfigError("actions", f"expected {self.num_envs} actions in 0..2")
         reward, term, trunc = self.core.step(a)  # robots that ended last step are done: they do not move
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
+            ended = np.flatnonzero(term | trunc)
+            final_obs = final_info = None
+            if len(ended):
+                last = self.core.observation()
+                last_info = self._infos(last)
+                final_obs = np.empty(self.num_envs, dtype=object)
+                final_info = np.empty(self.num_envs, dtype=object)
+                for b in ended:
+                    final_obs[b] = {k: v[b] for k, v in last.items()}
+                    final_info[b] = {k: last_info[k][b] for k in INFO_KEYS}
+                self.core.reset_rows(torch.from_numpy(ended).to(torch.int64), self._draw(len(ended)))
+            obs = self.core.observation()
+            infos = self._infos(obs)
+            if final_obs is not None:
+                mask = np.zeros(self.num_envs, dtype=bool)
+                mask[ended] = True
+                infos.update(final_obs=final_obs, _final_obs=mask, final_info=final_info, _final_info=mask)
+            return obs, reward, term, trunc, infos
         again = np.flatnonzero(self._autoreset)
         if len(again):
             rows = torch.from_numpy(again).to(torch.int64)

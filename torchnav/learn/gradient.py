@@ -355,7 +355,7 @@ class Tuner:
             losses = None
             if r < tc.rounds:
                 self.pool, losses = tune_alpha(self.pool, data, tc.steps, tc.lr, tc.tau, tunable)
-            m = {"round": r, "seconds": time.perf_counter() - t0, "pools": {}}
+            m = {"round": r, "seconds": time.perf_counter() - t0, "robot_steps": sum(steps), "pools": {}}
             for p, name in enumerate(names):
                 m["pools"][name] = {
                     **train[p],

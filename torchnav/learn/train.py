@@ -234,7 +234,8 @@ class Trainer:
                 devs += st["deviations"].cpu()
             results = per
         dt = time.perf_counter() - t0
-        metrics = {"generation": g, "robot_steps_per_s": robot_steps / dt, "seconds": dt, "pools": {}}
+        metrics = {"generation": g, "robot_steps": robot_steps, "robot_steps_per_s": robot_steps / dt, "seconds": dt,
+                   "pools": {}}
         for p, spec in enumerate(cfg.pools):
             res = results[p * D : (p + 1) * D]
             metrics["pools"][spec.name] = {
