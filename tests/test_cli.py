@@ -1,4 +1,6 @@
-"""The command line, run as a subprocess at a tiny size (as a user would)."""
+"""The command line at a tiny size: most commands run in-process through ``torchnav.cli.main`` (the
+same code path as the console script, without an interpreter start per call); a few run as real
+subprocesses (``subprocess_=True``: the console entry point, exit codes, terminals)."""
 
 from __future__ import annotations
 
@@ -14,15 +16,41 @@ from conftest import REPO, SHARED_MAPS
 ENV = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
 
 
-def run(*args, cwd=None, ok=True):
-    p = subprocess.run([sys.executable, "-m", "torchnav", *args], capture_output=True, text=True, env=ENV, cwd=cwd or REPO, timeout=600)
+class Done:
+    def __init__(self, returncode, stdout, stderr):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def run(*args, cwd=None, ok=True, subprocess_=False):
+    """``torchnav ARGS`` from ``cwd`` (default the repository): ``.returncode``, ``.stdout``, ``.stderr``."""
+    if subprocess_:
+        p = subprocess.run([sys.executable, "-m", "torchnav", *args], capture_output=True, text=True, env=ENV,
+                           cwd=cwd or REPO, timeout=600)
+    else:
+        import contextlib
+        import io
+
+        from torchnav.cli import main
+
+        out, err = io.StringIO(), io.StringIO()
+        here = os.getcwd()
+        os.chdir(cwd or REPO)
+        try:
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                try:
+                    rc = main(list(args))
+                except SystemExit as e:  # argparse's own errors and --help
+                    rc = e.code if isinstance(e.code, int) else 2
+        finally:
+            os.chdir(here)
+        p = Done(rc, out.getvalue(), err.getvalue())
     if ok:
         assert p.returncode == 0, p.stderr
     return p
 
 
 def test_naive_json_and_table():
-    out = json.loads(run("naive", "--n", "3", "--json").stdout)
+    out = json.loads(run("naive", "--n", "3", "--json", subprocess_=True).stdout)
     assert [d["name"] for d in out["domains"]] == ["office-s0-00", "office-s0-01", "office-s0-02"]
     for d in out["domains"]:
         assert set(d) == {"name", "pstar", "length", "cost", "success"}
@@ -135,13 +163,14 @@ def test_tune_then_eval_the_pool(tmp_path):
 def test_bad_input_exits_2_with_a_message(args, needle, tmp_path):
     p = run(*args, ok=False, cwd=REPO)
     assert p.returncode == 2, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert needle in p.stderr and "Traceback" not in p.stderr
 
 
 def test_bad_map_file_names_file_and_line(tmp_path):
     f = tmp_path / "bad.map"
     f.write_text("type octile\nheight 2\nwidth 3\nmap\n...\n..\n")
-    p = run("naive", str(f), ok=False)
+    p = run("naive", str(f), ok=False, subprocess_=True)  # the console entry point: exit status 2, no traceback
     assert p.returncode == 2 and "bad.map:6" in p.stderr and "Traceback" not in p.stderr
 
 

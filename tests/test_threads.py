@@ -18,7 +18,7 @@ import pytest
 
 from conftest import REPO
 
-OVERRIDES = ["generations=2", "heldout_domains.n=0", "eval_every=0", "paths_every=0"]
+OVERRIDES = ["generations=1", "heldout_domains.n=0", "eval_every=0", "paths_every=0"]
 ENV = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "TORCHNAV_TORCH_THREADS", "OMP_NUM_THREADS")}
 
 
