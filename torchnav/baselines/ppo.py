@@ -1,7 +1,10 @@
 """PPO (stable-baselines3) on torchnav's native vector environment.
 
 The policy sees the egocentric memory window and the naive planner's action (the observation keys
-``window`` and ``naive``); the reward is the per-step cost, so a return is ``-C``. stable-baselines3
+``window`` and ``naive``). It trains on the environment's dense ``supervised`` reward by default
+(the paper's supervised potential, ``(rho(s) - rho(s')) / rho(s0)`` on the true map: each optimal
+action earns ``1 / |p*|``), the same privileged signal as the LCS's supervised pool; with the sparse
+per-step ``cost`` reward (return ``-C``) PPO learned nothing in 3 minutes (every robot at the cap). stable-baselines3
 has its own vector-environment interface; :class:`SB3VecEnv` adapts :class:`NavVectorEnv` (in its
 same-step autoreset mode) to it, still stepping all robots as one batch.
 """
@@ -78,29 +81,38 @@ def _sb3_vec_env_class():
 
 
 def train_ppo(domains: list, options: dict, seconds: float, seed: int = 0, num_envs: int = 64, device="cpu",
-              n_steps: int = 128, batch_size: int = 1024, learning_rate: float = 3e-4, timesteps: int | None = None):
+              n_steps: int = 128, batch_size: int = 1024, learning_rate: float = 3e-4, timesteps: int | None = None,
+              reward: str = "supervised", gamma: float = 0.99):
     """Train PPO for about ``seconds`` of wall time (or exactly ``timesteps`` environment steps);
     returns ``(policy, robot steps used)``.
 
-    ``policy(obs) -> [B] actions`` is the deterministic (greedy) policy over the observation keys
-    :data:`KEYS`.
+    ``policy(obs) -> [B] actions`` samples PPO's stochastic policy (what PPO optimises) over the
+    observation keys :data:`KEYS`, with torch's generator seeded by ``seed`` at its first call; the
+    greedy policy (``deterministic=True``) loops: a stateless deterministic policy that turns back and
+    forth at some memory window never leaves it (measured: every robot at the cap).
     """
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
     budget = Budget(seconds)
-    env = _sb3_vec_env_class()(num_envs, seed, domains=domains, device=device, **options)
+    env = _sb3_vec_env_class()(num_envs, seed, domains=domains, device=device, reward=reward, **options)
 
     class Stop(BaseCallback):
         def _on_step(self) -> bool:
             return timesteps is not None or budget.left() > 0
 
     model = PPO("MultiInputPolicy", env, n_steps=n_steps, batch_size=batch_size, learning_rate=learning_rate,
-                seed=seed, device="cpu", verbose=0, gamma=0.995)
+                seed=seed, device="cpu", verbose=0, gamma=gamma)
     model.learn(total_timesteps=10**12 if timesteps is None else timesteps, callback=Stop())
 
+    import torch
+
+    gen = torch.Generator().manual_seed(seed)
+
     def policy(obs):
-        act, _ = model.predict({k: obs[k] for k in KEYS}, deterministic=True)
-        return act
+        with torch.no_grad():
+            tensor, _ = model.policy.obs_to_tensor({k: obs[k] for k in KEYS})
+            probs = model.policy.get_distribution(tensor).distribution.probs
+            return torch.multinomial(probs, 1, generator=gen)[:, 0].numpy()
 
     return policy, env.steps
