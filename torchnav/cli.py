@@ -201,12 +201,14 @@ def _eval_run(args, target: Path) -> int:
         domains = tr.heldout_domains
     else:
         domains = tr.train_domains
-    res = tr.evaluate(domains, fusion=args.fusion)
+    best = bool(getattr(args, "best", False))
+    res = tr.evaluate(domains, fusion=args.fusion, best=best)
     pools = []
-    for spec in tr.cfg.pools:
+    for p, spec in enumerate(tr.cfg.pools):
         r = res[spec.name]
+        gen = tr.best[p]["generation"] + 1 if best else tr.generation
         pools.append({"name": spec.name, "potential": spec.potential, "M0": spec.M0, "dM": spec.dM,
-                      "fusion": args.fusion or tr.cfg.learn.fusion, "generation": tr.generation,
+                      "fusion": args.fusion or tr.cfg.learn.fusion, "generation": gen,
                       "summary": r["summary"], "domains": r["domains"]})
     if args.json:
         print(json.dumps({"pools": pools}, indent=2))
@@ -245,7 +247,10 @@ def cmd_train(args) -> int:
     bar.update(tr.generation, force=True)
 
     def report(m):
-        costs = "  ".join(f"{k} C {v['mean_cost']:.3f} dev {100 * v['deviation_rate']:.1f}%" for k, v in m["pools"].items())
+        costs = "  ".join(f"{k} C {v['mean_cost']:.3f}" + (f" frozen {v['frozen']['mean_cost']:.3f}" if "frozen" in v else "")
+                          + (f" held {v['heldout']['mean_cost']:.3f}" if "heldout" in v else "")
+                          + (f" keys {v['covering_genes']}" if "covering_genes" in v else "")
+                          + f" dev {100 * v['deviation_rate']:.1f}%" for k, v in m["pools"].items())
         bar.update(m["generation"] + 1, extra=costs, force=True)
         if not bar.enabled:
             print(f"generation {m['generation']:3d}  {costs}  ({m['robot_steps_per_s']:.0f} robot-steps/s)", flush=True)
@@ -320,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fusion rule (default: vote for pool files, the run's own rule for runs)")
     p.add_argument("--predicates", default="paper", help="predicate preset for the built-in 'naive' pool")
     p.add_argument("--heldout", action="store_true", help="for a run: evaluate on its held-out domains")
+    p.add_argument("--best", action="store_true", help="for a run: its best frozen pools (lowest frozen training cost at an evaluation) instead of the last")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=cmd_eval)
 

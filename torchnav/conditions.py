@@ -29,13 +29,42 @@ def _safe_l1(pool: GenePool) -> torch.Tensor:
     return torch.where(l1 > 0, l1, torch.ones_like(l1))
 
 
-def dense_conditions(pset, pool: GenePool, obs) -> torch.Tensor:
-    """Reference: ``[P, R, G]`` conditions from the full predicate vector ``b = pset(obs) [B, n]``."""
+def keyed_columns(pset) -> list[str]:
+    """The predicate names a keyed gene's ``alpha`` ranges over: every family but vision, position and
+    goal (the densely evaluated ones), in the predicate set's order."""
+    return [name for fam in pset.slices if fam not in FACTORED for name in pset.names[pset.slices[fam]]]
+
+
+def keyed_conditions(keyed, b_small: torch.Tensor, codes: torch.Tensor) -> torch.Tensor:
+    """``[P, R, K]`` conditions of the keyed genes (:class:`torchnav.genes.KeyedGenes`):
+    ``(alpha . b_small + key_alpha * k) / (||alpha||_1 + |key_alpha|)``, ``k = +1`` where
+    ``codes [P, R] int64`` equals the gene's key, else ``-1``. ``b_small [P, R, ns]`` holds the
+    :func:`keyed_columns` predicates (``ns`` may be 0). An empty slot (key -1) never matches."""
+    k = torch.where(codes[:, :, None] == keyed.key[:, None, :], 1.0, -1.0).to(keyed.alpha.dtype)
+    total = k * keyed.key_alpha[:, None, :]
+    if keyed.alpha.shape[-1]:
+        total = total + torch.bmm(b_small.to(keyed.alpha.dtype), keyed.alpha.transpose(1, 2))
+    l1 = keyed.l1()
+    return total / torch.where(l1 > 0, l1, torch.ones_like(l1))[:, None, :]
+
+
+def _small_index(pset) -> torch.Tensor:
+    names = keyed_columns(pset)
+    return torch.tensor([pset.index(n) for n in names], dtype=torch.int64)
+
+
+def dense_conditions(pset, pool: GenePool, obs, codes: torch.Tensor | None = None) -> torch.Tensor:
+    """Reference: ``[P, R, G]`` conditions from the full predicate vector ``b = pset(obs) [B, n]``;
+    with a keyed block (``codes [B]`` needed), ``[P, R, G + K]``."""
     P, G, n = pool.shape
     b = pset(obs)  # [B, n]
     B = b.shape[0]
     c = torch.einsum("prn,pgn->prg", b.view(P, B // P, n).to(pool.alpha.dtype), pool.alpha)
-    return c / _safe_l1(pool)[:, None, :]
+    c = c / _safe_l1(pool)[:, None, :]
+    if pool.keyed is None:
+        return c
+    bs = b[:, _small_index(pset).to(b.device)].view(P, B // P, -1)
+    return torch.cat([c, keyed_conditions(pool.keyed, bs, codes.view(P, B // P))], -1)
 
 
 class Conditions:
@@ -105,15 +134,23 @@ class Conditions:
         fams = [self.pset.family(name)(obs) for name in self.small_names]
         return torch.cat(fams, dim=1)
 
-    def __call__(self, obs) -> torch.Tensor:
-        """``[P, R, G]`` conditions at observation ``obs`` (equal to :func:`dense_conditions`)."""
+    def __call__(self, obs, keyed=None, codes: torch.Tensor | None = None) -> torch.Tensor:
+        """``[P, R, G]`` conditions at observation ``obs`` (equal to :func:`dense_conditions`); with a keyed
+        block ``keyed`` (:class:`~torchnav.genes.KeyedGenes`) and the robots' state ``codes [B]``,
+        ``[P, R, G + K]`` (the dense genes, then the keyed ones)."""
         P, G, _ = self.pool.shape
         R = self.R
         total = self.act_v.clone() if self.act_v is not None else torch.zeros(P, R, G, device=self.pool.device)
         for src, col, s0, s1, scale in self.affine:
             coord = (obs.pos if src == "pos" else obs.goal)[:, col].to(total.dtype).view(P, R, 1)
             total += (coord * s0[:, None, :] - s1[:, None, :]) * scale
+        bs = None
         if self.small_alpha is not None:
             bs = self.small_predicates(obs).to(total.dtype).view(P, R, -1)
             total += torch.bmm(bs, self.small_alpha)
-        return total * self.inv_l1[:, None, :]
+        c = total * self.inv_l1[:, None, :]
+        if keyed is None:
+            return c
+        if bs is None:
+            bs = torch.zeros(P, R, 0, device=c.device, dtype=c.dtype)
+        return torch.cat([c, keyed_conditions(keyed, bs, codes.view(P, R))], -1)

@@ -32,6 +32,10 @@ class GenePool:
         alive: ``[P, G] bool`` slot in use.
         active: ``[P, G] bool`` gene is in the active zone (acts); alive but inactive genes incubate.
         spec: the predicate set's :meth:`~torchnav.predicates.PredicateSet.spec` (checked on load).
+        keyed: optional :class:`KeyedGenes`, ``K`` more gene slots whose condition has one key term
+            (covering genes and their diluters, :mod:`torchnav.learning`); None = none. Wherever genes
+            vote, take credit, age and die together, the keyed slots follow the ``G`` dense ones
+            (``[P, G + K]``, see :func:`joint`).
     """
 
     alpha: torch.Tensor
@@ -41,6 +45,7 @@ class GenePool:
     alive: torch.Tensor
     active: torch.Tensor
     spec: dict
+    keyed: "KeyedGenes | None" = None
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -50,17 +55,126 @@ class GenePool:
     def device(self) -> torch.device:
         return self.alpha.device
 
+    @property
+    def K(self) -> int:
+        """Number of keyed slots (0 without a keyed block)."""
+        return 0 if self.keyed is None else self.keyed.K
+
     def to(self, device) -> "GenePool":
-        return replace(self, **{f.name: getattr(self, f.name).to(device) for f in fields(self) if f.name != "spec"})
+        kw = {f.name: getattr(self, f.name).to(device) for f in fields(self) if f.name not in ("spec", "keyed")}
+        return replace(self, **kw, keyed=None if self.keyed is None else self.keyed.to(device))
 
     def l1(self) -> torch.Tensor:
         """``[P, G]`` ``||alpha_g||_1``."""
         return self.alpha.abs().sum(-1)
 
     def state_dict(self) -> dict:
-        return {f.name: getattr(self, f.name).detach().cpu().clone() for f in fields(self) if f.name != "spec"} | {
-            "spec": dict(self.spec)
-        }
+        out = {f.name: getattr(self, f.name).detach().cpu().clone() for f in fields(self) if f.name not in ("spec", "keyed")}
+        out["spec"] = dict(self.spec)
+        if self.keyed is not None:
+            out["keyed"] = self.keyed.state_dict()
+        return out
+
+
+ROLE_COVER, ROLE_DILUTER = 0, 1
+KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active", "role")
+
+
+@dataclass(frozen=True)
+class KeyedGenes:
+    """``K`` keyed gene slots per pool: genes whose condition is
+
+    ``c_g = (alpha_g . b_small + key_alpha_g * k_g) / (||alpha_g||_1 + |key_alpha_g|)``,
+
+    ``k_g = +1`` if the robot's state code (:mod:`torchnav.keys`) equals ``key_g``, else ``-1``, and
+    ``b_small`` the predicate columns ``columns`` (the densely evaluated families: heading, naive, dead
+    end, distance, obstacles, ...; never vision, position or goal). They are ordinary genes for the
+    fusion rule and the learner; they are stored apart from :class:`GenePool`'s dense ``alpha
+    [P, G, n]`` only because a dense row of ``n > 10,000`` zeros per covering gene would cost far more
+    than the gene (a pool of 1,000 of them: 40 MB per pool, plus the vision factor and every checkpoint).
+
+    Attributes (``[P, K]`` unless stated): ``key`` int64 (``-1`` = empty slot), ``key_alpha`` float32,
+    ``alpha [P, K, ns]`` float32 over ``columns``, ``action`` int64, ``weight``, ``age`` int64,
+    ``alive``, ``active`` bool, ``role`` int64 (:data:`ROLE_COVER` or :data:`ROLE_DILUTER`);
+    ``columns`` the ``ns`` predicate names; ``scheme`` the key scheme (:data:`torchnav.keys.SCHEMES`).
+    """
+
+    key: torch.Tensor
+    key_alpha: torch.Tensor
+    alpha: torch.Tensor
+    action: torch.Tensor
+    weight: torch.Tensor
+    age: torch.Tensor
+    alive: torch.Tensor
+    active: torch.Tensor
+    role: torch.Tensor
+    columns: tuple
+    scheme: str = "origin+view"
+
+    @property
+    def K(self) -> int:
+        return int(self.key.shape[1])
+
+    def to(self, device) -> "KeyedGenes":
+        return replace(self, **{k: getattr(self, k).to(device) for k in KEYED_TENSORS})
+
+    def l1(self) -> torch.Tensor:
+        """``[P, K]`` ``||alpha||_1 + |key_alpha|``."""
+        return self.alpha.abs().sum(-1) + self.key_alpha.abs()
+
+    def state_dict(self) -> dict:
+        out = {k: getattr(self, k).detach().cpu().clone() for k in KEYED_TENSORS}
+        return out | {"columns": list(self.columns), "scheme": self.scheme}
+
+
+def empty_keyed(P: int, K: int, columns, scheme: str = "origin+view", device="cpu") -> KeyedGenes:
+    """``P`` pools of ``K`` empty keyed slots over the predicate names ``columns``."""
+    z = dict(device=device)
+    return KeyedGenes(
+        key=torch.full((P, K), -1, dtype=torch.int64, **z), key_alpha=torch.zeros(P, K, **z),
+        alpha=torch.zeros(P, K, len(columns), **z), action=torch.zeros(P, K, dtype=torch.int64, **z),
+        weight=torch.zeros(P, K, **z), age=torch.zeros(P, K, dtype=torch.int64, **z),
+        alive=torch.zeros(P, K, dtype=torch.bool, **z), active=torch.zeros(P, K, dtype=torch.bool, **z),
+        role=torch.zeros(P, K, dtype=torch.int64, **z), columns=tuple(columns), scheme=scheme,
+    )
+
+
+def keyed_from_state_dict(sd: dict, source: str = "pool") -> KeyedGenes:
+    missing = [k for k in KEYED_TENSORS + ("columns", "scheme") if k not in sd]
+    if missing:
+        raise ConfigError(f"keyed.{missing[0]}", "missing from the saved pool", source=source)
+    kg = KeyedGenes(**{k: sd[k] for k in KEYED_TENSORS}, columns=tuple(sd["columns"]), scheme=str(sd["scheme"]))
+    P, K = kg.key.shape
+    for k in KEYED_TENSORS:
+        want = (P, K, len(kg.columns)) if k == "alpha" else (P, K)
+        if tuple(getattr(kg, k).shape) != want:
+            raise ConfigError(f"keyed.{k}", f"expected shape {want}, got {tuple(getattr(kg, k).shape)}", source=source)
+    if bool((kg.alive & (kg.key < 0)).any()):
+        raise ConfigError("keyed.key", "a live keyed gene has no key", source=source)
+    return kg
+
+
+def joint(pool: GenePool):
+    """``(weight, action, alive, active)``, each ``[P, G + K]``: the dense genes then the keyed ones."""
+    if pool.keyed is None:
+        return pool.weight, pool.action, pool.alive, pool.active
+    k = pool.keyed
+    cat = lambda a, b: torch.cat([a, b.to(a.dtype)], 1)  # noqa: E731
+    return cat(pool.weight, k.weight), cat(pool.action, k.action), cat(pool.alive, k.alive), cat(pool.active, k.active)
+
+
+def set_pool_slice(dst: GenePool, p: int, src: GenePool) -> GenePool:
+    """``dst`` with pool ``p`` (every tensor's row ``p``, keyed block included) copied from ``src``."""
+    def put(a, b):
+        out = a.clone()
+        out[p] = b[p]
+        return out
+
+    kw = {f.name: put(getattr(dst, f.name), getattr(src, f.name)) for f in fields(dst) if f.name not in ("spec", "keyed")}
+    keyed = dst.keyed
+    if dst.keyed is not None and src.keyed is not None:
+        keyed = replace(dst.keyed, **{k: put(getattr(dst.keyed, k), getattr(src.keyed, k)) for k in KEYED_TENSORS})
+    return replace(dst, **kw, keyed=keyed)
 
 
 def empty_pool(P: int, G: int, spec: dict, device="cpu") -> GenePool:
@@ -162,11 +276,13 @@ def check_pool(pool: GenePool, n: int | None = None) -> None:
 
 
 def pool_from_state_dict(sd: dict, source: str = "pool") -> GenePool:
-    """Rebuild a pool from :meth:`GenePool.state_dict` output, checking it (errors name ``source``)."""
-    missing = [f.name for f in fields(GenePool) if f.name not in sd]
+    """Rebuild a pool from :meth:`GenePool.state_dict` output, checking it (errors name ``source``).
+    A pool saved without a keyed block (older files) gets none."""
+    missing = [f.name for f in fields(GenePool) if f.name != "keyed" and f.name not in sd]
     if missing:
         raise ConfigError(missing[0], "missing from the saved pool", source=source)
-    pool = GenePool(**{f.name: sd[f.name] for f in fields(GenePool)})
+    keyed = keyed_from_state_dict(sd["keyed"], source) if sd.get("keyed") is not None else None
+    pool = GenePool(**{f.name: sd[f.name] for f in fields(GenePool) if f.name != "keyed"}, keyed=keyed)
     try:
         check_pool(pool)
     except ConfigError as e:
@@ -239,7 +355,19 @@ def transfer_pool(pool: GenePool, names_from: list[str], pset_to) -> GenePool:
     alpha = torch.zeros(P, G, pset_to.n, device=pool.device, dtype=pool.alpha.dtype)
     alpha[:, :, dst] = pool.alpha[:, :, src]
     alive = pool.alive & (alpha.abs().sum(-1) > 0)
-    return replace(pool, alpha=alpha, alive=alive, active=pool.active & alive, spec=pset_to.spec())
+    keyed = pool.keyed
+    if keyed is not None:
+        from torchnav.conditions import keyed_columns
+
+        cols = keyed_columns(pset_to)
+        if tuple(cols) != tuple(keyed.columns):
+            at = {name: i for i, name in enumerate(keyed.columns)}
+            ka = torch.zeros(P, keyed.K, len(cols), device=pool.device, dtype=keyed.alpha.dtype)
+            for j, name in enumerate(cols):
+                if name in at:
+                    ka[:, :, j] = keyed.alpha[:, :, at[name]]
+            keyed = replace(keyed, alpha=ka, columns=tuple(cols))
+    return replace(pool, alpha=alpha, alive=alive, active=pool.active & alive, spec=pset_to.spec(), keyed=keyed)
 
 
 def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: int = 4) -> str:
@@ -272,10 +400,19 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
         zone = "active" if bool(pool.active[p, g]) else "incubating"
         age = int(pool.age[p, g])
         lines.append(f"IF {cond} THEN {ACTIONS[int(pool.action[p, g])]}   (w = {float(pool.weight[p, g]):.2f}, age {age:,}, {zone})")
+    if pool.keyed is not None:
+        kg = pool.keyed
+        cov = kg.alive[p] & (kg.role[p] == ROLE_COVER)
+        dil = kg.alive[p] & (kg.role[p] == ROLE_DILUTER)
+        if bool(cov.any()):
+            acts = ", ".join(f"{ACTIONS[a]} {int(((kg.action[p] == a) & cov).sum())}" for a in range(3))
+            lines.append(f"+ {int(cov.sum())} keyed covering genes ({acts}; w {float(kg.weight[p][cov].min()):.2f}"
+                         f"..{float(kg.weight[p][cov].max()):.2f}) and {int(dil.sum())} diluters")
     return "\n".join(lines)
 
 
 __all__ = [
-    "GenePool", "atomic_save", "check_pool", "check_spec", "describe", "empty_pool", "load_pool", "naive_alpha",
-    "naive_pool", "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "transfer_pool",
+    "GenePool", "KeyedGenes", "ROLE_COVER", "ROLE_DILUTER", "atomic_save", "check_pool", "check_spec", "describe",
+    "empty_keyed", "empty_pool", "joint", "keyed_from_state_dict", "load_pool", "naive_alpha", "naive_pool",
+    "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "set_pool_slice", "transfer_pool",
 ]

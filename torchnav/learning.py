@@ -12,9 +12,12 @@ from dataclasses import dataclass, replace
 import torch
 
 from torchnav.errors import ConfigError
-from torchnav.genes import GenePool, sample_alpha
+from torchnav.genes import ROLE_COVER, ROLE_DILUTER, GenePool, KeyedGenes, sample_alpha
 
 POTENTIALS = ("supervised", "classical", "retrospective")
+COVERING = ("off", "end", "step")
+TIE_BREAKS = ("none", "diluter", "seed_margin")
+CREDITS = ("voters", "counterfactual")
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,52 @@ class LearnConfig:
             only be left by forward: the robot blocks until the cap, and with no voter for that step
             nobody is ever charged for it. Kept seeds still only vote: their votes are averaged with
             every other gene of their action, so they do not dictate the policy.
+
+    Covering, keys, tie-break and credit (none in the paper; every default is the paper's rule, so a
+    config that does not name them trains exactly as before):
+
+        covering: ``"off"`` (default), ``"end"`` or ``"step"``. XCS-style covering: where the action a
+            robot took had a positive regret under its pool's own potential (``rho(s'_a) - min_b
+            rho(s'_b) > 0``; supervised: the true map at once; classical and retrospective: the memory
+            map when the step is settled, ``M`` steps later), a *covering gene* is added to the pool's
+            keyed block (:class:`~torchnav.genes.KeyedGenes`): key = that state's code
+            (:mod:`torchnav.keys`), ``key_alpha = 1``, no other term (so ``c = +1`` at that state and
+            ``-1`` everywhere else), action = the best action under the same potential (ties forward,
+            left, right), weight ``w_cover``, born mature and active. ``"end"`` records the states
+            during the episode and adds the genes after it; ``"step"`` adds each gene as soon as its
+            regret is known (supervised: before the action is taken, which is then decided again with
+            the new gene; retrospective: at settle time, for later visits). A state whose key already
+            has a live covering gene in the pool is skipped.
+        cover_potentials: the potentials whose pools cover (default all three).
+        cover_per_episode: at most this many covering genes per robot and episode (0 = no limit);
+            with ``"end"``, the first ones of the episode.
+        cover_capacity: keyed slots per pool (covering genes and diluters). Keyed genes are outside
+            the active-zone count ``N`` and the GA's slots (they are never a GA parent and never
+            evicted for a child); when the block is full, new covering genes are skipped (counted in
+            the history as ``cover_skipped``).
+        key_scheme: the state code, ``"origin+view"`` (default) or ``"origin"`` (:mod:`torchnav.keys`).
+        tie_break: ``"none"`` (default), ``"diluter"`` or ``"seed_margin"``. Under pi_2 a covering
+            gene's camp scores exactly 1 at its state, and so does a lone naive seed's camp; ties go to
+            the lower action, so without help a correction to ``right`` (or to ``left`` against
+            ``forward``) never acts. ``"diluter"``: each covering gene comes with a diluter for each of
+            the two other actions, a keyed gene with ``key_alpha = 1`` and ``1/3`` on each
+            ``naive[...]`` predicate: since exactly one naive predicate is +1, ``alpha . b = -1/3``
+            always, so ``c = 1/3`` at the key's state and ``-2/3`` elsewhere. At its state it pulls
+            that camp's weighted mean below 1 and so the covering gene's camp wins; elsewhere it never
+            votes. Diluters take no credit (weight ``w_diluter``, fixed) and die with their covering
+            gene. ``"seed_margin"``: the naive seeds get ``seed_margin`` on each naive predicate
+            besides their own, so a seed's condition is ``(1 - m) / (1 + 3 m) < 1`` where it votes
+            (and negative elsewhere: the initial policy is still pi_0); any vote of exactly 1 beats a
+            camp of seeds.
+        seed_margin: ``m`` above (default 0.05: seeds vote 0.826).
+        w_cover, w_diluter: initial weights of covering genes and (fixed) weights of diluters.
+        credit: ``"voters"`` (default; the paper: the reward of the action taken goes to the genes
+            that voted for it, ``R c_g / Z``) or ``"counterfactual"``: every gene with ``c_g > 0`` is
+            paid the reward of its *own* action, ``beta * (rho(s) - rho(s'_a)) / rho(s0)``, shared
+            within its camp by ``c_g / Z_a``, whether or not that action was taken (for the camp of the
+            action taken this is the paper's credit). It needs each action's successor potential only,
+            so it exists for every potential (classical/retrospective: on the field at settle time).
+            Needs ``fusion = "vote"``.
     """
 
     fusion: str = "vote"
@@ -80,8 +129,39 @@ class LearnConfig:
     gene_families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
     blocked_cost: float = 0.0
     keep_seeds: bool = False
+    covering: str = "off"
+    cover_potentials: tuple = POTENTIALS
+    cover_per_episode: int = 0
+    cover_capacity: int = 1024
+    key_scheme: str = "origin+view"
+    tie_break: str = "none"
+    seed_margin: float = 0.05
+    w_cover: float = 1.0
+    w_diluter: float = 1.0
+    credit: str = "voters"
 
     def __post_init__(self):
+        from torchnav.keys import SCHEMES
+
+        for f, allowed in (("covering", COVERING), ("tie_break", TIE_BREAKS), ("credit", CREDITS), ("key_scheme", SCHEMES)):
+            if getattr(self, f) not in allowed:
+                raise ConfigError(f"learn.{f}", f"must be one of {list(allowed)}, got {getattr(self, f)!r}")
+        if not isinstance(self.cover_potentials, tuple) or not all(p in POTENTIALS for p in self.cover_potentials):
+            raise ConfigError("learn.cover_potentials", f"must be a list of {list(POTENTIALS)}, got {self.cover_potentials!r}")
+        for f in ("cover_per_episode", "cover_capacity"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ConfigError(f"learn.{f}", f"must be an integer >= 0, got {v!r}")
+        if self.covering != "off" and self.cover_capacity < 3:
+            raise ConfigError("learn.cover_capacity", f"must hold a covering gene and its diluters (>= 3), got {self.cover_capacity}")
+        if not isinstance(self.seed_margin, (int, float)) or isinstance(self.seed_margin, bool) or not 0 < self.seed_margin < 1:
+            raise ConfigError("learn.seed_margin", f"must be a number in (0, 1), got {self.seed_margin!r}")
+        for f in ("w_cover", "w_diluter"):
+            v = getattr(self, f)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > self.w_min:
+                raise ConfigError(f"learn.{f}", f"must be a number above w_min = {self.w_min}, got {v!r}")
+        if self.credit == "counterfactual" and self.fusion != "vote":
+            raise ConfigError("learn.credit", "'counterfactual' shares credit within vote camps and needs fusion = 'vote'")
         if self.fusion not in ("vote", "max"):
             raise ConfigError("learn.fusion", f"must be 'vote' or 'max', got {self.fusion!r}")
         for f in ("beta", "w_seed", "w0", "sigma", "blocked_cost"):
@@ -214,6 +294,172 @@ def credit(shares: torch.Tensor, reward: torch.Tensor) -> torch.Tensor:
     """``[P, G]`` weight change: ``sum_r R[p, r] * share[p, r, g]`` (the batch's credit summed per step).
     ``shares [P, R, G]``, ``reward [P, R]``."""
     return torch.einsum("prg,pr->pg", shares, reward.to(shares.dtype))
+
+
+def camp_shares(c: torch.Tensor, action: torch.Tensor, credited: torch.Tensor) -> torch.Tensor:
+    """Counterfactual credit shares ``[P, R, G]``: ``c_g / Z_a`` for every credited gene with ``c_g > 0``,
+    ``Z_a`` the sum of ``c`` over the credited genes of the same action with ``c > 0`` (0 elsewhere).
+    For the camp of the action taken this equals :func:`vote_shares`. ``c [P, R, G]``,
+    ``action, credited [P, G]``."""
+    from torchnav.fusion import A
+
+    m = credited[:, None, :] & (c > 0)
+    cc = torch.where(m, c, torch.zeros_like(c))
+    onehot = torch.nn.functional.one_hot(action, A).to(c.dtype)  # [P, G, A]
+    Z = torch.einsum("prg,pga->pra", cc, onehot)  # [P, R, A]
+    Zg = torch.gather(Z, 2, action[:, None, :].expand_as(cc))  # [P, R, G]
+    return torch.where(Zg > 0, cc / torch.where(Zg > 0, Zg, torch.ones_like(Zg)), torch.zeros_like(cc))
+
+
+def counterfactual_credit(shares: torch.Tensor, action: torch.Tensor, reward: torch.Tensor) -> torch.Tensor:
+    """``[P, G]`` weight change ``sum_r share[p, r, g] * reward[p, r, action[p, g]]``: every voter paid the
+    reward of its own action. ``shares [P, R, G]``, ``action [P, G]``, ``reward [P, R, 3]``."""
+    r = torch.gather(reward.to(shares.dtype), 2, action[:, None, :].expand(shares.shape))  # [P, R, G]
+    return (shares * r).sum(1)
+
+
+def action_delta_cost(rho_s: torch.Tensor, rho3: torch.Tensor, rho_start: torch.Tensor, blocked: torch.Tensor,
+                      blocked_cost: float = 0.0) -> torch.Tensor:
+    """``[B, 3] float64`` ``dC`` of forward, left and right from states with potential ``rho_s [B]`` to
+    successors with ``rho3 [B, 3]`` (:func:`delta_cost` per action); a blocked forward (``blocked [B]``)
+    is also charged ``blocked_cost / rho(s0)`` (see :attr:`LearnConfig.blocked_cost`)."""
+    d = torch.stack([delta_cost(rho_s, rho3[:, a], rho_start) for a in range(3)], 1)
+    if blocked_cost:
+        ch = blocked.double().to(d.device) * (float(blocked_cost) / rho_start.to(d.device).clamp(min=1).double())
+        d[:, 0] = d[:, 0] - ch
+    return d
+
+
+def regret_and_best(rho3: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(regret [B, 3] int64, best [B] int64)`` from successor potentials ``rho3 [B, 3]``:
+    ``rho(s'_a) - min_b rho(s'_b)`` and the first best action (ties: forward, left, right)."""
+    rho3 = rho3.to(torch.int64)
+    return rho3 - rho3.min(1, keepdim=True).values, rho3.argmin(1)
+
+
+class StepBuffer:
+    """Delay line of the last ``M`` steps of ``B`` robots (named ``[B, ...]`` tensors per step), for the
+    retrospective potential: the step taken at time ``t`` is settled at ``t + M``, or when the robot's
+    episode ends. ``M = 0`` hands every step back at once (the classical potential). Every entry has a
+    ``valid [B] bool`` tensor; entries handed back by :meth:`drain` have it restricted to the robots
+    that finished."""
+
+    def __init__(self, M: int):
+        self.M = int(M)
+        self.slots: list[dict | None] = [None] * max(self.M, 1)
+        self.t = 0
+
+    def push(self, entry: dict) -> dict | None:
+        """Store step ``t``; returns the entry it displaces (due now), or None."""
+        if self.M == 0:
+            return entry
+        i = self.t % self.M
+        out = self.slots[i]
+        self.slots[i] = {k: v.clone() for k, v in entry.items()}
+        self.t += 1
+        return out
+
+    def drain(self, robots: torch.Tensor) -> list[dict]:
+        """Pop every stored entry of the robots ``robots [B] bool`` (their episodes just ended)."""
+        if self.M == 0 or not bool(robots.any()):
+            return []
+        out = []
+        for e in self.slots:
+            if e is None:
+                continue
+            sel = e["valid"] & robots
+            if bool(sel.any()):
+                out.append(dict(e, valid=sel.clone()))
+                e["valid"] = e["valid"] & ~robots
+        return out
+
+
+# --------------------------------------------------------------------------------------------------
+# covering (keyed genes)
+# --------------------------------------------------------------------------------------------------
+def naive_columns(columns) -> list[int]:
+    """Indices of ``naive[forward|left|right]`` in a keyed block's ``columns``."""
+    from torchnav.env import ACTIONS
+
+    try:
+        return [list(columns).index(f"naive[{a}]") for a in ACTIONS]
+    except ValueError:
+        raise ConfigError("learn.tie_break", "'diluter' needs the 'naive' predicate family") from None
+
+
+def add_covers(keyed: KeyedGenes, cfg: LearnConfig, pools: list[int], codes: list[int], best: list[int]):
+    """Add a covering gene (and, with ``tie_break = "diluter"``, its two diluters) for each
+    ``(pool, state code, best action)``; see :attr:`LearnConfig.covering`. A code that already has a
+    live covering gene in its pool (or comes twice) is skipped; so is one that finds no free slots.
+    Returns ``(keyed, added, skipped_full)``."""
+    need = 3 if cfg.tie_break == "diluter" else 1
+    if not pools:
+        return keyed, 0, 0
+    key, ka, alpha = keyed.key.clone(), keyed.key_alpha.clone(), keyed.alpha.clone()
+    action, weight, age = keyed.action.clone(), keyed.weight.clone(), keyed.age.clone()
+    alive, active, role = keyed.alive.clone(), keyed.active.clone(), keyed.role.clone()
+    ncols = naive_columns(keyed.columns) if cfg.tie_break == "diluter" else None
+    added = full = 0
+    for p, code, a in zip(pools, codes, best):
+        if bool((alive[p] & (role[p] == ROLE_COVER) & (key[p] == code)).any()):
+            continue
+        free = torch.nonzero(~alive[p]).flatten()
+        if len(free) < need:
+            full += 1
+            continue
+        slots = free[:need].tolist()
+        acts = [a] + [b for b in range(3) if b != a][: need - 1]
+        for j, (g, act) in enumerate(zip(slots, acts)):
+            key[p, g] = code
+            ka[p, g] = 1.0
+            alpha[p, g] = 0.0
+            if j:
+                alpha[p, g, ncols] = 1.0 / 3.0
+            action[p, g] = act
+            weight[p, g] = cfg.w_cover if j == 0 else cfg.w_diluter
+            age[p, g] = 0
+            alive[p, g] = True
+            active[p, g] = True
+            role[p, g] = ROLE_COVER if j == 0 else ROLE_DILUTER
+        added += 1
+    out = KeyedGenes(key=key, key_alpha=ka, alpha=alpha, action=action, weight=weight, age=age, alive=alive,
+                     active=active, role=role, columns=keyed.columns, scheme=keyed.scheme)
+    return out, added, full
+
+
+def keyed_death(keyed: KeyedGenes, w_min: float) -> tuple[KeyedGenes, torch.Tensor]:
+    """Covering genes with ``weight <= w_min`` die, and with them every diluter whose key has no live
+    covering gene left in its pool (slots freed: key -1, alpha 0). Returns ``(keyed, [P] int64 covering
+    genes that died)``."""
+    cover = keyed.alive & (keyed.role == ROLE_COVER)
+    low = cover & (keyed.weight <= w_min)
+    n = low.sum(-1)
+    if not bool(low.any()):
+        return keyed, n
+    cover = cover & ~low
+    dead = low.clone()
+    dil = keyed.alive & (keyed.role == ROLE_DILUTER)
+    for p in range(keyed.key.shape[0]):
+        if bool(dil[p].any()):
+            orphan = dil[p] & ~torch.isin(keyed.key[p], keyed.key[p][cover[p]])
+            dead[p] |= orphan
+    alive = keyed.alive & ~dead
+    return replace(keyed, alive=alive, active=keyed.active & alive, key=torch.where(dead, -1, keyed.key),
+                   key_alpha=torch.where(dead, 0.0, keyed.key_alpha),
+                   alpha=torch.where(dead[..., None], 0.0, keyed.alpha)), n
+
+
+def seed_margin_alpha(alpha: torch.Tensor, names: list[str], margin: float) -> torch.Tensor:
+    """``alpha [P, G, n]`` with ``margin`` added on every ``naive[...]`` column of the 3 seed slots
+    (0..2), see :attr:`LearnConfig.tie_break`."""
+    from torchnav.env import ACTIONS
+
+    out = alpha.clone()
+    idx = [names.index(f"naive[{a}]") for a in ACTIONS]
+    for g in range(3):
+        for i in idx:
+            out[:, g, i] += margin
+    return out
 
 
 # --------------------------------------------------------------------------------------------------

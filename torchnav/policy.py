@@ -12,7 +12,7 @@ import torch
 from torchnav.conditions import Conditions, dense_conditions
 from torchnav.env import State, World, reset, step
 from torchnav.fusion import fuse
-from torchnav.genes import GenePool
+from torchnav.genes import GenePool, joint
 from torchnav.planning import MemoryField
 
 
@@ -21,7 +21,9 @@ class Rollout:
     """A stateful episode driver (``Policy`` state lives in the fields and the condition cache).
 
     Attributes: ``world``, ``state``, ``seen``, ``lower`` / ``upper`` (:class:`MemoryField`),
-    ``cond`` (:class:`Conditions`).
+    ``cond`` (:class:`Conditions`), ``fingerprint [B] int64`` (the origin fingerprints,
+    :func:`torchnav.keys.origin_fingerprint`). With a keyed block in ``pool`` (``pool.keyed``),
+    conditions, fusion and :meth:`codes` cover the ``G + K`` genes.
     """
 
     world: World
@@ -43,7 +45,18 @@ class Rollout:
         self.lower = MemoryField(self.world, self.state, "free")
         self.upper = MemoryField(self.world, self.state, "occupied") if self.pset.needs_upper else None
         self.cond.reset(self.seen)
+        from torchnav.keys import origin_fingerprint
+
+        self.fingerprint = origin_fingerprint(self.world, self.state)
         return self.state
+
+    def codes(self, scheme: str | None = None) -> torch.Tensor:
+        """``[B] int64`` the state codes of the current states (scheme: the pool's keyed block's)."""
+        from torchnav.keys import state_codes
+
+        if scheme is None:
+            scheme = self.pool.keyed.scheme if self.pool.keyed is not None else "origin+view"
+        return state_codes(self.world, self.state, self.fingerprint, scheme)
 
     def observation(self):
         from torchnav.predicates import make_observation
@@ -53,9 +66,14 @@ class Rollout:
     def decide(self):
         """``(obs, c [P, R, G], actions [B], info)`` for the current state."""
         obs = self.observation()
-        c = dense_conditions(self.pset, self.pool, obs) if self.dense else self.cond(obs)
         p = self.pool
-        actions, info = fuse(self.fusion, c, p.weight, p.action, p.active)
+        codes = self.codes() if p.keyed is not None else None
+        if self.dense:
+            c = dense_conditions(self.pset, p, obs, codes)
+        else:
+            c = self.cond(obs, p.keyed, codes)
+        weight, action, _, active = joint(p)
+        actions, info = fuse(self.fusion, c, weight, action, active)
         return obs, c, actions.reshape(-1), info
 
     def advance(self, actions: torch.Tensor) -> State:

@@ -5,7 +5,10 @@ Only the trainer calls this module; library code returns metric dicts. Tags are 
 ``genes/live/<pool>``, ``genes/active/<pool>``, ``genes/weights/<pool>`` (histogram),
 ``learn/M/<pool>``, ``learn/credit_pos/<pool>``, ``learn/credit_neg/<pool>``,
 ``learn/deviation_rate/<pool>`` (share of steps whose action differed from pi_0),
-``heldout/mean/<pool>``, ``perf/robot_steps_per_s``; text ``config`` and ``genes/<pool>``;
+``heldout/mean/<pool>``, ``heldout/success/<pool>`` (the frozen pool on the held-out domains),
+``frozen/mean/<pool>``, ``frozen/success/<pool>``, ``frozen/best/<pool>`` (the frozen pool on the
+training domains, and the best so far), ``keyed/covering_genes/<pool>``, ``keyed/diluters/<pool>``,
+``keyed/covered/<pool>``, ``keyed/cover_skipped/<pool>``, ``keyed/cover_died/<pool>``, ``perf/robot_steps_per_s``; text ``config`` and ``genes/<pool>``;
 image ``paths/<pool>``.
 """
 
@@ -76,6 +79,13 @@ class RunLogger:
             if "heldout" in s:
                 w.add_scalar(f"heldout/mean/{name}", s["heldout"]["mean_cost"], g)
                 w.add_scalar(f"heldout/success/{name}", s["heldout"]["success_rate"], g)
+            if "frozen" in s:
+                w.add_scalar(f"frozen/mean/{name}", s["frozen"]["mean_cost"], g)
+                w.add_scalar(f"frozen/success/{name}", s["frozen"]["success_rate"], g)
+                w.add_scalar(f"frozen/best/{name}", s["best"]["mean_cost"], g)
+            for key in ("covering_genes", "diluters", "covered", "cover_skipped", "cover_died"):
+                if key in s:
+                    w.add_scalar(f"keyed/{key}/{name}", s[key], g)
             text = describe(pool, names, k=10, p=p)
             w.add_text(f"genes/{name}", "    " + text.replace("\n", "\n    "), g)
 

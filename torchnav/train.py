@@ -19,9 +19,12 @@ import torch
 from torchnav.config import TrainConfig, from_dict, to_dict
 from torchnav.env import World, make_world
 from torchnav.errors import ConfigError
-from torchnav.genes import GenePool, atomic_save, empty_pool, pool_from_state_dict, seed_naive
+from torchnav.genes import (
+    ROLE_DILUTER, GenePool, atomic_save, empty_keyed, empty_pool, joint, pool_from_state_dict, seed_naive, set_pool_slice,
+)
 from torchnav.learning import (
-    RetroBuffer, apply_death, blocked_charge, credit, delta_cost, evolve, field_at, max_shares, select_zones, vote_shares,
+    StepBuffer, action_delta_cost, add_covers, apply_death, camp_shares, counterfactual_credit, credit, evolve, field_at,
+    keyed_death, max_shares, regret_and_best, seed_margin_alpha, select_zones, vote_shares,
 )
 from torchnav.metrics import domain_results, summarize
 from torchnav.policy import Rollout, rollout_pool
@@ -36,18 +39,37 @@ def pool_major(domains: list, P: int) -> list:
 
 
 def initial_pool(cfg: TrainConfig, pset, device) -> GenePool:
-    """``P`` pools with the 3 naive genes (mature, active, weight ``w_seed``) where the pool asks for them."""
-    P, G = len(cfg.pools), cfg.learn.capacity
-    pool = seed_naive(empty_pool(P, G, pset.spec(), device), pset.names, weight=cfg.learn.w_seed)
+    """``P`` pools with the 3 naive genes (mature, active, weight ``w_seed``) where the pool asks for them;
+    with ``learn.tie_break = "seed_margin"`` the seeds carry the margin terms; with ``learn.covering``
+    on, an empty keyed block of ``learn.cover_capacity`` slots."""
+    from torchnav.conditions import keyed_columns
+
+    lc = cfg.learn
+    P, G = len(cfg.pools), lc.capacity
+    pool = seed_naive(empty_pool(P, G, pset.spec(), device), pset.names, weight=lc.w_seed)
     keep = torch.tensor([p.seed_naive for p in cfg.pools], device=device)[:, None]
     alive = pool.alive & keep
+    alpha = seed_margin_alpha(pool.alpha, pset.names, lc.seed_margin) if lc.tie_break == "seed_margin" else pool.alpha
+    keyed = None
+    if lc.covering != "off":
+        keyed = empty_keyed(P, lc.cover_capacity, keyed_columns(pset), lc.key_scheme, device)
     return replace(
         pool,
         alive=alive,
         active=pool.active & keep,
-        age=torch.where(alive, cfg.learn.min_life, 0),
-        alpha=torch.where(alive[..., None], pool.alpha, 0.0),
+        age=torch.where(alive, lc.min_life, 0),
+        alpha=torch.where(alive[..., None], alpha, 0.0),
+        keyed=keyed,
     )
+
+
+def with_zones(pool: GenePool, lc, keep) -> GenePool:
+    """The zones after a change of weights: the dense genes' active zone (:func:`select_zones`); every
+    live keyed gene is active (covering genes are born mature and sit outside ``N``)."""
+    pool = replace(pool, active=select_zones(pool.weight, pool.age, pool.alive, lc.active_size, lc.min_life, keep))
+    if pool.keyed is not None:
+        pool = replace(pool, keyed=replace(pool.keyed, active=pool.keyed.alive.clone()))
+    return pool
 
 
 def seed_mask(cfg: TrainConfig, device="cpu", G: int | None = None) -> torch.Tensor:
@@ -99,75 +121,184 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
 
     The pool's weights, ages, zones and deaths change at every step, in this order: each step's credit
     ``R = beta * dC`` (summed over the pool's robots; a step that left the state unchanged gets
-    ``dC = -learn.blocked_cost / rho(s0)``), then ageing, then death at ``w_min``, then the zones (the
-    naive seeds exempt from both with ``learn.keep_seeds``). Returns ``(pool, final state, stats)``
-    with ``stats["credit_pos"], ["credit_neg"]`` ``[P]`` credit totals and ``stats["deviations"]``
-    ``[P] int64``, the steps on which the pool's action differed from the naive action ``pi_0``
-    (no deviation ever = the pool acts exactly as pi_0, whatever its genes).
+    ``dC = -learn.blocked_cost / rho(s0)``; ``learn.credit`` says which genes are paid), then ageing, then
+    death at ``w_min``, then the zones (the naive seeds exempt from both with ``learn.keep_seeds``).
+    With ``learn.covering`` on, covering genes join the pool's keyed block during the episode
+    (``"step"``) or at its end (``"end"``). Returns ``(pool, final state, stats)`` with
+    ``stats["credit_pos"], ["credit_neg"]`` ``[P]`` credit totals, ``stats["deviations"]`` ``[P] int64``,
+    the steps on which the pool's action differed from the naive action ``pi_0`` (no deviation ever =
+    the pool acts exactly as pi_0, whatever its genes), ``stats["covered"]``, ``["cover_skipped"]``,
+    ``["cover_died"]`` ``[P] int64`` covering genes added, skipped for want of slots, and dead.
     """
+    from torchnav.gradient import next_states
+
     lc = cfg.learn
     P, G, _ = pool.shape
     keep = seed_mask(cfg, pool.device, G) if lc.keep_seeds else None
-    ro = Rollout(world, pset, replace(pool, active=select_zones(pool.weight, pool.age, pool.alive, lc.active_size, lc.min_life, keep)), lc.fusion)
+    ro = Rollout(world, pset, with_zones(pool, lc, keep), lc.fusion)
     R = ro.R
     dev = pool.device
     specs = cfg.pools
-    buffers = {p: RetroBuffer(s.delay(generation), R, G, dev) for p, s in enumerate(specs) if s.potential != "supervised"}
+    covers = [lc.covering != "off" and s.potential in lc.cover_potentials and ro.pool.keyed is not None for s in specs]
+    buffers = {p: StepBuffer(s.delay(generation)) for p, s in enumerate(specs) if s.potential != "supervised"}
     pos_tot = torch.zeros(P, dtype=torch.float64, device=dev)
     neg_tot = torch.zeros(P, dtype=torch.float64, device=dev)
     deviations = torch.zeros(P, dtype=torch.int64, device=dev)
+    covered = torch.zeros(P, dtype=torch.int64)
+    skipped = torch.zeros(P, dtype=torch.int64)
+    died = torch.zeros(P, dtype=torch.int64)
+    n_cover = torch.zeros(P * R, dtype=torch.int64)  # covering genes per robot this episode
+    pending: list[tuple[int, int, int, int]] = []  # "end": (pool, robot, code, best) in order
+    limit = lc.cover_per_episode
+
+    def candidates(p, robots, codes, best):
+        """``(pools, codes, best)`` lists for robots ``robots`` (global indices) of pool ``p``, per-robot limit."""
+        out = ([], [], [])
+        for b, code, a in zip(robots.tolist(), codes.tolist(), best.tolist()):
+            if limit and int(n_cover[b]) >= limit:
+                continue
+            n_cover[b] += 1
+            out[0].append(p), out[1].append(code), out[2].append(a)
+        return out
+
+    def cover_now(pool, p, robots, codes, best):
+        """Add covering genes now (``"step"``) or record them (``"end"``); returns the pool."""
+        nonlocal covered, skipped
+        if not len(robots):
+            return pool
+        lists = candidates(p, robots, codes, best)
+        if not lists[0]:
+            return pool
+        if lc.covering == "end":
+            pending.extend(zip(lists[0], [None] * len(lists[0]), lists[1], lists[2]))
+            return pool
+        keyed, added, full = add_covers(pool.keyed, lc, *lists)
+        covered[p] += added
+        skipped[p] += full
+        return replace(pool, keyed=keyed)
+
     steps = 0
     first = torch.arange(P, device=dev) * R  # each pool's first robot: its path is kept for the figures
     path0 = [torch.cat([ro.state.pos[first], ro.state.heading[first, None]], 1)]
+    sup = [p for p, s in enumerate(specs) if s.potential == "supervised"]
     while not bool(ro.state.done.all()):
         pool = ro.pool
         obs, c, actions, info = ro.decide()
-        taken = actions.view(P, R)
-        shares = vote_shares(c, pool.action, pool.alive, taken) if lc.fusion == "vote" else max_shares(info, G)
         was = ~ro.state.done
-        deviations += ((actions != obs.naive.to(actions.device)) & was.to(actions.device)).view(P, R).sum(-1).to(dev)
         s_pos, s_head = ro.state.pos, ro.state.heading
+        p3, h3 = next_states(world, s_pos, s_head)  # [B, 3, 2], [B, 3]: the successors of F, L, R
+        codes = ro.codes() if any(covers) else None
+        rho_s = rho3 = None
+        if sup:
+            td = world.true_dist
+            rho_s = field_at(td, s_pos, s_head)
+            rho3 = torch.stack([field_at(td, p3[:, a], h3[:, a]) for a in range(3)], 1)
+        if lc.covering == "step" and sup and any(covers[p] for p in sup):
+            before = pool.K and int(pool.keyed.alive.sum())
+            for p in sup:
+                if not covers[p]:
+                    continue
+                sl = slice(p * R, (p + 1) * R)
+                reg, best = regret_and_best(rho3[sl])
+                a = actions[sl].to(reg.device)
+                bad = was[sl].to(reg.device) & (reg.gather(1, a[:, None])[:, 0] > 0)
+                robots = torch.nonzero(bad).flatten()
+                pool = cover_now(pool, p, robots + p * R, codes[sl][robots], best[robots])
+            if int(pool.keyed.alive.sum()) != before:  # decide again with the new genes
+                ro.pool = pool
+                obs, c, actions, info = ro.decide()
+        taken = actions.view(P, R)
+        _, action_all, alive_all, _ = joint(pool)
+        GK = action_all.shape[1]
+        credited = alive_all.clone()
+        if pool.keyed is not None:
+            credited[:, G:] &= pool.keyed.role != ROLE_DILUTER
+        if lc.credit == "counterfactual":
+            shares = camp_shares(c, action_all, credited)
+        elif lc.fusion == "vote":
+            shares = vote_shares(c, action_all, credited, taken)
+        else:
+            shares = max_shares(info, GK)
+        deviations += ((actions != obs.naive.to(actions.device)) & was.to(actions.device)).view(P, R).sum(-1).to(dev)
         ro.advance(actions)
         path0.append(torch.cat([ro.state.pos[first], ro.state.heading[first, None]], 1))
-        n_pos, n_head = ro.state.pos, ro.state.heading
-        dw = torch.zeros(P, G, dtype=torch.float64, device=dev)
+        blocked = (p3[:, 0] == s_pos).all(-1)  # the forward successor is the state itself
+        dw = torch.zeros(P, GK, dtype=torch.float64, device=dev)
         for p, spec in enumerate(specs):
             sl = slice(p * R, (p + 1) * R)
             if spec.potential == "supervised":
-                td = world.true_dist[sl]
-                rho0 = world.pstar[sl].to(td.device)
-                dc = delta_cost(field_at(td, s_pos[sl], s_head[sl]), field_at(td, n_pos[sl], n_head[sl]), rho0)
-                dc = dc - blocked_charge(s_pos[sl], s_head[sl], n_pos[sl], n_head[sl], rho0, lc.blocked_cost).to(dc.device)
-                entries = [(shares[p], dc.to(dev) * was[sl])]
+                rho0 = world.pstar[sl].to(rho3.device)
+                dc3 = action_delta_cost(rho_s[sl], rho3[sl], rho0, blocked[sl], lc.blocked_cost)
+                entries = [(shares[p], dc3.to(dev) * was[sl, None], taken[p])]
             else:
                 lower = ro.lower.dist_t[sl]
                 rho0 = field_at(lower, world.start[sl], world.start_heading[sl])
                 buf = buffers[p]
-                due = buf.push(s_pos[sl], s_head[sl], n_pos[sl], n_head[sl], shares[p], was[sl])
+                e = {"p3": p3[sl], "h3": h3[sl], "pos": s_pos[sl], "head": s_head[sl], "share": shares[p],
+                     "valid": was[sl], "taken": taken[p], "blocked": blocked[sl]}
+                if covers[p]:
+                    e["code"] = codes[sl]
+                if pool.keyed is not None:
+                    e["kkey"] = pool.keyed.key[p]  # who holds each keyed slot now (slots may be reused)
+                due = buf.push(e)
                 done_now = ro.state.done[sl] & was[sl]
                 settle = ([due] if due is not None else []) + buf.drain(done_now)
                 entries = []
-                for a_pos, a_head, b_pos, b_head, sh, valid in settle:
-                    dc = delta_cost(field_at(lower, a_pos, a_head), field_at(lower, b_pos, b_head), rho0)
-                    dc = dc - blocked_charge(a_pos, a_head, b_pos, b_head, rho0, lc.blocked_cost).to(dc.device)
-                    entries.append((sh, dc.to(dev) * valid))
-            for sh, dc in entries:
-                r = lc.beta * dc
-                dw[p] += credit(sh[None].double(), r[None])[0]
+                for en in settle:
+                    r_s = field_at(lower, en["pos"], en["head"])
+                    r3 = torch.stack([field_at(lower, en["p3"][:, a], en["h3"][:, a]) for a in range(3)], 1)
+                    dc3 = action_delta_cost(r_s, r3, rho0, en["blocked"], lc.blocked_cost)
+                    valid = en["valid"].to(dc3.device)
+                    share = en["share"]
+                    if "kkey" in en:  # a keyed slot reused since the step was taken: its new gene gets nothing
+                        same = torch.cat([torch.ones(G, dtype=torch.bool, device=dev), pool.keyed.key[p] == en["kkey"]])
+                        share = share * same[None, :].to(share.dtype)
+                    entries.append((share, dc3.to(dev) * valid[:, None].to(dev), en["taken"]))
+                    if covers[p]:
+                        reg, best = regret_and_best(r3)
+                        tk = en["taken"].to(reg.device)
+                        bad = valid & (reg.gather(1, tk[:, None])[:, 0] > 0)
+                        robots = torch.nonzero(bad).flatten()
+                        pool = cover_now(pool, p, robots + p * R, en["code"][robots.to(en["code"].device)], best[robots])
+            for sh, dc3, tk in entries:
+                if lc.credit == "counterfactual":
+                    dw[p] += lc.beta * counterfactual_credit(sh[None].double(), action_all[p : p + 1], dc3[None])[0]
+                else:
+                    r = lc.beta * dc3.gather(1, tk.to(dc3.device)[:, None])[:, 0]
+                    dw[p] += credit(sh[None].double(), r[None])[0]
         pos_tot += dw.clamp(min=0).sum(-1)
         neg_tot += dw.clamp(max=0).sum(-1)
         acted = was.view(P, R).any(-1)
-        weight = pool.weight + dw.to(pool.weight.dtype)
+        weight = pool.weight + dw[:, :G].to(pool.weight.dtype)
         age = pool.age + (pool.alive & acted[:, None]).to(torch.int64)
         pool = apply_death(replace(pool, weight=weight, age=age), lc.w_min, keep)
-        pool = replace(pool, active=select_zones(pool.weight, pool.age, pool.alive, lc.active_size, lc.min_life, keep))
+        if pool.keyed is not None:
+            kg = pool.keyed
+            kg = replace(kg, weight=kg.weight + dw[:, G:].to(kg.weight.dtype), age=kg.age + (kg.alive & acted[:, None]).to(torch.int64))
+            kg, nd = keyed_death(kg, lc.w_min)
+            died += nd.cpu()
+            pool = replace(pool, keyed=kg)
+        pool = with_zones(pool, lc, keep)
         ro.pool = pool
         steps += 1
+    pool = ro.pool
+    if pending:
+        lists = ([q for q, _, _, _ in pending], [c for _, _, c, _ in pending], [a for _, _, _, a in pending])
+        for q in range(P):
+            sel = [i for i, x in enumerate(lists[0]) if x == q]
+            if not sel:
+                continue
+            keyed, added, full = add_covers(pool.keyed, lc, [q] * len(sel), [lists[1][i] for i in sel], [lists[2][i] for i in sel])
+            covered[q] += added
+            skipped[q] += full
+            pool = replace(pool, keyed=keyed)
+        pool = with_zones(pool, lc, keep)
     paths = torch.stack(path0, 1).cpu()  # [P, T + 1, 3]
     n0 = ro.state.steps[first].cpu()
     path0 = [paths[p, : int(n0[p]) + 1].tolist() for p in range(P)]
-    return ro.pool, ro.state, {"credit_pos": pos_tot, "credit_neg": neg_tot, "deviations": deviations,
-                               "batch_steps": steps, "path0": path0}
+    return pool, ro.state, {"credit_pos": pos_tot, "credit_neg": neg_tot, "deviations": deviations,
+                            "batch_steps": steps, "path0": path0, "covered": covered, "cover_skipped": skipped,
+                            "cover_died": died}
 
 
 def run_domains(cfg: TrainConfig):
@@ -200,6 +331,10 @@ class Trainer:
         self.pool = initial_pool(cfg, self.pset, self.device)
         self.generation = 0
         self.history: list[dict] = []
+        # the best frozen pool so far, per pool (lowest frozen mean cost on the training domains at an
+        # evaluation): its genes, and {"generation", "mean_cost", "success_rate"} per pool
+        self.best_pool: GenePool | None = None
+        self.best: list[dict | None] = [None] * len(cfg.pools)
         self.progress = progress
         self._logger = None
         self._log = log and self.run_dir is not None
@@ -216,6 +351,8 @@ class Trainer:
             "pool": self.pool.state_dict(),
             "rng": self.generator.get_state(),
             "history": self.history,
+            "best_pool": None if self.best_pool is None else self.best_pool.state_dict(),
+            "best": self.best,
         }
 
     def save_checkpoint(self) -> Path:
@@ -243,6 +380,9 @@ class Trainer:
         tr.generator.set_state(ck["rng"])
         tr.generation = int(ck["generation"])
         tr.history = list(ck["history"])
+        if ck.get("best_pool") is not None:
+            tr.best_pool = pool_from_state_dict(ck["best_pool"], source=str(run_dir)).to(tr.device)
+            tr.best = list(ck["best"])
         return tr
 
     # ------------------------------------------------------------------------------------- training
@@ -264,6 +404,7 @@ class Trainer:
         cred_pos = torch.zeros(P, dtype=torch.float64)
         cred_neg = torch.zeros(P, dtype=torch.float64)
         devs = torch.zeros(P, dtype=torch.int64)
+        cov = {k: torch.zeros(P, dtype=torch.int64) for k in ("covered", "cover_skipped", "cover_died")}
         if cfg.mode == "batch":
             self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g)
             path0 = st["path0"]
@@ -272,6 +413,8 @@ class Trainer:
             cred_pos += st["credit_pos"].cpu()
             cred_neg += st["credit_neg"].cpu()
             devs += st["deviations"].cpu()
+            for k in cov:
+                cov[k] += st[k]
         else:
             order = torch.randperm(D, generator=self.generator).tolist()
             per = [None] * (P * D)
@@ -287,6 +430,8 @@ class Trainer:
                 cred_pos += st["credit_pos"].cpu()
                 cred_neg += st["credit_neg"].cpu()
                 devs += st["deviations"].cpu()
+                for k in cov:
+                    cov[k] += st[k]
             results = per
         dt = time.perf_counter() - t0
         metrics = {"generation": g, "robot_steps_per_s": robot_steps / dt, "seconds": dt, "pools": {}}
@@ -304,15 +449,35 @@ class Trainer:
                 "deviation_rate": int(devs[p]) / max(1, sum(r["length"] for r in res)),
                 "path0": path0[p],
             }
-        if cfg.eval_every and (g + 1) % cfg.eval_every == 0 and self.heldout_domains:
-            for name, summary in self.evaluate(self.heldout_domains).items():
-                metrics["pools"][name]["heldout"] = summary["summary"]
+            if self.pool.keyed is not None:
+                kg = self.pool.keyed
+                m = metrics["pools"][spec.name]
+                m["covering_genes"] = int((kg.alive[p] & (kg.role[p] != ROLE_DILUTER)).sum())
+                m["diluters"] = int((kg.alive[p] & (kg.role[p] == ROLE_DILUTER)).sum())
+                for k in cov:
+                    m[k] = int(cov[k][p])
+        self.pool, _ = evolve(self.pool, cfg.learn, self.generator, self.allowed)
+        # the frozen pool (as checkpointed: no learning, weights and zones fixed), every evaluation and
+        # after the last generation: training and held-out domains; the best one is kept
+        if cfg.eval_every and ((g + 1) % cfg.eval_every == 0 or g + 1 == cfg.generations):
+            frozen = self.evaluate(self.train_domains)
+            for p, spec in enumerate(cfg.pools):
+                fz = frozen[spec.name]
+                metrics["pools"][spec.name]["frozen"] = dict(fz["summary"], costs=[r["cost"] for r in fz["domains"]])
+                b = self.best[p]
+                if b is None or fz["summary"]["mean_cost"] < b["mean_cost"]:
+                    self.best[p] = {"generation": g, "mean_cost": fz["summary"]["mean_cost"],
+                                    "success_rate": fz["summary"]["success_rate"]}
+                    self.best_pool = set_pool_slice(self.pool if self.best_pool is None else self.best_pool, p, self.pool)
+                metrics["pools"][spec.name]["best"] = dict(self.best[p])
+            if self.heldout_domains:
+                for name, summary in self.evaluate(self.heldout_domains).items():
+                    metrics["pools"][name]["heldout"] = summary["summary"]
         if self.logger is not None:
             self.logger.log_generation(metrics, self.pool, self.pset.names, [s.name for s in cfg.pools],
                                        [d.name for d in self.train_domains])
             if cfg.paths_every and (g + 1) % cfg.paths_every == 0:
                 self.logger.log_paths(self, g)
-        self.pool, _ = evolve(self.pool, cfg.learn, self.generator, self.allowed)
         self.generation += 1
         self.history.append(metrics)
         if self.run_dir is not None:
@@ -331,8 +496,9 @@ class Trainer:
             self._logger.close()
         return self.history
 
-    def evaluate(self, domains, fusion: str | None = None, record: bool = False) -> dict:
+    def evaluate(self, domains, fusion: str | None = None, record: bool = False, best: bool = False) -> dict:
         """Evaluate every pool, fixed (no learning), on ``domains``: ``{pool name: {"summary", "domains"}}``.
+        ``best``: the best frozen pools (:attr:`best_pool`) instead of the last.
 
         Maps up to the run's ``H x W`` are padded to it; for larger maps the pools are re-expressed over
         a predicate set of the larger size by predicate name (:func:`torchnav.genes.transfer_pool`).
@@ -342,10 +508,12 @@ class Trainer:
 
         P, D = len(self.cfg.pools), len(domains)
         shape = (max([self.shape[0]] + [d.shape[0] for d in domains]), max([self.shape[1]] + [d.shape[1] for d in domains]))
-        pset, pool = self.pset, self.pool
+        if best and self.best_pool is None:
+            raise ConfigError("--best", "this run has no evaluated pool yet (eval_every = 0 or no generation done)")
+        pset, pool = self.pset, (self.best_pool if best else self.pool)
         if shape != self.shape:
             pset = predicate_set(self.cfg.predicates, *shape, radius=self.cfg.env.radius)
-            pool = transfer_pool(self.pool, self.pset.names, pset)
+            pool = transfer_pool(pool, self.pset.names, pset)
         world = make_world(pool_major(domains, P), self.cfg.env, self.device, shape=shape)
         state, traj = rollout_pool(world, pset, pool, fusion or self.cfg.learn.fusion, record=record)
         res = domain_results(world, state)

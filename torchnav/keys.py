@@ -1,0 +1,96 @@
+"""State keys: a 63-bit code per robot and step that names "this state, on this floor as the robot
+knows it" (the key term of keyed genes, :class:`torchnav.genes.KeyedGenes`).
+
+A keyed gene carries one binary key predicate ``k = +1`` if the robot's current code equals the gene's
+key, else ``-1``. Conceptually this is the paper's ``alpha`` over an implicit, countable family of
+predicates "the observation is omega", at most one per gene: the paper notes (section "Policy model")
+that ``G_0`` contains a condition distinguishing every observation; B0's position predicates are affine
+(one gene selects a half-plane, not a state) and sums of many terms clash between floors, so the key
+is a single exact term.
+
+The code of a robot at state ``(row, col, heading)`` is a hash of
+
+* its **origin fingerprint**, computed once at reset from what it saw first: the start cell and
+  heading, the goal cell and the memory of its vision stencil at the start (off-grid cells count as
+  occupied). The memory of those cells never changes, so the fingerprint is constant for the episode,
+  and a floor whose first view differs from every training floor never fires a training key;
+* the state ``(row, col, heading)``;
+* with ``scheme="origin+view"`` (the default), also the memory of the vision stencil around the current
+  cell. Those cells were seen from this very cell, so on a given floor this part depends only on the
+  state, not on the path; it makes a key fire only where the robot's surroundings also match.
+
+Codes are ``>= 0`` (63 bits); ``-1`` is "no key". Collisions between distinct inputs have probability
+about ``2^-63`` per pair. The codes do not depend on the map size or padding, so keyed genes transfer
+to other map sizes unchanged.
+"""
+
+from __future__ import annotations
+
+import torch
+
+SCHEMES = ("origin", "origin+view")
+
+_GOLD = -7046029254386353131  # 0x9E3779B97F4A7C15 as int64
+_M1 = -4658895280553007687  # 0xBF58476D1CE4E5B9
+_M2 = -7723592293110705685  # 0x94D049BB133111EB
+_MASK63 = (1 << 63) - 1
+
+
+def _srl(x: torch.Tensor, s: int) -> torch.Tensor:
+    """Logical right shift of int64 (torch's ``>>`` is arithmetic)."""
+    return (x >> s) & ((1 << (64 - s)) - 1)
+
+
+def mix64(x: torch.Tensor) -> torch.Tensor:
+    """splitmix64's finaliser on int64 tensors (wrapping arithmetic): a bijection of 64-bit words."""
+    x = x + _GOLD
+    x = (x ^ _srl(x, 30)) * _M1
+    x = (x ^ _srl(x, 27)) * _M2
+    return x ^ _srl(x, 31)
+
+
+def _pack(r: torch.Tensor, c: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    return (r.to(torch.int64) << 34) | (c.to(torch.int64) << 4) | h.to(torch.int64)
+
+
+def _coefficients(K: int, device) -> torch.Tensor:
+    return mix64(torch.arange(1, K + 1, dtype=torch.int64, device=device)) | 1
+
+
+def stencil_occupied(world, memory: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+    """``[B, K] bool`` the memory of the vision stencil around ``pos [B, 2]`` (``True`` = occupied or
+    off-grid; a cell never seen counts as free, which cannot happen for the current cell's stencil)."""
+    B, H, W = memory.shape
+    cells = pos[:, None, :] + world.offsets[None, :, :].to(pos.device)
+    r, c = cells[..., 0], cells[..., 1]
+    valid = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+    b = torch.arange(B, device=memory.device)[:, None]
+    m = memory[b, r.clamp(0, H - 1), c.clamp(0, W - 1)]
+    return ~valid | (m == 1)
+
+
+def view_hash(world, memory: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+    """``[B] int64`` a hash of :func:`stencil_occupied`."""
+    occ = stencil_occupied(world, memory, pos).to(torch.int64)
+    return mix64((occ * _coefficients(occ.shape[1], occ.device)).sum(1))
+
+
+def origin_fingerprint(world, state) -> torch.Tensor:
+    """``[B] int64`` the origin fingerprint of robots at their start (call right after ``env.reset``)."""
+    v = view_hash(world, state.memory, world.start)
+    s = _pack(world.start[:, 0], world.start[:, 1], world.start_heading)
+    g = _pack(world.goal[:, 0], world.goal[:, 1], torch.zeros_like(world.goal[:, 0]))
+    return mix64(mix64(mix64(v) ^ s) ^ g)
+
+
+def state_codes(world, state, fingerprint: torch.Tensor, scheme: str = "origin+view") -> torch.Tensor:
+    """``[B] int64`` codes ``>= 0`` of the robots' current states (see the module docstring)."""
+    if scheme not in SCHEMES:
+        raise ValueError(f"key scheme must be one of {SCHEMES}, got {scheme!r}")
+    x = fingerprint.to(state.pos.device) ^ mix64(_pack(state.pos[:, 0], state.pos[:, 1], state.heading))
+    if scheme == "origin+view":
+        x = x ^ mix64(view_hash(world, state.memory, state.pos) + 1)
+    return mix64(x) & _MASK63
+
+
+__all__ = ["SCHEMES", "mix64", "origin_fingerprint", "state_codes", "stencil_occupied", "view_hash"]
