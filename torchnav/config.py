@@ -97,7 +97,11 @@ class TrainConfig:
             random order, as in the paper).
         predicates: predicate preset (see :data:`torchnav.predicates.PRESETS`).
         device: torch device.
-        eval_every: held-out evaluation every k generations (0 = never).
+        eval_every: held-out evaluation every k generations (0 = never); the frozen pool (as checkpointed,
+            no learning).
+        frozen_every: evaluation of the frozen pool on the training domains every k generations (0 =
+            never; default 1); the trainer keeps the best frozen pool so far (``torchnav eval RUN
+            --best``). With ``frozen_every`` on, both evaluations also run after the last generation.
         paths_every: log a PNG of a few paths every k generations (0 = never).
         env, train_domains, heldout_domains, learn, pools: the sub-records.
         tune: the gradient tuner's settings (``torchnav tune``; :class:`~torchnav.gradient.TuneConfig`).
@@ -110,6 +114,7 @@ class TrainConfig:
     predicates: str = "paper"
     device: str = "cpu"
     eval_every: int = 5
+    frozen_every: int = 1
     paths_every: int = 10
     env: EnvConfig = field(default_factory=EnvConfig)
     train_domains: DomainsConfig = field(default_factory=DomainsConfig)
@@ -121,7 +126,7 @@ class TrainConfig:
     def __post_init__(self):
         if self.mode not in ("batch", "sequential"):
             raise ConfigError("mode", f"must be 'batch' or 'sequential', got {self.mode!r}")
-        for f in ("generations", "eval_every", "paths_every"):
+        for f in ("generations", "eval_every", "frozen_every", "paths_every"):
             v = getattr(self, f)
             if not isinstance(v, int) or v < 0:
                 raise ConfigError(f, f"must be an integer >= 0, got {v!r}")

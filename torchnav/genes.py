@@ -77,7 +77,7 @@ class GenePool:
 
 
 ROLE_COVER, ROLE_DILUTER = 0, 1
-KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active", "role")
+KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active", "role", "hits")
 
 
 @dataclass(frozen=True)
@@ -95,8 +95,11 @@ class KeyedGenes:
 
     Attributes (``[P, K]`` unless stated): ``key`` int64 (``-1`` = empty slot), ``key_alpha`` float32,
     ``alpha [P, K, ns]`` float32 over ``columns``, ``action`` int64, ``weight``, ``age`` int64,
-    ``alive``, ``active`` bool, ``role`` int64 (:data:`ROLE_COVER` or :data:`ROLE_DILUTER`);
+    ``alive``, ``active`` bool, ``role`` int64 (:data:`ROLE_COVER` or :data:`ROLE_DILUTER`),
+    ``hits`` int64 (steps of learning episodes on which the gene voted for the action taken);
     ``columns`` the ``ns`` predicate names; ``scheme`` the key scheme (:data:`torchnav.keys.SCHEMES`).
+    ``active`` is the zone of the *evaluated* (frozen) pool; learning episodes let every live keyed gene
+    act (see :attr:`torchnav.learning.LearnConfig.cover_probation`).
     """
 
     key: torch.Tensor
@@ -108,6 +111,7 @@ class KeyedGenes:
     alive: torch.Tensor
     active: torch.Tensor
     role: torch.Tensor
+    hits: torch.Tensor
     columns: tuple
     scheme: str = "origin+view"
 
@@ -135,7 +139,8 @@ def empty_keyed(P: int, K: int, columns, scheme: str = "origin+view", device="cp
         alpha=torch.zeros(P, K, len(columns), **z), action=torch.zeros(P, K, dtype=torch.int64, **z),
         weight=torch.zeros(P, K, **z), age=torch.zeros(P, K, dtype=torch.int64, **z),
         alive=torch.zeros(P, K, dtype=torch.bool, **z), active=torch.zeros(P, K, dtype=torch.bool, **z),
-        role=torch.zeros(P, K, dtype=torch.int64, **z), columns=tuple(columns), scheme=scheme,
+        role=torch.zeros(P, K, dtype=torch.int64, **z), hits=torch.zeros(P, K, dtype=torch.int64, **z),
+        columns=tuple(columns), scheme=scheme,
     )
 
 

@@ -109,6 +109,21 @@ class LearnConfig:
             action taken this is the paper's credit). It needs each action's successor potential only,
             so it exists for every potential (classical/retrospective: on the field at settle time).
             Needs ``fusion = "vote"``.
+        cover_probation: (with covering) a covering gene acts in the evaluated, frozen pool only once it
+            has acted in a learning episode (voted for the action taken) and is still alive after it;
+            in learning episodes every live keyed gene acts. Default True. Why: a covering gene of the
+            classical or retrospective potential is a hindsight correction (the memory of the settle
+            time knew more than the robot will when it takes the correction), and untested ones put
+            the frozen pool into loops (measured: frozen C = 10, step cap, on office-s0-00 while the
+            learning episodes ended at 1.6-2.3). Supervised covering genes made with ``"step"`` act at
+            once and are never on probation.
+        kill_cycles: (with covering) when a robot is back at a state with its memory unchanged since
+            the last visit, a stateless policy will cycle until the step cap; every covering gene that
+            acted for that robot since that visit dies at once (and the step is decided again).
+            Default True. Why: a hindsight correction (turn away from what the robot would only see by
+            going there) is undone by the naive genes, which do not know what the correction knew,
+            and the 2-step cycle of turns costs the pool nothing under any potential (turn regret 1
+            earns 0), so weight-based death alone let the robot sit at the cap.
     """
 
     fusion: str = "vote"
@@ -139,6 +154,8 @@ class LearnConfig:
     w_cover: float = 1.0
     w_diluter: float = 1.0
     credit: str = "voters"
+    cover_probation: bool = True
+    kill_cycles: bool = True
 
     def __post_init__(self):
         from torchnav.keys import SCHEMES
@@ -148,6 +165,9 @@ class LearnConfig:
                 raise ConfigError(f"learn.{f}", f"must be one of {list(allowed)}, got {getattr(self, f)!r}")
         if not isinstance(self.cover_potentials, tuple) or not all(p in POTENTIALS for p in self.cover_potentials):
             raise ConfigError("learn.cover_potentials", f"must be a list of {list(POTENTIALS)}, got {self.cover_potentials!r}")
+        for f in ("cover_probation", "kill_cycles"):
+            if not isinstance(getattr(self, f), bool):
+                raise ConfigError(f"learn.{f}", f"must be true or false, got {getattr(self, f)!r}")
         for f in ("cover_per_episode", "cover_capacity"):
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -397,7 +417,7 @@ def add_covers(keyed: KeyedGenes, cfg: LearnConfig, pools: list[int], codes: lis
         return keyed, 0, 0
     key, ka, alpha = keyed.key.clone(), keyed.key_alpha.clone(), keyed.alpha.clone()
     action, weight, age = keyed.action.clone(), keyed.weight.clone(), keyed.age.clone()
-    alive, active, role = keyed.alive.clone(), keyed.active.clone(), keyed.role.clone()
+    alive, active, role, hits = keyed.alive.clone(), keyed.active.clone(), keyed.role.clone(), keyed.hits.clone()
     ncols = naive_columns(keyed.columns) if cfg.tie_break == "diluter" else None
     added = full = 0
     for p, code, a in zip(pools, codes, best):
@@ -421,18 +441,21 @@ def add_covers(keyed: KeyedGenes, cfg: LearnConfig, pools: list[int], codes: lis
             alive[p, g] = True
             active[p, g] = True
             role[p, g] = ROLE_COVER if j == 0 else ROLE_DILUTER
+            hits[p, g] = 0
         added += 1
     out = KeyedGenes(key=key, key_alpha=ka, alpha=alpha, action=action, weight=weight, age=age, alive=alive,
-                     active=active, role=role, columns=keyed.columns, scheme=keyed.scheme)
+                     active=active, role=role, hits=hits, columns=keyed.columns, scheme=keyed.scheme)
     return out, added, full
 
 
-def keyed_death(keyed: KeyedGenes, w_min: float) -> tuple[KeyedGenes, torch.Tensor]:
-    """Covering genes with ``weight <= w_min`` die, and with them every diluter whose key has no live
-    covering gene left in its pool (slots freed: key -1, alpha 0). Returns ``(keyed, [P] int64 covering
-    genes that died)``."""
+def keyed_death(keyed: KeyedGenes, w_min: float, kill: torch.Tensor | None = None) -> tuple[KeyedGenes, torch.Tensor]:
+    """Covering genes with ``weight <= w_min`` (or flagged in ``kill [P, K] bool``) die, and with them
+    every diluter whose key has no live covering gene left in its pool (slots freed: key -1, alpha 0).
+    Returns ``(keyed, [P] int64 covering genes that died)``."""
     cover = keyed.alive & (keyed.role == ROLE_COVER)
     low = cover & (keyed.weight <= w_min)
+    if kill is not None:
+        low = low | (cover & kill)
     n = low.sum(-1)
     if not bool(low.any()):
         return keyed, n
@@ -445,8 +468,24 @@ def keyed_death(keyed: KeyedGenes, w_min: float) -> tuple[KeyedGenes, torch.Tens
             dead[p] |= orphan
     alive = keyed.alive & ~dead
     return replace(keyed, alive=alive, active=keyed.active & alive, key=torch.where(dead, -1, keyed.key),
+                   hits=torch.where(dead, 0, keyed.hits),
                    key_alpha=torch.where(dead, 0.0, keyed.key_alpha),
                    alpha=torch.where(dead[..., None], 0.0, keyed.alpha)), n
+
+
+def keyed_zone(keyed: KeyedGenes, probation: bool) -> torch.Tensor:
+    """``[P, K] bool`` the keyed genes that act in the evaluated (frozen) pool: every live one, or with
+    ``probation`` only the covering genes that have acted in a learning episode (``hits > 0``) and the
+    diluters of those (see :attr:`LearnConfig.cover_probation`)."""
+    if not probation:
+        return keyed.alive.clone()
+    cover = keyed.alive & (keyed.role == ROLE_COVER) & (keyed.hits > 0)
+    dil = keyed.alive & (keyed.role == ROLE_DILUTER)
+    out = cover.clone()
+    for p in range(keyed.key.shape[0]):
+        if bool(dil[p].any()):
+            out[p] |= dil[p] & torch.isin(keyed.key[p], keyed.key[p][cover[p]])
+    return out
 
 
 def seed_margin_alpha(alpha: torch.Tensor, names: list[str], margin: float) -> torch.Tensor:

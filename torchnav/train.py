@@ -24,7 +24,7 @@ from torchnav.genes import (
 )
 from torchnav.learning import (
     StepBuffer, action_delta_cost, add_covers, apply_death, camp_shares, counterfactual_credit, credit, evolve, field_at,
-    keyed_death, max_shares, regret_and_best, seed_margin_alpha, select_zones, vote_shares,
+    keyed_death, keyed_zone, max_shares, regret_and_best, seed_margin_alpha, select_zones, vote_shares,
 )
 from torchnav.metrics import domain_results, summarize
 from torchnav.policy import Rollout, rollout_pool
@@ -181,11 +181,37 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     first = torch.arange(P, device=dev) * R  # each pool's first robot: its path is kept for the figures
     path0 = [torch.cat([ro.state.pos[first], ro.state.heading[first, None]], 1)]
     sup = [p for p, s in enumerate(specs) if s.potential == "supervised"]
+    B = P * R
+    cycles = lc.kill_cycles and ro.pool.keyed is not None and lc.covering != "off"
+    looped = torch.zeros(P, dtype=torch.int64)
+    if cycles:
+        H, W = world.occupied.shape[1:]
+        last_visit = torch.full((B, H * W * 4), -1, dtype=torch.int32, device=dev)  # step of the last visit
+        last_change = torch.zeros(B, dtype=torch.int32, device=dev)  # step at which the memory last changed
+        last_act = torch.full((B, ro.pool.K), -1, dtype=torch.int32, device=dev)  # step a keyed gene last acted
+        bidx = torch.arange(B, device=dev)
     while not bool(ro.state.done.all()):
         pool = ro.pool
         obs, c, actions, info = ro.decide()
         was = ~ro.state.done
         s_pos, s_head = ro.state.pos, ro.state.heading
+        if cycles:
+            t_now = ro.state.steps.to(torch.int32).to(dev)
+            sidx = ((s_pos[:, 0] * W + s_pos[:, 1]) * 4 + s_head).to(dev)
+            lv = last_visit[bidx, sidx]
+            rep = was.to(dev) & (lv >= 0) & (lv >= last_change)
+            if bool(rep.any()):
+                kill = torch.zeros(P, pool.K, dtype=torch.bool, device=dev)
+                for b in torch.nonzero(rep).flatten().tolist():
+                    kill[b // R] |= last_act[b] >= lv[b]
+                if bool(kill.any()):
+                    kg, nd = keyed_death(pool.keyed, lc.w_min, kill)
+                    looped += nd.cpu()
+                    died += nd.cpu()
+                    pool = replace(pool, keyed=kg)
+                    ro.pool = pool
+                    obs, c, actions, info = ro.decide()
+            last_visit[bidx[was.to(dev)], sidx[was.to(dev)]] = t_now[was.to(dev)]
         p3, h3 = next_states(world, s_pos, s_head)  # [B, 3, 2], [B, 3]: the successors of F, L, R
         codes = ro.codes() if any(covers) else None
         rho_s = rho3 = None
@@ -220,7 +246,18 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
         else:
             shares = max_shares(info, GK)
         deviations += ((actions != obs.naive.to(actions.device)) & was.to(actions.device)).view(P, R).sum(-1).to(dev)
+        if pool.keyed is not None:  # keyed covering genes that voted for the action taken
+            kg = pool.keyed
+            acted_k = (c[..., G:] > 0) & (kg.action[:, None, :] == taken[..., None]) & (kg.role == 0)[:, None, :] \
+                & kg.alive[:, None, :] & was.view(P, R, 1).to(dev)
+            if bool(acted_k.any()):
+                pool = replace(pool, keyed=replace(kg, hits=kg.hits + acted_k.sum(1)))
+                if cycles:
+                    last_act = torch.where(acted_k.view(B, -1), t_now[:, None], last_act)
         ro.advance(actions)
+        if cycles:
+            changed = (ro.seen.new_occupied | ro.seen.new_free).any(-1).to(dev)
+            last_change = torch.where(changed, ro.state.steps.to(torch.int32).to(dev), last_change)
         path0.append(torch.cat([ro.state.pos[first], ro.state.heading[first, None]], 1))
         blocked = (p3[:, 0] == s_pos).all(-1)  # the forward successor is the state itself
         dw = torch.zeros(P, GK, dtype=torch.float64, device=dev)
@@ -292,13 +329,14 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
             covered[q] += added
             skipped[q] += full
             pool = replace(pool, keyed=keyed)
-        pool = with_zones(pool, lc, keep)
+    if pool.keyed is not None:  # the evaluated pool's keyed zone (cover_probation)
+        pool = replace(pool, keyed=replace(pool.keyed, active=keyed_zone(pool.keyed, lc.cover_probation)))
     paths = torch.stack(path0, 1).cpu()  # [P, T + 1, 3]
     n0 = ro.state.steps[first].cpu()
     path0 = [paths[p, : int(n0[p]) + 1].tolist() for p in range(P)]
     return pool, ro.state, {"credit_pos": pos_tot, "credit_neg": neg_tot, "deviations": deviations,
                             "batch_steps": steps, "path0": path0, "covered": covered, "cover_skipped": skipped,
-                            "cover_died": died}
+                            "cover_died": died, "cover_looped": looped}
 
 
 def run_domains(cfg: TrainConfig):
@@ -404,7 +442,7 @@ class Trainer:
         cred_pos = torch.zeros(P, dtype=torch.float64)
         cred_neg = torch.zeros(P, dtype=torch.float64)
         devs = torch.zeros(P, dtype=torch.int64)
-        cov = {k: torch.zeros(P, dtype=torch.int64) for k in ("covered", "cover_skipped", "cover_died")}
+        cov = {k: torch.zeros(P, dtype=torch.int64) for k in ("covered", "cover_skipped", "cover_died", "cover_looped")}
         if cfg.mode == "batch":
             self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g)
             path0 = st["path0"]
@@ -457,22 +495,29 @@ class Trainer:
                 for k in cov:
                     m[k] = int(cov[k][p])
         self.pool, _ = evolve(self.pool, cfg.learn, self.generator, self.allowed)
-        # the frozen pool (as checkpointed: no learning, weights and zones fixed), every evaluation and
-        # after the last generation: training and held-out domains; the best one is kept
-        if cfg.eval_every and ((g + 1) % cfg.eval_every == 0 or g + 1 == cfg.generations):
-            frozen = self.evaluate(self.train_domains)
+        # the frozen pool (as checkpointed: no learning, weights and zones fixed): on the training domains
+        # every `frozen_every` generations (the best one is kept), on the held-out domains every
+        # `eval_every`, and both after the last generation; one batch when both are due
+        last = g + 1 == cfg.generations
+        do_frozen = bool(cfg.frozen_every) and ((g + 1) % cfg.frozen_every == 0 or last)
+        do_held = bool(cfg.eval_every) and bool(self.heldout_domains) and ((g + 1) % cfg.eval_every == 0 or (last and cfg.frozen_every))
+        doms = (self.train_domains if do_frozen else []) + (self.heldout_domains if do_held else [])
+        if doms:
+            res = self.evaluate(doms)
             for p, spec in enumerate(cfg.pools):
-                fz = frozen[spec.name]
-                metrics["pools"][spec.name]["frozen"] = dict(fz["summary"], costs=[r["cost"] for r in fz["domains"]])
-                b = self.best[p]
-                if b is None or fz["summary"]["mean_cost"] < b["mean_cost"]:
-                    self.best[p] = {"generation": g, "mean_cost": fz["summary"]["mean_cost"],
-                                    "success_rate": fz["summary"]["success_rate"]}
-                    self.best_pool = set_pool_slice(self.pool if self.best_pool is None else self.best_pool, p, self.pool)
-                metrics["pools"][spec.name]["best"] = dict(self.best[p])
-            if self.heldout_domains:
-                for name, summary in self.evaluate(self.heldout_domains).items():
-                    metrics["pools"][name]["heldout"] = summary["summary"]
+                rs = res[spec.name]["domains"]
+                m = metrics["pools"][spec.name]
+                if do_frozen:
+                    fz = rs[:D]
+                    m["frozen"] = dict(summarize(fz), costs=[r["cost"] for r in fz])
+                    b = self.best[p]
+                    if b is None or m["frozen"]["mean_cost"] < b["mean_cost"]:
+                        self.best[p] = {"generation": g, "mean_cost": m["frozen"]["mean_cost"],
+                                        "success_rate": m["frozen"]["success_rate"]}
+                        self.best_pool = set_pool_slice(self.pool if self.best_pool is None else self.best_pool, p, self.pool)
+                    m["best"] = dict(self.best[p])
+                if do_held:
+                    m["heldout"] = summarize(rs[D:] if do_frozen else rs)
         if self.logger is not None:
             self.logger.log_generation(metrics, self.pool, self.pset.names, [s.name for s in cfg.pools],
                                        [d.name for d in self.train_domains])
