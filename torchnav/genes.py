@@ -77,7 +77,7 @@ class GenePool:
 
 
 ROLE_COVER, ROLE_DILUTER = 0, 1
-KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active", "role", "hits")
+KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active", "role", "hits", "hit_age")
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,8 @@ class KeyedGenes:
     Attributes (``[P, K]`` unless stated): ``key`` int64 (``-1`` = empty slot), ``key_alpha`` float32,
     ``alpha [P, K, ns]`` float32 over ``columns``, ``action`` int64, ``weight``, ``age`` int64,
     ``alive``, ``active`` bool, ``role`` int64 (:data:`ROLE_COVER` or :data:`ROLE_DILUTER`),
-    ``hits`` int64 (steps of learning episodes on which the gene voted for the action taken);
+    ``hits`` int64 (steps of learning episodes on which the gene voted for the action taken), ``hit_age``
+    int64 (its ``age`` when it last did, 0 if never);
     ``columns`` the ``ns`` predicate names; ``scheme`` the key scheme (:data:`torchnav.keys.SCHEMES`).
     ``active`` is the zone of the *evaluated* (frozen) pool; learning episodes let every live keyed gene
     act (see :attr:`torchnav.learning.LearnConfig.cover_probation`).
@@ -112,6 +113,7 @@ class KeyedGenes:
     active: torch.Tensor
     role: torch.Tensor
     hits: torch.Tensor
+    hit_age: torch.Tensor
     columns: tuple
     scheme: str = "origin+view"
 
@@ -140,7 +142,7 @@ def empty_keyed(P: int, K: int, columns, scheme: str = "origin+view", device="cp
         weight=torch.zeros(P, K, **z), age=torch.zeros(P, K, dtype=torch.int64, **z),
         alive=torch.zeros(P, K, dtype=torch.bool, **z), active=torch.zeros(P, K, dtype=torch.bool, **z),
         role=torch.zeros(P, K, dtype=torch.int64, **z), hits=torch.zeros(P, K, dtype=torch.int64, **z),
-        columns=tuple(columns), scheme=scheme,
+        hit_age=torch.zeros(P, K, dtype=torch.int64, **z), columns=tuple(columns), scheme=scheme,
     )
 
 

@@ -84,8 +84,13 @@ class LearnConfig:
             with ``"end"``, the first ones of the episode.
         cover_capacity: keyed slots per pool (covering genes and diluters). Keyed genes are outside
             the active-zone count ``N`` and the GA's slots (they are never a GA parent and never
-            evicted for a child); when the block is full, new covering genes are skipped (counted in
-            the history as ``cover_skipped``).
+            evicted for a child). When the block is full, a new covering gene takes the slots of the
+            covering gene idle longest (steps since it last acted, or since birth, if more than 0) and
+            its diluters (``evict_idle``, default True), else it is skipped (history:
+            ``cover_skipped``).
+        evict_idle: see ``cover_capacity``. Why: hindsight covering genes of the retrospective pool
+            pile up at states the policy no longer visits (measured on the 20 paper maps: the block of
+            1024 slots was full after 6 generations and the pool stopped learning).
         key_scheme: the state code, ``"origin+view"`` (default) or ``"origin"`` (:mod:`torchnav.keys`).
         tie_break: ``"none"`` (default), ``"diluter"`` or ``"seed_margin"``. Under pi_2 a covering
             gene's camp scores exactly 1 at its state, and so does a lone naive seed's camp; ties go to
@@ -156,6 +161,7 @@ class LearnConfig:
     credit: str = "voters"
     cover_probation: bool = True
     kill_cycles: bool = True
+    evict_idle: bool = True
 
     def __post_init__(self):
         from torchnav.keys import SCHEMES
@@ -165,7 +171,7 @@ class LearnConfig:
                 raise ConfigError(f"learn.{f}", f"must be one of {list(allowed)}, got {getattr(self, f)!r}")
         if not isinstance(self.cover_potentials, tuple) or not all(p in POTENTIALS for p in self.cover_potentials):
             raise ConfigError("learn.cover_potentials", f"must be a list of {list(POTENTIALS)}, got {self.cover_potentials!r}")
-        for f in ("cover_probation", "kill_cycles"):
+        for f in ("cover_probation", "kill_cycles", "evict_idle"):
             if not isinstance(getattr(self, f), bool):
                 raise ConfigError(f"learn.{f}", f"must be true or false, got {getattr(self, f)!r}")
         for f in ("cover_per_episode", "cover_capacity"):
@@ -418,12 +424,24 @@ def add_covers(keyed: KeyedGenes, cfg: LearnConfig, pools: list[int], codes: lis
     key, ka, alpha = keyed.key.clone(), keyed.key_alpha.clone(), keyed.alpha.clone()
     action, weight, age = keyed.action.clone(), keyed.weight.clone(), keyed.age.clone()
     alive, active, role, hits = keyed.alive.clone(), keyed.active.clone(), keyed.role.clone(), keyed.hits.clone()
+    hit_age = keyed.hit_age.clone()
     ncols = naive_columns(keyed.columns) if cfg.tie_break == "diluter" else None
     added = full = 0
     for p, code, a in zip(pools, codes, best):
         if bool((alive[p] & (role[p] == ROLE_COVER) & (key[p] == code)).any()):
             continue
         free = torch.nonzero(~alive[p]).flatten()
+        if len(free) < need and cfg.evict_idle:
+            # evict the covering gene idle longest (steps since it last acted, or since birth) with its
+            # diluters; never one that acted on its last step alive
+            idle = torch.where(alive[p] & (role[p] == ROLE_COVER), age[p] - hit_age[p], torch.full_like(age[p], -1))
+            g = int(idle.argmax())
+            if int(idle[g]) > 0:
+                gone = alive[p] & (key[p] == key[p, g])
+                alive[p] &= ~gone
+                active[p] &= ~gone
+                key[p] = torch.where(gone, -1, key[p])
+                free = torch.nonzero(~alive[p]).flatten()
         if len(free) < need:
             full += 1
             continue
@@ -442,9 +460,10 @@ def add_covers(keyed: KeyedGenes, cfg: LearnConfig, pools: list[int], codes: lis
             active[p, g] = True
             role[p, g] = ROLE_COVER if j == 0 else ROLE_DILUTER
             hits[p, g] = 0
+            hit_age[p, g] = 0
         added += 1
     out = KeyedGenes(key=key, key_alpha=ka, alpha=alpha, action=action, weight=weight, age=age, alive=alive,
-                     active=active, role=role, hits=hits, columns=keyed.columns, scheme=keyed.scheme)
+                     active=active, role=role, hits=hits, hit_age=hit_age, columns=keyed.columns, scheme=keyed.scheme)
     return out, added, full
 
 

@@ -251,7 +251,8 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
             acted_k = (c[..., G:] > 0) & (kg.action[:, None, :] == taken[..., None]) & (kg.role == 0)[:, None, :] \
                 & kg.alive[:, None, :] & was.view(P, R, 1).to(dev)
             if bool(acted_k.any()):
-                pool = replace(pool, keyed=replace(kg, hits=kg.hits + acted_k.sum(1)))
+                n_act = acted_k.sum(1)
+                pool = replace(pool, keyed=replace(kg, hits=kg.hits + n_act, hit_age=torch.where(n_act > 0, kg.age, kg.hit_age)))
                 if cycles:
                     last_act = torch.where(acted_k.view(B, -1), t_now[:, None], last_act)
         ro.advance(actions)
