@@ -240,7 +240,7 @@ def test_cycle_kill_removes_a_correction_the_naive_genes_undo(trap_dir):
     out, st, stats = learning_episode(tr.world, tr.pset, pool, cfg, 0)
     assert bool(st.success[0]) and int(stats["cover_looped"][0]) == 1
     assert not bool((out.keyed.alive[0] & (out.keyed.key[0] == code0)).any())
-    no = replace(cfg, learn=replace(cfg.learn, kill_cycles=False))
+    no = replace(cfg, learn=replace(cfg.learn, on_cycle="off"))
     _, st2, _ = learning_episode(tr.world, tr.pset, pool, no, 0)
     assert not bool(st2.success[0]) and int(st2.steps[0]) == int(tr.world.cap[0])
 

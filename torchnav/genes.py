@@ -77,7 +77,8 @@ class GenePool:
 
 
 ROLE_COVER, ROLE_DILUTER = 0, 1
-KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active", "role", "hits", "hit_age")
+KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active", "role", "hits", "hit_age",
+                 "domain", "test_gen", "accepted", "tabu", "tabu_n")
 
 
 @dataclass(frozen=True)
@@ -97,7 +98,10 @@ class KeyedGenes:
     ``alpha [P, K, ns]`` float32 over ``columns``, ``action`` int64, ``weight``, ``age`` int64,
     ``alive``, ``active`` bool, ``role`` int64 (:data:`ROLE_COVER` or :data:`ROLE_DILUTER`),
     ``hits`` int64 (steps of learning episodes on which the gene voted for the action taken), ``hit_age``
-    int64 (its ``age`` when it last did, 0 if never);
+    int64 (its ``age`` when it last did, 0 if never), ``domain`` int64 (the training domain whose robot
+    made it), ``test_gen`` int64 (the generation whose learning episode tests it), ``accepted`` bool
+    (it passed that test, :attr:`~torchnav.learning.LearnConfig.cover_accept`), ``tabu`` int64 (a ring of
+    rejected ``(key, action)`` tags, -1 empty) and ``tabu_n [P]`` int64 (tags written so far);
     ``columns`` the ``ns`` predicate names; ``scheme`` the key scheme (:data:`torchnav.keys.SCHEMES`).
     ``active`` is the zone of the *evaluated* (frozen) pool; learning episodes let every live keyed gene
     act (see :attr:`torchnav.learning.LearnConfig.cover_probation`).
@@ -114,6 +118,11 @@ class KeyedGenes:
     role: torch.Tensor
     hits: torch.Tensor
     hit_age: torch.Tensor
+    domain: torch.Tensor
+    test_gen: torch.Tensor
+    accepted: torch.Tensor
+    tabu: torch.Tensor
+    tabu_n: torch.Tensor
     columns: tuple
     scheme: str = "origin+view"
 
@@ -142,7 +151,9 @@ def empty_keyed(P: int, K: int, columns, scheme: str = "origin+view", device="cp
         weight=torch.zeros(P, K, **z), age=torch.zeros(P, K, dtype=torch.int64, **z),
         alive=torch.zeros(P, K, dtype=torch.bool, **z), active=torch.zeros(P, K, dtype=torch.bool, **z),
         role=torch.zeros(P, K, dtype=torch.int64, **z), hits=torch.zeros(P, K, dtype=torch.int64, **z),
-        hit_age=torch.zeros(P, K, dtype=torch.int64, **z), columns=tuple(columns), scheme=scheme,
+        hit_age=torch.zeros(P, K, dtype=torch.int64, **z), domain=torch.full((P, K), -1, dtype=torch.int64, **z),
+        test_gen=torch.zeros(P, K, dtype=torch.int64, **z), accepted=torch.zeros(P, K, dtype=torch.bool, **z),
+        tabu=torch.full((P, K), -1, dtype=torch.int64, **z), tabu_n=torch.zeros(P, dtype=torch.int64, **z), columns=tuple(columns), scheme=scheme,
     )
 
 
@@ -153,7 +164,7 @@ def keyed_from_state_dict(sd: dict, source: str = "pool") -> KeyedGenes:
     kg = KeyedGenes(**{k: sd[k] for k in KEYED_TENSORS}, columns=tuple(sd["columns"]), scheme=str(sd["scheme"]))
     P, K = kg.key.shape
     for k in KEYED_TENSORS:
-        want = (P, K, len(kg.columns)) if k == "alpha" else (P, K)
+        want = (P, K, len(kg.columns)) if k == "alpha" else (P,) if k == "tabu_n" else (P, K)
         if tuple(getattr(kg, k).shape) != want:
             raise ConfigError(f"keyed.{k}", f"expected shape {want}, got {tuple(getattr(kg, k).shape)}", source=source)
     if bool((kg.alive & (kg.key < 0)).any()):

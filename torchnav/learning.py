@@ -16,6 +16,8 @@ from torchnav.genes import ROLE_COVER, ROLE_DILUTER, GenePool, KeyedGenes, sampl
 
 POTENTIALS = ("supervised", "classical", "retrospective")
 COVERING = ("off", "end", "step")
+ON_CYCLE = ("kill", "fail", "off")
+ACCEPT = ("none", "length")
 TIE_BREAKS = ("none", "diluter", "seed_margin")
 CREDITS = ("voters", "counterfactual")
 
@@ -122,13 +124,29 @@ class LearnConfig:
             the frozen pool into loops (measured: frozen C = 10, step cap, on office-s0-00 while the
             learning episodes ended at 1.6-2.3). Supervised covering genes made with ``"step"`` act at
             once and are never on probation.
-        kill_cycles: (with covering) when a robot is back at a state with its memory unchanged since
-            the last visit, a stateless policy will cycle until the step cap; every covering gene that
-            acted for that robot since that visit dies at once (and the step is decided again).
-            Default True. Why: a hindsight correction (turn away from what the robot would only see by
+        on_cycle: (with covering) what happens when a robot is back at a state with its memory
+            unchanged since the last visit (a stateless policy then cycles until the step cap):
+            ``"kill"`` (default) every covering gene that acted for that robot since that visit dies at
+            once and the step is decided again; ``"fail"`` the robot's episode ends there as a failure
+            (its length is the cap; with ``cover_accept = "length"`` the untested genes of its domain
+            are then rejected, and the pool's tested genes stay as they were); ``"off"``. Why: a hindsight correction (turn away from what the robot would only see by
             going there) is undone by the naive genes, which do not know what the correction knew,
             and the 2-step cycle of turns costs the pool nothing under any potential (turn regret 1
             earns 0), so weight-based death alone let the robot sit at the cap.
+        cover_accept: ``"none"`` (default) or ``"length"``: a covering gene is *tested* by the first
+            learning episode that could use it (``"step"`` genes of the supervised pool: the episode
+            that made them; the others: the next one) and at the end of that episode the untested genes
+            of each training domain are accepted if that domain's episode was no longer than its best
+            accepted episode so far (``|p|``, the robot's own step count: no map knowledge), else they
+            die and their ``(key, action)`` is never proposed again (``tabu``). With ``"length"`` the
+            frozen pool acts with accepted genes only, covering genes do not die by weight (death is
+            by rejection, or eviction when idle), and the classical and retrospective pools add their
+            genes at the episode's end. Why: hindsight covering genes are right only in the memory
+            context they were made in; measured on office-s0-00..04 with ``"none"``, the retrospective
+            frozen pool reached 1.06-1.86 at its best but ended at 10 (the step cap) on 2 of 5 maps and
+            above naive on a third. With ``"length"`` the frozen pool of every domain is, at every
+            generation, exactly a configuration that a learning episode ran (the policy is
+            deterministic and keyed genes fire only on their own floor), so its cost never rises.
     """
 
     fusion: str = "vote"
@@ -160,18 +178,20 @@ class LearnConfig:
     w_diluter: float = 1.0
     credit: str = "voters"
     cover_probation: bool = True
-    kill_cycles: bool = True
+    on_cycle: str = "kill"
     evict_idle: bool = True
+    cover_accept: str = "none"
 
     def __post_init__(self):
         from torchnav.keys import SCHEMES
 
-        for f, allowed in (("covering", COVERING), ("tie_break", TIE_BREAKS), ("credit", CREDITS), ("key_scheme", SCHEMES)):
+        for f, allowed in (("covering", COVERING), ("tie_break", TIE_BREAKS), ("credit", CREDITS), ("key_scheme", SCHEMES),
+                           ("on_cycle", ON_CYCLE), ("cover_accept", ACCEPT)):
             if getattr(self, f) not in allowed:
                 raise ConfigError(f"learn.{f}", f"must be one of {list(allowed)}, got {getattr(self, f)!r}")
         if not isinstance(self.cover_potentials, tuple) or not all(p in POTENTIALS for p in self.cover_potentials):
             raise ConfigError("learn.cover_potentials", f"must be a list of {list(POTENTIALS)}, got {self.cover_potentials!r}")
-        for f in ("cover_probation", "kill_cycles", "evict_idle"):
+        for f in ("cover_probation", "evict_idle"):
             if not isinstance(getattr(self, f), bool):
                 raise ConfigError(f"learn.{f}", f"must be true or false, got {getattr(self, f)!r}")
         for f in ("cover_per_episode", "cover_capacity"):
@@ -413,58 +433,97 @@ def naive_columns(columns) -> list[int]:
         raise ConfigError("learn.tie_break", "'diluter' needs the 'naive' predicate family") from None
 
 
-def add_covers(keyed: KeyedGenes, cfg: LearnConfig, pools: list[int], codes: list[int], best: list[int]):
+def cover_tag(code: int, action: int) -> int:
+    """The tabu tag of a ``(key, action)`` pair (63 bits, >= 0)."""
+    return (int(code) * 3 + int(action)) % (1 << 63)
+
+
+def add_covers(keyed: KeyedGenes, cfg: LearnConfig, pools: list[int], codes: list[int], best: list[int],
+               domains: list[int] | None = None, test_gen: int = 0, min_idle: int = 1):
     """Add a covering gene (and, with ``tie_break = "diluter"``, its two diluters) for each
-    ``(pool, state code, best action)``; see :attr:`LearnConfig.covering`. A code that already has a
-    live covering gene in its pool (or comes twice) is skipped; so is one that finds no free slots.
+    ``(pool, state code, best action)``; see :attr:`LearnConfig.covering`. ``domains``: the training
+    domain of each (default -1), ``test_gen``: the generation whose episode tests them. A code that
+    already has a live covering gene in its pool (or comes twice), or whose ``(code, action)`` is tabu,
+    is skipped. When the block is full, the covering gene idle longest (at least ``min_idle`` steps since
+    it last acted or was born) gives up its slots (``evict_idle``); else the new one is skipped.
     Returns ``(keyed, added, skipped_full)``."""
     need = 3 if cfg.tie_break == "diluter" else 1
     if not pools:
         return keyed, 0, 0
-    key, ka, alpha = keyed.key.clone(), keyed.key_alpha.clone(), keyed.alpha.clone()
-    action, weight, age = keyed.action.clone(), keyed.weight.clone(), keyed.age.clone()
-    alive, active, role, hits = keyed.alive.clone(), keyed.active.clone(), keyed.role.clone(), keyed.hits.clone()
-    hit_age = keyed.hit_age.clone()
+    t = {k: getattr(keyed, k).clone() for k in ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active",
+                                                "role", "hits", "hit_age", "domain", "test_gen", "accepted")}
     ncols = naive_columns(keyed.columns) if cfg.tie_break == "diluter" else None
+    tabu = {p: set(keyed.tabu[p][keyed.tabu[p] >= 0].tolist()) for p in set(pools)}
     added = full = 0
-    for p, code, a in zip(pools, codes, best):
-        if bool((alive[p] & (role[p] == ROLE_COVER) & (key[p] == code)).any()):
+    for i, (p, code, a) in enumerate(zip(pools, codes, best)):
+        alive, role, key = t["alive"][p], t["role"][p], t["key"][p]
+        if bool((alive & (role == ROLE_COVER) & (key == code)).any()) or cover_tag(code, a) in tabu[p]:
             continue
-        free = torch.nonzero(~alive[p]).flatten()
+        free = torch.nonzero(~alive).flatten()
         if len(free) < need and cfg.evict_idle:
-            # evict the covering gene idle longest (steps since it last acted, or since birth) with its
-            # diluters; never one that acted on its last step alive
-            idle = torch.where(alive[p] & (role[p] == ROLE_COVER), age[p] - hit_age[p], torch.full_like(age[p], -1))
+            idle = torch.where(alive & (role == ROLE_COVER), t["age"][p] - t["hit_age"][p], torch.full_like(key, -1))
             g = int(idle.argmax())
-            if int(idle[g]) > 0:
-                gone = alive[p] & (key[p] == key[p, g])
-                alive[p] &= ~gone
-                active[p] &= ~gone
-                key[p] = torch.where(gone, -1, key[p])
-                free = torch.nonzero(~alive[p]).flatten()
+            if int(idle[g]) >= min_idle:
+                gone = alive & (key == key[g])
+                t["alive"][p] &= ~gone
+                t["active"][p] &= ~gone
+                t["key"][p] = torch.where(gone, -1, key)
+                free = torch.nonzero(~t["alive"][p]).flatten()
         if len(free) < need:
             full += 1
             continue
         slots = free[:need].tolist()
         acts = [a] + [b for b in range(3) if b != a][: need - 1]
         for j, (g, act) in enumerate(zip(slots, acts)):
-            key[p, g] = code
-            ka[p, g] = 1.0
-            alpha[p, g] = 0.0
+            t["key"][p, g] = code
+            t["key_alpha"][p, g] = 1.0
+            t["alpha"][p, g] = 0.0
             if j:
-                alpha[p, g, ncols] = 1.0 / 3.0
-            action[p, g] = act
-            weight[p, g] = cfg.w_cover if j == 0 else cfg.w_diluter
-            age[p, g] = 0
-            alive[p, g] = True
-            active[p, g] = True
-            role[p, g] = ROLE_COVER if j == 0 else ROLE_DILUTER
-            hits[p, g] = 0
-            hit_age[p, g] = 0
+                t["alpha"][p, g, ncols] = 1.0 / 3.0
+            t["action"][p, g] = act
+            t["weight"][p, g] = cfg.w_cover if j == 0 else cfg.w_diluter
+            t["age"][p, g] = 0
+            t["alive"][p, g] = True
+            t["active"][p, g] = True
+            t["role"][p, g] = ROLE_COVER if j == 0 else ROLE_DILUTER
+            t["hits"][p, g] = 0
+            t["hit_age"][p, g] = 0
+            t["domain"][p, g] = -1 if domains is None else int(domains[i])
+            t["test_gen"][p, g] = test_gen
+            t["accepted"][p, g] = False
         added += 1
-    out = KeyedGenes(key=key, key_alpha=ka, alpha=alpha, action=action, weight=weight, age=age, alive=alive,
-                     active=active, role=role, hits=hits, hit_age=hit_age, columns=keyed.columns, scheme=keyed.scheme)
-    return out, added, full
+    return replace(keyed, **t), added, full
+
+
+def accept_covers(keyed: KeyedGenes, generation: int, lengths: dict, best_len: torch.Tensor):
+    """The test of :attr:`LearnConfig.cover_accept` = ``"length"`` after the learning episode of
+    ``generation``: ``lengths {(pool, domain): |p|}`` (the cap for a failure) of the domains that ran,
+    ``best_len [P, D] float64`` the best accepted length per pool and domain (``inf`` at first). The
+    untested covering genes of each such domain (``test_gen <= generation``, not accepted) are accepted
+    if its length is no more than its best (which then becomes that length), else they die with their
+    diluters and their ``(key, action)`` goes into the tabu ring. Returns ``(keyed, best_len,
+    accepted [P], rejected [P])`` (counts of covering genes)."""
+    P, K = keyed.key.shape
+    best_len = best_len.clone()
+    cover = keyed.alive & (keyed.role == ROLE_COVER)
+    untested = cover & ~keyed.accepted & (keyed.test_gen <= generation)
+    acc = torch.zeros(P, K, dtype=torch.bool, device=keyed.key.device)
+    rej = torch.zeros_like(acc)
+    for (p, d), n in lengths.items():
+        mine = untested[p] & (keyed.domain[p] == d)
+        if float(n) <= float(best_len[p, d]):
+            acc[p] |= mine
+            best_len[p, d] = float(n)
+        else:
+            rej[p] |= mine
+    tabu, tabu_n = keyed.tabu.clone(), keyed.tabu_n.clone()
+    for p in range(P):
+        for g in torch.nonzero(rej[p]).flatten().tolist():
+            tabu[p, int(tabu_n[p]) % K] = cover_tag(int(keyed.key[p, g]), int(keyed.action[p, g]))
+            tabu_n[p] += 1
+    out = replace(keyed, accepted=keyed.accepted | acc, tabu=tabu, tabu_n=tabu_n)
+    out, _ = keyed_death(out, float("-inf"), rej)
+    return out, best_len, acc.sum(-1), rej.sum(-1)
 
 
 def keyed_death(keyed: KeyedGenes, w_min: float, kill: torch.Tensor | None = None) -> tuple[KeyedGenes, torch.Tensor]:
@@ -487,18 +546,22 @@ def keyed_death(keyed: KeyedGenes, w_min: float, kill: torch.Tensor | None = Non
             dead[p] |= orphan
     alive = keyed.alive & ~dead
     return replace(keyed, alive=alive, active=keyed.active & alive, key=torch.where(dead, -1, keyed.key),
-                   hits=torch.where(dead, 0, keyed.hits),
+                   hits=torch.where(dead, 0, keyed.hits), accepted=keyed.accepted & alive,
                    key_alpha=torch.where(dead, 0.0, keyed.key_alpha),
                    alpha=torch.where(dead[..., None], 0.0, keyed.alpha)), n
 
 
-def keyed_zone(keyed: KeyedGenes, probation: bool) -> torch.Tensor:
-    """``[P, K] bool`` the keyed genes that act in the evaluated (frozen) pool: every live one, or with
-    ``probation`` only the covering genes that have acted in a learning episode (``hits > 0``) and the
-    diluters of those (see :attr:`LearnConfig.cover_probation`)."""
-    if not probation:
+def keyed_zone(keyed: KeyedGenes, probation: bool, accept: str = "none") -> torch.Tensor:
+    """``[P, K] bool`` the keyed genes that act in the evaluated (frozen) pool: with ``accept =
+    "length"`` the accepted covering genes; else every live one, or with ``probation`` only the covering
+    genes that have acted in a learning episode (``hits > 0``); and the diluters of those (see
+    :attr:`LearnConfig.cover_probation`, :attr:`LearnConfig.cover_accept`)."""
+    if accept == "length":
+        cover = keyed.alive & (keyed.role == ROLE_COVER) & keyed.accepted
+    elif not probation:
         return keyed.alive.clone()
-    cover = keyed.alive & (keyed.role == ROLE_COVER) & (keyed.hits > 0)
+    else:
+        cover = keyed.alive & (keyed.role == ROLE_COVER) & (keyed.hits > 0)
     dil = keyed.alive & (keyed.role == ROLE_DILUTER)
     out = cover.clone()
     for p in range(keyed.key.shape[0]):

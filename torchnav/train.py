@@ -23,7 +23,7 @@ from torchnav.genes import (
     ROLE_DILUTER, GenePool, atomic_save, empty_keyed, empty_pool, joint, pool_from_state_dict, seed_naive, set_pool_slice,
 )
 from torchnav.learning import (
-    StepBuffer, action_delta_cost, add_covers, apply_death, camp_shares, counterfactual_credit, credit, evolve, field_at,
+    StepBuffer, accept_covers, action_delta_cost, add_covers, apply_death, camp_shares, counterfactual_credit, credit, evolve, field_at,
     keyed_death, keyed_zone, max_shares, regret_and_best, seed_margin_alpha, select_zones, vote_shares,
 )
 from torchnav.metrics import domain_results, summarize
@@ -116,7 +116,8 @@ def allowed_mask(pset, families, field: str = "learn.gene_families") -> torch.Te
     return mask
 
 
-def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, generation: int):
+def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, generation: int,
+                     domains: torch.Tensor | None = None):
     """One learning episode for every robot of ``world`` (``B = P * R``, pool-major).
 
     The pool's weights, ages, zones and deaths change at every step, in this order: each step's credit
@@ -129,6 +130,8 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     the steps on which the pool's action differed from the naive action ``pi_0`` (no deviation ever =
     the pool acts exactly as pi_0, whatever its genes), ``stats["covered"]``, ``["cover_skipped"]``,
     ``["cover_died"]`` ``[P] int64`` covering genes added, skipped for want of slots, and dead.
+    ``domains [R] int64``: the training-domain index of each of a pool's robots (default ``0 .. R-1``),
+    recorded in the covering genes for :func:`torchnav.learning.accept_covers` (the trainer's job).
     """
     from torchnav.gradient import next_states
 
@@ -150,29 +153,31 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     n_cover = torch.zeros(P * R, dtype=torch.int64)  # covering genes per robot this episode
     pending: list[tuple[int, int, int, int]] = []  # "end": (pool, robot, code, best) in order
     limit = lc.cover_per_episode
+    dom = torch.arange(R) if domains is None else domains.cpu()
+    accept = lc.cover_accept == "length"
 
     def candidates(p, robots, codes, best):
-        """``(pools, codes, best)`` lists for robots ``robots`` (global indices) of pool ``p``, per-robot limit."""
-        out = ([], [], [])
+        """``(pools, codes, best, domains)`` lists for robots ``robots`` (global indices) of pool ``p``,
+        at most ``cover_per_episode`` per robot and episode."""
+        out = ([], [], [], [])
         for b, code, a in zip(robots.tolist(), codes.tolist(), best.tolist()):
             if limit and int(n_cover[b]) >= limit:
                 continue
             n_cover[b] += 1
-            out[0].append(p), out[1].append(code), out[2].append(a)
+            out[0].append(p), out[1].append(code), out[2].append(a), out[3].append(int(dom[b % R]))
         return out
 
     def cover_now(pool, p, robots, codes, best):
         """Add covering genes now (``"step"``) or record them (``"end"``); returns the pool."""
-        nonlocal covered, skipped
         if not len(robots):
             return pool
         lists = candidates(p, robots, codes, best)
         if not lists[0]:
             return pool
-        if lc.covering == "end":
-            pending.extend(zip(lists[0], [None] * len(lists[0]), lists[1], lists[2]))
+        if lc.covering == "end" or (accept and specs[p].potential != "supervised"):
+            pending.extend(zip(lists[0], lists[3], lists[1], lists[2]))
             return pool
-        keyed, added, full = add_covers(pool.keyed, lc, *lists)
+        keyed, added, full = add_covers(pool.keyed, lc, *lists[:3], domains=lists[3], test_gen=generation, min_idle=steps + 1)
         covered[p] += added
         skipped[p] += full
         return replace(pool, keyed=keyed)
@@ -182,7 +187,8 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     path0 = [torch.cat([ro.state.pos[first], ro.state.heading[first, None]], 1)]
     sup = [p for p, s in enumerate(specs) if s.potential == "supervised"]
     B = P * R
-    cycles = lc.kill_cycles and ro.pool.keyed is not None and lc.covering != "off"
+    cycles = lc.on_cycle != "off" and ro.pool.keyed is not None and lc.covering != "off"
+    fail_now = torch.zeros(B, dtype=torch.bool, device=dev)
     looped = torch.zeros(P, dtype=torch.int64)
     if cycles:
         H, W = world.occupied.shape[1:]
@@ -200,7 +206,10 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
             sidx = ((s_pos[:, 0] * W + s_pos[:, 1]) * 4 + s_head).to(dev)
             lv = last_visit[bidx, sidx]
             rep = was.to(dev) & (lv >= 0) & (lv >= last_change)
-            if bool(rep.any()):
+            if bool(rep.any()) and lc.on_cycle == "fail":
+                fail_now = rep
+                looped += rep.view(P, R).sum(-1).cpu()
+            elif bool(rep.any()):
                 kill = torch.zeros(P, pool.K, dtype=torch.bool, device=dev)
                 for b in torch.nonzero(rep).flatten().tolist():
                     kill[b // R] |= last_act[b] >= lv[b]
@@ -256,6 +265,9 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                 if cycles:
                     last_act = torch.where(acted_k.view(B, -1), t_now[:, None], last_act)
         ro.advance(actions)
+        if cycles and bool(fail_now.any()):  # a cycle: the episode ends here as a failure
+            ro.state = replace(ro.state, done=ro.state.done | fail_now.to(ro.state.done.device))
+            fail_now = torch.zeros_like(fail_now)
         if cycles:
             changed = (ro.seen.new_occupied | ro.seen.new_free).any(-1).to(dev)
             last_change = torch.where(changed, ro.state.steps.to(torch.int32).to(dev), last_change)
@@ -313,25 +325,23 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
         if pool.keyed is not None:
             kg = pool.keyed
             kg = replace(kg, weight=kg.weight + dw[:, G:].to(kg.weight.dtype), age=kg.age + (kg.alive & acted[:, None]).to(torch.int64))
-            kg, nd = keyed_death(kg, lc.w_min)
+            kg, nd = keyed_death(kg, float("-inf") if accept else lc.w_min)
             died += nd.cpu()
             pool = replace(pool, keyed=kg)
         pool = with_zones(pool, lc, keep)
         ro.pool = pool
         steps += 1
     pool = ro.pool
-    if pending:
-        lists = ([q for q, _, _, _ in pending], [c for _, _, c, _ in pending], [a for _, _, _, a in pending])
-        for q in range(P):
-            sel = [i for i, x in enumerate(lists[0]) if x == q]
-            if not sel:
-                continue
-            keyed, added, full = add_covers(pool.keyed, lc, [q] * len(sel), [lists[1][i] for i in sel], [lists[2][i] for i in sel])
+    for q in range(P):
+        sel = [e for e in pending if e[0] == q]
+        if sel:
+            keyed, added, full = add_covers(pool.keyed, lc, [e[0] for e in sel], [e[2] for e in sel], [e[3] for e in sel],
+                                            domains=[e[1] for e in sel], test_gen=generation + 1, min_idle=steps + 1)
             covered[q] += added
             skipped[q] += full
             pool = replace(pool, keyed=keyed)
-    if pool.keyed is not None:  # the evaluated pool's keyed zone (cover_probation)
-        pool = replace(pool, keyed=replace(pool.keyed, active=keyed_zone(pool.keyed, lc.cover_probation)))
+    if pool.keyed is not None:  # the evaluated pool's keyed zone (cover_probation, cover_accept)
+        pool = replace(pool, keyed=replace(pool.keyed, active=keyed_zone(pool.keyed, lc.cover_probation, lc.cover_accept)))
     paths = torch.stack(path0, 1).cpu()  # [P, T + 1, 3]
     n0 = ro.state.steps[first].cpu()
     path0 = [paths[p, : int(n0[p]) + 1].tolist() for p in range(P)]
@@ -374,6 +384,8 @@ class Trainer:
         # evaluation): its genes, and {"generation", "mean_cost", "success_rate"} per pool
         self.best_pool: GenePool | None = None
         self.best: list[dict | None] = [None] * len(cfg.pools)
+        # learn.cover_accept = "length": the best accepted episode length per pool and training domain
+        self.best_len = torch.full((len(cfg.pools), len(self.train_domains)), float("inf"), dtype=torch.float64)
         self.progress = progress
         self._logger = None
         self._log = log and self.run_dir is not None
@@ -392,6 +404,7 @@ class Trainer:
             "history": self.history,
             "best_pool": None if self.best_pool is None else self.best_pool.state_dict(),
             "best": self.best,
+            "best_len": self.best_len.clone(),
         }
 
     def save_checkpoint(self) -> Path:
@@ -422,6 +435,8 @@ class Trainer:
         if ck.get("best_pool") is not None:
             tr.best_pool = pool_from_state_dict(ck["best_pool"], source=str(run_dir)).to(tr.device)
             tr.best = list(ck["best"])
+        if "best_len" in ck:
+            tr.best_len = ck["best_len"].clone()
         return tr
 
     # ------------------------------------------------------------------------------------- training
@@ -443,34 +458,54 @@ class Trainer:
         cred_pos = torch.zeros(P, dtype=torch.float64)
         cred_neg = torch.zeros(P, dtype=torch.float64)
         devs = torch.zeros(P, dtype=torch.int64)
-        cov = {k: torch.zeros(P, dtype=torch.int64) for k in ("covered", "cover_skipped", "cover_died", "cover_looped")}
+        cov = {k: torch.zeros(P, dtype=torch.int64) for k in
+               ("covered", "cover_skipped", "cover_died", "cover_looped", "cover_accepted", "cover_rejected")}
+
+        def judge(results, doms):
+            """learn.cover_accept: test the untested covering genes of the domains ``doms`` that just ran."""
+            if cfg.learn.cover_accept != "length" or self.pool.keyed is None:
+                return
+            lengths = {(p, d): results[p * len(doms) + j]["length"] for p in range(P) for j, d in enumerate(doms)}
+            kg, self.best_len, acc, rej = accept_covers(self.pool.keyed, g, lengths, self.best_len)
+            from torchnav.learning import keyed_zone
+
+            kg = replace(kg, active=keyed_zone(kg, cfg.learn.cover_probation, cfg.learn.cover_accept))
+            self.pool = replace(self.pool, keyed=kg)
+            cov["cover_accepted"] += acc.cpu()
+            cov["cover_rejected"] += rej.cpu()
+
         if cfg.mode == "batch":
             self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g)
             path0 = st["path0"]
             results = domain_results(self.world, state)
+            judge(results, list(range(D)))
             robot_steps = int(state.steps.sum())
             cred_pos += st["credit_pos"].cpu()
             cred_neg += st["credit_neg"].cpu()
             devs += st["deviations"].cpu()
-            for k in cov:
-                cov[k] += st[k]
+            for k in st:
+                if k in cov:
+                    cov[k] += st[k]
         else:
             order = torch.randperm(D, generator=self.generator).tolist()
             per = [None] * (P * D)
             robot_steps = 0
             for i in order:
                 world = make_world(pool_major([self.train_domains[i]], P), cfg.env, self.device, shape=self.shape)
-                self.pool, state, st = learning_episode(world, self.pset, self.pool, cfg, g)
+                self.pool, state, st = learning_episode(world, self.pset, self.pool, cfg, g, domains=torch.tensor([i]))
                 if i == 0:
                     path0 = st["path0"]
-                for p, r in enumerate(domain_results(world, state)):
+                res_i = domain_results(world, state)
+                judge(res_i, [i])
+                for p, r in enumerate(res_i):
                     per[p * D + i] = r
                 robot_steps += int(state.steps.sum())
                 cred_pos += st["credit_pos"].cpu()
                 cred_neg += st["credit_neg"].cpu()
                 devs += st["deviations"].cpu()
-                for k in cov:
-                    cov[k] += st[k]
+                for k in st:
+                    if k in cov:
+                        cov[k] += st[k]
             results = per
         dt = time.perf_counter() - t0
         metrics = {"generation": g, "robot_steps_per_s": robot_steps / dt, "seconds": dt, "pools": {}}
