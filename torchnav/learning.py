@@ -82,8 +82,11 @@ class LearnConfig:
             the new gene; retrospective: at settle time, for later visits). A state whose key already
             has a live covering gene in the pool is skipped.
         cover_potentials: the potentials whose pools cover (default all three).
-        cover_per_episode: at most this many covering genes per robot and episode (0 = no limit);
-            with ``"end"``, the first ones of the episode.
+        cover_per_episode: at most this many new covering genes (not tabu, key not yet covered) per
+            robot and episode, the first ones of the episode (0 = no limit). It does not limit the
+            supervised pool's ``"step"`` genes (each is exact and acts at once). With
+            ``cover_accept = "length"`` a domain's genes are accepted or rejected together, so a small
+            number makes the test precise.
         cover_capacity: keyed slots per pool (covering genes and diluters). Keyed genes are outside
             the active-zone count ``N`` and the GA's slots (they are never a GA parent and never
             evicted for a child). When the block is full, a new covering gene takes the slots of the
@@ -140,7 +143,7 @@ class LearnConfig:
             accepted episode so far (``|p|``, the robot's own step count: no map knowledge), else they
             die and their ``(key, action)`` is never proposed again (``tabu``). With ``"length"`` the
             frozen pool acts with accepted genes only, covering genes do not die by weight (death is
-            by rejection, or eviction when idle), and the classical and retrospective pools add their
+            by rejection, or eviction when idle; their weight is held at ``w_min`` at least), and the classical and retrospective pools add their
             genes at the episode's end. Why: hindsight covering genes are right only in the memory
             context they were made in; measured on office-s0-00..04 with ``"none"``, the retrospective
             frozen pool reached 1.06-1.86 at its best but ended at 10 (the step cap) on 2 of 5 maps and
@@ -502,16 +505,19 @@ def accept_covers(keyed: KeyedGenes, generation: int, lengths: dict, best_len: t
     untested covering genes of each such domain (``test_gen <= generation``, not accepted) are accepted
     if its length is no more than its best (which then becomes that length), else they die with their
     diluters and their ``(key, action)`` goes into the tabu ring. Returns ``(keyed, best_len,
-    accepted [P], rejected [P])`` (counts of covering genes)."""
+    accepted [P], rejected [P], passed)``: counts of covering genes, and ``passed {(pool, domain): bool}``
+    (False where untested genes were rejected)."""
     P, K = keyed.key.shape
     best_len = best_len.clone()
     cover = keyed.alive & (keyed.role == ROLE_COVER)
     untested = cover & ~keyed.accepted & (keyed.test_gen <= generation)
     acc = torch.zeros(P, K, dtype=torch.bool, device=keyed.key.device)
     rej = torch.zeros_like(acc)
+    passed = {}
     for (p, d), n in lengths.items():
         mine = untested[p] & (keyed.domain[p] == d)
-        if float(n) <= float(best_len[p, d]):
+        passed[(p, d)] = float(n) <= float(best_len[p, d])
+        if passed[(p, d)]:
             acc[p] |= mine
             best_len[p, d] = float(n)
         else:
@@ -523,7 +529,15 @@ def accept_covers(keyed: KeyedGenes, generation: int, lengths: dict, best_len: t
             tabu_n[p] += 1
     out = replace(keyed, accepted=keyed.accepted | acc, tabu=tabu, tabu_n=tabu_n)
     out, _ = keyed_death(out, float("-inf"), rej)
-    return out, best_len, acc.sum(-1), rej.sum(-1)
+    return out, best_len, acc.sum(-1), rej.sum(-1), passed
+
+
+def is_proposable(keyed: KeyedGenes, p: int, code: int, action: int) -> bool:
+    """Whether :func:`add_covers` would take ``(code, action)`` in pool ``p``: no live covering gene with
+    that key and not tabu."""
+    if bool((keyed.alive[p] & (keyed.role[p] == ROLE_COVER) & (keyed.key[p] == code)).any()):
+        return False
+    return not bool((keyed.tabu[p] == cover_tag(code, action)).any())
 
 
 def keyed_death(keyed: KeyedGenes, w_min: float, kill: torch.Tensor | None = None) -> tuple[KeyedGenes, torch.Tensor]:

@@ -23,7 +23,7 @@ from torchnav.genes import (
     ROLE_DILUTER, GenePool, atomic_save, empty_keyed, empty_pool, joint, pool_from_state_dict, seed_naive, set_pool_slice,
 )
 from torchnav.learning import (
-    StepBuffer, accept_covers, action_delta_cost, add_covers, apply_death, camp_shares, counterfactual_credit, credit, evolve, field_at,
+    StepBuffer, accept_covers, action_delta_cost, add_covers, is_proposable, apply_death, camp_shares, counterfactual_credit, credit, evolve, field_at,
     keyed_death, keyed_zone, max_shares, regret_and_best, seed_margin_alpha, select_zones, vote_shares,
 )
 from torchnav.metrics import domain_results, summarize
@@ -156,12 +156,16 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     dom = torch.arange(R) if domains is None else domains.cpu()
     accept = lc.cover_accept == "length"
 
-    def candidates(p, robots, codes, best):
+    def candidates(p, robots, codes, best, limited):
         """``(pools, codes, best, domains)`` lists for robots ``robots`` (global indices) of pool ``p``,
-        at most ``cover_per_episode`` per robot and episode."""
+        new proposals only (not tabu, key not covered yet), at most ``cover_per_episode`` per robot and
+        episode where ``limited``."""
         out = ([], [], [], [])
+        seen = {(e[0], e[2]) for e in pending}
         for b, code, a in zip(robots.tolist(), codes.tolist(), best.tolist()):
-            if limit and int(n_cover[b]) >= limit:
+            if limited and limit and int(n_cover[b]) >= limit:
+                continue
+            if (p, code) in seen or not is_proposable(ro.pool.keyed, p, code, a):
                 continue
             n_cover[b] += 1
             out[0].append(p), out[1].append(code), out[2].append(a), out[3].append(int(dom[b % R]))
@@ -171,10 +175,11 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
         """Add covering genes now (``"step"``) or record them (``"end"``); returns the pool."""
         if not len(robots):
             return pool
-        lists = candidates(p, robots, codes, best)
+        later = lc.covering == "end" or (accept and specs[p].potential != "supervised")
+        lists = candidates(p, robots, codes, best, limited=later or specs[p].potential != "supervised")
         if not lists[0]:
             return pool
-        if lc.covering == "end" or (accept and specs[p].potential != "supervised"):
+        if later:
             pending.extend(zip(lists[0], lists[3], lists[1], lists[2]))
             return pool
         keyed, added, full = add_covers(pool.keyed, lc, *lists[:3], domains=lists[3], test_gen=generation, min_idle=steps + 1)
@@ -325,8 +330,11 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
         if pool.keyed is not None:
             kg = pool.keyed
             kg = replace(kg, weight=kg.weight + dw[:, G:].to(kg.weight.dtype), age=kg.age + (kg.alive & acted[:, None]).to(torch.int64))
-            kg, nd = keyed_death(kg, float("-inf") if accept else lc.w_min)
-            died += nd.cpu()
+            if accept:  # covering genes die by rejection only; their weight stays positive (pi_2 needs w > 0)
+                kg = replace(kg, weight=torch.where(kg.alive, kg.weight.clamp(min=lc.w_min), kg.weight))
+            else:
+                kg, nd = keyed_death(kg, lc.w_min)
+                died += nd.cpu()
             pool = replace(pool, keyed=kg)
         pool = with_zones(pool, lc, keep)
         ro.pool = pool
@@ -334,7 +342,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     pool = ro.pool
     for q in range(P):
         sel = [e for e in pending if e[0] == q]
-        if sel:
+        if sel and not accept:  # with cover_accept the trainer adds them after the test
             keyed, added, full = add_covers(pool.keyed, lc, [e[0] for e in sel], [e[2] for e in sel], [e[3] for e in sel],
                                             domains=[e[1] for e in sel], test_gen=generation + 1, min_idle=steps + 1)
             covered[q] += added
@@ -347,7 +355,8 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     path0 = [paths[p, : int(n0[p]) + 1].tolist() for p in range(P)]
     return pool, ro.state, {"credit_pos": pos_tot, "credit_neg": neg_tot, "deviations": deviations,
                             "batch_steps": steps, "path0": path0, "covered": covered, "cover_skipped": skipped,
-                            "cover_died": died, "cover_looped": looped}
+                            "cover_died": died, "cover_looped": looped, "pending": pending if accept else [],
+                            "steps": steps}
 
 
 def run_domains(cfg: TrainConfig):
@@ -461,24 +470,33 @@ class Trainer:
         cov = {k: torch.zeros(P, dtype=torch.int64) for k in
                ("covered", "cover_skipped", "cover_died", "cover_looped", "cover_accepted", "cover_rejected")}
 
-        def judge(results, doms):
-            """learn.cover_accept: test the untested covering genes of the domains ``doms`` that just ran."""
+        def judge(results, doms, st):
+            """learn.cover_accept: test the untested covering genes of the domains ``doms`` that just ran,
+            then add the episode's proposals of the domains that passed (the others were made in a
+            context that is gone)."""
             if cfg.learn.cover_accept != "length" or self.pool.keyed is None:
                 return
-            lengths = {(p, d): results[p * len(doms) + j]["length"] for p in range(P) for j, d in enumerate(doms)}
-            kg, self.best_len, acc, rej = accept_covers(self.pool.keyed, g, lengths, self.best_len)
-            from torchnav.learning import keyed_zone
+            from torchnav.learning import add_covers, keyed_zone
 
-            kg = replace(kg, active=keyed_zone(kg, cfg.learn.cover_probation, cfg.learn.cover_accept))
-            self.pool = replace(self.pool, keyed=kg)
+            lengths = {(p, d): results[p * len(doms) + j]["length"] for p in range(P) for j, d in enumerate(doms)}
+            kg, self.best_len, acc, rej, passed = accept_covers(self.pool.keyed, g, lengths, self.best_len)
             cov["cover_accepted"] += acc.cpu()
             cov["cover_rejected"] += rej.cpu()
+            for p in range(P):
+                sel = [e for e in st["pending"] if e[0] == p and passed.get((p, e[1]), True)]
+                if sel:
+                    kg, added, full = add_covers(kg, cfg.learn, [e[0] for e in sel], [e[2] for e in sel], [e[3] for e in sel],
+                                                 domains=[e[1] for e in sel], test_gen=g + 1, min_idle=st["steps"] + 1)
+                    cov["covered"][p] += added
+                    cov["cover_skipped"][p] += full
+            kg = replace(kg, active=keyed_zone(kg, cfg.learn.cover_probation, cfg.learn.cover_accept))
+            self.pool = replace(self.pool, keyed=kg)
 
         if cfg.mode == "batch":
             self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g)
             path0 = st["path0"]
             results = domain_results(self.world, state)
-            judge(results, list(range(D)))
+            judge(results, list(range(D)), st)
             robot_steps = int(state.steps.sum())
             cred_pos += st["credit_pos"].cpu()
             cred_neg += st["credit_neg"].cpu()
@@ -496,7 +514,7 @@ class Trainer:
                 if i == 0:
                     path0 = st["path0"]
                 res_i = domain_results(world, state)
-                judge(res_i, [i])
+                judge(res_i, [i], st)
                 for p, r in enumerate(res_i):
                     per[p * D + i] = r
                 robot_steps += int(state.steps.sum())
