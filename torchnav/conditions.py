@@ -35,17 +35,34 @@ def keyed_columns(pset) -> list[str]:
     return [name for fam in pset.slices if fam not in FACTORED for name in pset.names[pset.slices[fam]]]
 
 
+_KEYED_CACHE: list = []  # [(alpha, key_alpha, ka / l1, alpha / l1 transposed or None)]: the last block seen
+
+
+def _keyed_factors(keyed):
+    """``(key_alpha / l1 [P, K], (alpha / l1) transposed [P, ns, K] or None when alpha is all zero)``,
+    cached on the identity of the block's ``alpha`` and ``key_alpha`` tensors (they are replaced, never
+    written, when genes are added or die; weights and ages change every step)."""
+    if _KEYED_CACHE and _KEYED_CACHE[0][0] is keyed.alpha and _KEYED_CACHE[0][1] is keyed.key_alpha:
+        return _KEYED_CACHE[0][2], _KEYED_CACHE[0][3]
+    l1 = keyed.l1()
+    inv = 1.0 / torch.where(l1 > 0, l1, torch.ones_like(l1))
+    ka = keyed.key_alpha * inv
+    al = (keyed.alpha * inv[..., None]).transpose(1, 2).contiguous() if bool((keyed.alpha != 0).any()) else None
+    _KEYED_CACHE[:] = [(keyed.alpha, keyed.key_alpha, ka, al)]
+    return ka, al
+
+
 def keyed_conditions(keyed, b_small: torch.Tensor, codes: torch.Tensor) -> torch.Tensor:
     """``[P, R, K]`` conditions of the keyed genes (:class:`torchnav.genes.KeyedGenes`):
     ``(alpha . b_small + key_alpha * k) / (||alpha||_1 + |key_alpha|)``, ``k = +1`` where
     ``codes [P, R] int64`` equals the gene's key, else ``-1``. ``b_small [P, R, ns]`` holds the
     :func:`keyed_columns` predicates (``ns`` may be 0). An empty slot (key -1) never matches."""
-    k = torch.where(codes[:, :, None] == keyed.key[:, None, :], 1.0, -1.0).to(keyed.alpha.dtype)
-    total = k * keyed.key_alpha[:, None, :]
-    if keyed.alpha.shape[-1]:
-        total = total + torch.bmm(b_small.to(keyed.alpha.dtype), keyed.alpha.transpose(1, 2))
-    l1 = keyed.l1()
-    return total / torch.where(l1 > 0, l1, torch.ones_like(l1))[:, None, :]
+    ka, al = _keyed_factors(keyed)
+    match = codes[:, :, None] == keyed.key[:, None, :]
+    c = torch.where(match, ka[:, None, :], -ka[:, None, :])
+    if al is not None:
+        c = c + torch.bmm(b_small.to(al.dtype), al)
+    return c
 
 
 def _small_index(pset) -> torch.Tensor:

@@ -51,12 +51,18 @@ class Rollout:
         return self.state
 
     def codes(self, scheme: str | None = None) -> torch.Tensor:
-        """``[B] int64`` the state codes of the current states (scheme: the pool's keyed block's)."""
+        """``[B] int64`` the state codes of the current states (scheme: the pool's keyed block's); cached
+        per state."""
         from torchnav.keys import state_codes
 
         if scheme is None:
             scheme = self.pool.keyed.scheme if self.pool.keyed is not None else "origin+view"
-        return state_codes(self.world, self.state, self.fingerprint, scheme)
+        hit = getattr(self, "_codes", None)
+        if hit is not None and hit[0] is self.state and hit[1] == scheme:
+            return hit[2]
+        out = state_codes(self.world, self.state, self.fingerprint, scheme)
+        self._codes = (self.state, scheme, out)
+        return out
 
     def observation(self):
         from torchnav.predicates import make_observation
