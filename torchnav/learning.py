@@ -150,6 +150,14 @@ class LearnConfig:
             above naive on a third. With ``"length"`` the frozen pool of every domain is, at every
             generation, exactly a configuration that a learning episode ran (the policy is
             deterministic and keyed genes fire only on their own floor), so its cost never rises.
+        cover_chain: (classical and retrospective pools) a proposal is a chain of up to this many
+            covering genes: the state where the taken action had a positive regret, then the states
+            along the greedy path of the same settle-time field from there (:func:`hindsight_chain`),
+            each with its best action; the chain counts as one proposal for ``cover_per_episode`` and
+            is tested as a whole. Default 1 (a single gene). Why: a hindsight correction that turns
+            away from a dead end the robot has not seen yet is undone by the naive genes at the next
+            state (they do not know what the correction knew): measured on the 20 paper maps, about 3
+            of 4 single-gene proposals were rejected, most of them for a cycle.
     """
 
     fusion: str = "vote"
@@ -184,6 +192,7 @@ class LearnConfig:
     on_cycle: str = "kill"
     evict_idle: bool = True
     cover_accept: str = "none"
+    cover_chain: int = 1
 
     def __post_init__(self):
         from torchnav.keys import SCHEMES
@@ -197,6 +206,8 @@ class LearnConfig:
         for f in ("cover_probation", "evict_idle"):
             if not isinstance(getattr(self, f), bool):
                 raise ConfigError(f"learn.{f}", f"must be true or false, got {getattr(self, f)!r}")
+        if isinstance(self.cover_chain, bool) or not isinstance(self.cover_chain, int) or self.cover_chain < 1:
+            raise ConfigError("learn.cover_chain", f"must be an integer >= 1, got {self.cover_chain!r}")
         for f in ("cover_per_episode", "cover_capacity"):
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -530,6 +541,56 @@ def accept_covers(keyed: KeyedGenes, generation: int, lengths: dict, best_len: t
     out = replace(keyed, accepted=keyed.accepted | acc, tabu=tabu, tabu_n=tabu_n)
     out, _ = keyed_death(out, float("-inf"), rej)
     return out, best_len, acc.sum(-1), rej.sum(-1), passed
+
+
+def hindsight_chain(offsets: torch.Tensor, goal, memory: torch.Tensor, dist: torch.Tensor, fingerprint: int, pos, head: int,
+                    action: int, n: int, scheme: str) -> list[tuple[int, int]]:
+    """The covering proposals that continue one: from state ``(pos, head)`` take ``action``, then follow
+    the greedy path of the field ``dist [H, W, 4]`` (the settle-time field of a classical or retrospective
+    pool, on the robot's memory ``memory [H, W]`` with unknown as free) for up to ``n - 1`` states.
+    Returns ``[(code, best action), ...]`` for those states (see :attr:`LearnConfig.cover_chain`).
+    ``offsets [K, 2]`` the vision stencil, ``goal`` the goal cell, ``fingerprint`` the robot's origin
+    fingerprint (:func:`torchnav.keys.origin_fingerprint`).
+
+    Only what the robot knows is used: a forward into a known obstacle or off the grid stays put, one
+    into an unknown cell is taken as the field takes it (free), and the chain stops at a state whose
+    view is not fully known (its code could not be named), at the goal, or where it would repeat."""
+    from types import SimpleNamespace
+
+    from torchnav.keys import state_codes
+
+    H, W = memory.shape
+    goal = tuple(int(x) for x in goal)
+    r, c, h = int(pos[0]), int(pos[1]), int(head)
+    dr, dc = (-1, 0, 1, 0), (0, 1, 0, -1)
+
+    def succ(r, c, h):
+        fr, fc = r + dr[h], c + dc[h]
+        ok = 0 <= fr < H and 0 <= fc < W and int(memory[fr, fc]) != 1
+        return [(fr, fc, h) if ok else (r, c, h), (r, c, (h + 3) % 4), (r, c, (h + 1) % 4)]
+
+    def known_view(r, c):
+        pos_t = torch.tensor([[r, c]])
+        cells = pos_t[:, None, :] + offsets[None].to(pos_t.device)
+        rr, cc = cells[..., 0], cells[..., 1]
+        on = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
+        m = memory[rr.clamp(0, H - 1), cc.clamp(0, W - 1)]
+        return bool(((m != 0) | ~on).all())
+
+    out, seen = [], {(r, c, h)}
+    fp = torch.tensor([fingerprint], dtype=torch.int64)
+    for _ in range(n - 1):
+        r, c, h = succ(r, c, h)[action]
+        if (r, c) == goal or (r, c, h) in seen or not known_view(r, c):
+            break
+        seen.add((r, c, h))
+        nxt = succ(r, c, h)
+        vals = [int(dist[a, b, d]) for a, b, d in nxt]
+        action = vals.index(min(vals))  # ties: forward, left, right
+        st = SimpleNamespace(pos=torch.tensor([[r, c]]), heading=torch.tensor([h]), memory=memory[None])
+        code = int(state_codes(SimpleNamespace(offsets=offsets), st, fp, scheme)[0])
+        out.append((code, action))
+    return out
 
 
 def is_proposable(keyed: KeyedGenes, p: int, code: int, action: int) -> bool:

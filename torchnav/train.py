@@ -23,7 +23,7 @@ from torchnav.genes import (
     ROLE_DILUTER, GenePool, atomic_save, empty_keyed, empty_pool, joint, pool_from_state_dict, seed_naive, set_pool_slice,
 )
 from torchnav.learning import (
-    StepBuffer, accept_covers, action_delta_cost, add_covers, is_proposable, apply_death, camp_shares, counterfactual_credit, credit, evolve, field_at,
+    StepBuffer, accept_covers, action_delta_cost, add_covers, hindsight_chain, is_proposable, apply_death, camp_shares, counterfactual_credit, credit, evolve, field_at,
     keyed_death, keyed_zone, max_shares, regret_and_best, seed_margin_alpha, select_zones, vote_shares,
 )
 from torchnav.metrics import domain_results, summarize
@@ -156,27 +156,31 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     dom = torch.arange(R) if domains is None else domains.cpu()
     accept = lc.cover_accept == "length"
 
-    def candidates(p, robots, codes, best, limited):
+    def candidates(p, robots, codes, best, limited, chains=None):
         """``(pools, codes, best, domains)`` lists for robots ``robots`` (global indices) of pool ``p``,
         new proposals only (not tabu, key not covered yet), at most ``cover_per_episode`` per robot and
-        episode where ``limited``."""
+        episode where ``limited``; ``chains {robot: [(code, action), ...]}`` the rest of each proposal."""
         out = ([], [], [], [])
         seen = {(e[0], e[2]) for e in pending}
         for b, code, a in zip(robots.tolist(), codes.tolist(), best.tolist()):
             if limited and limit and int(n_cover[b]) >= limit:
                 continue
-            if (p, code) in seen or not is_proposable(ro.pool.keyed, p, code, a):
+            items = [(code, a)] + (chains.get(b, []) if chains else [])
+            items = [(k, x) for k, x in items if (p, k) not in seen and is_proposable(ro.pool.keyed, p, k, x)]
+            if not items or items[0][0] != code:  # the proposal's own state must be new
                 continue
             n_cover[b] += 1
-            out[0].append(p), out[1].append(code), out[2].append(a), out[3].append(int(dom[b % R]))
+            for k, x in items:
+                seen.add((p, k))
+                out[0].append(p), out[1].append(k), out[2].append(x), out[3].append(int(dom[b % R]))
         return out
 
-    def cover_now(pool, p, robots, codes, best):
+    def cover_now(pool, p, robots, codes, best, chains=None):
         """Add covering genes now (``"step"``) or record them (``"end"``); returns the pool."""
         if not len(robots):
             return pool
         later = lc.covering == "end" or (accept and specs[p].potential != "supervised")
-        lists = candidates(p, robots, codes, best, limited=later or specs[p].potential != "supervised")
+        lists = candidates(p, robots, codes, best, limited=later or specs[p].potential != "supervised", chains=chains)
         if not lists[0]:
             return pool
         if later:
@@ -314,7 +318,17 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                         tk = en["taken"].to(reg.device)
                         bad = valid & (reg.gather(1, tk[:, None])[:, 0] > 0)
                         robots = torch.nonzero(bad).flatten()
-                        pool = cover_now(pool, p, robots + p * R, en["code"][robots.to(en["code"].device)], best[robots])
+                        chains = None
+                        if lc.cover_chain > 1 and len(robots):
+                            chains = {}
+                            for j in robots.tolist():
+                                b = p * R + j
+                                if limit and int(n_cover[b]) >= limit:
+                                    continue
+                                chains[b] = hindsight_chain(
+                                    world.offsets.cpu(), world.goal[b].tolist(), ro.state.memory[b].cpu(), lower[j], int(ro.fingerprint[b]), en["pos"][j].tolist(),
+                                    int(en["head"][j]), int(best[j]), lc.cover_chain, pool.keyed.scheme)
+                        pool = cover_now(pool, p, robots + p * R, en["code"][robots.to(en["code"].device)], best[robots], chains)
             for sh, dc3, tk in entries:
                 if lc.credit == "counterfactual":
                     dw[p] += lc.beta * counterfactual_credit(sh[None].double(), action_all[p : p + 1], dc3[None])[0]
