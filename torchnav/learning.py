@@ -158,6 +158,9 @@ class LearnConfig:
             away from a dead end the robot has not seen yet is undone by the naive genes at the next
             state (they do not know what the correction knew): measured on the 20 paper maps, about 3
             of 4 single-gene proposals were rejected, most of them for a cycle.
+        cover_min_regret: (classical and retrospective pools) a state is proposed only where the taken
+            action's regret under the settle-time field is at least this many steps. Default 1 (any
+            positive regret).
     """
 
     fusion: str = "vote"
@@ -193,6 +196,7 @@ class LearnConfig:
     evict_idle: bool = True
     cover_accept: str = "none"
     cover_chain: int = 1
+    cover_min_regret: int = 1
 
     def __post_init__(self):
         from torchnav.keys import SCHEMES
@@ -206,6 +210,8 @@ class LearnConfig:
         for f in ("cover_probation", "evict_idle"):
             if not isinstance(getattr(self, f), bool):
                 raise ConfigError(f"learn.{f}", f"must be true or false, got {getattr(self, f)!r}")
+        if isinstance(self.cover_min_regret, bool) or not isinstance(self.cover_min_regret, int) or self.cover_min_regret < 1:
+            raise ConfigError("learn.cover_min_regret", f"must be an integer >= 1, got {self.cover_min_regret!r}")
         if isinstance(self.cover_chain, bool) or not isinstance(self.cover_chain, int) or self.cover_chain < 1:
             raise ConfigError("learn.cover_chain", f"must be an integer >= 1, got {self.cover_chain!r}")
         for f in ("cover_per_episode", "cover_capacity"):

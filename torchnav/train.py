@@ -316,7 +316,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                     if covers[p]:
                         reg, best = regret_and_best(r3)
                         tk = en["taken"].to(reg.device)
-                        bad = valid & (reg.gather(1, tk[:, None])[:, 0] > 0)
+                        bad = valid & (reg.gather(1, tk[:, None])[:, 0] >= lc.cover_min_regret)
                         robots = torch.nonzero(bad).flatten()
                         chains = None
                         if lc.cover_chain > 1 and len(robots):
