@@ -75,6 +75,25 @@ def view_hash(world, memory: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
     return mix64((occ * _coefficients(occ.shape[1], occ.device)).sum(1))
 
 
+def view_hash_map(world) -> torch.Tensor:
+    """``[B, H, W] int64`` :func:`view_hash` of every cell as the robot's memory holds it once it stands
+    there: the stencil of the robot's own cell was just observed, so its memory equals the true map
+    (off-grid counts as occupied). A lookup table for :func:`state_codes` (same values)."""
+    occ = world.occupied
+    B, H, W = occ.shape
+    off = world.offsets.to(occ.device)
+    coef = _coefficients(off.shape[0], occ.device)
+    rr = torch.arange(H, device=occ.device)[:, None]
+    cc = torch.arange(W, device=occ.device)[None, :]
+    acc = torch.zeros(B, H, W, dtype=torch.int64, device=occ.device)
+    for k, (dr, dc) in enumerate(off.tolist()):
+        r, c = rr + dr, cc + dc
+        on = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+        o = occ[:, r.clamp(0, H - 1), c.clamp(0, W - 1)] | ~on
+        acc = acc + o.to(torch.int64) * coef[k]
+    return mix64(acc)
+
+
 def origin_fingerprint(world, state) -> torch.Tensor:
     """``[B] int64`` the origin fingerprint of robots at their start (call right after ``env.reset``)."""
     v = view_hash(world, state.memory, world.start)
@@ -83,14 +102,21 @@ def origin_fingerprint(world, state) -> torch.Tensor:
     return mix64(mix64(mix64(v) ^ s) ^ g)
 
 
-def state_codes(world, state, fingerprint: torch.Tensor, scheme: str = "origin+view") -> torch.Tensor:
-    """``[B] int64`` codes ``>= 0`` of the robots' current states (see the module docstring)."""
+def state_codes(world, state, fingerprint: torch.Tensor, scheme: str = "origin+view",
+                views: torch.Tensor | None = None) -> torch.Tensor:
+    """``[B] int64`` codes ``>= 0`` of the robots' current states (see the module docstring).
+    ``views [B, H, W]`` (optional, :func:`view_hash_map`) replaces the hash of the memory around each
+    robot by a lookup (the same values at a robot's own cell)."""
     if scheme not in SCHEMES:
         raise ValueError(f"key scheme must be one of {SCHEMES}, got {scheme!r}")
     x = fingerprint.to(state.pos.device) ^ mix64(_pack(state.pos[:, 0], state.pos[:, 1], state.heading))
     if scheme == "origin+view":
-        x = x ^ mix64(view_hash(world, state.memory, state.pos) + 1)
+        if views is not None:
+            v = views[torch.arange(state.pos.shape[0], device=views.device), state.pos[:, 0], state.pos[:, 1]]
+        else:
+            v = view_hash(world, state.memory, state.pos)
+        x = x ^ mix64(v + 1)
     return mix64(x) & _MASK63
 
 
-__all__ = ["SCHEMES", "mix64", "origin_fingerprint", "state_codes", "stencil_occupied", "view_hash"]
+__all__ = ["SCHEMES", "mix64", "origin_fingerprint", "state_codes", "stencil_occupied", "view_hash", "view_hash_map"]

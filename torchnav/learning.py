@@ -389,11 +389,19 @@ def action_delta_cost(rho_s: torch.Tensor, rho3: torch.Tensor, rho_start: torch.
     """``[B, 3] float64`` ``dC`` of forward, left and right from states with potential ``rho_s [B]`` to
     successors with ``rho3 [B, 3]`` (:func:`delta_cost` per action); a blocked forward (``blocked [B]``)
     is also charged ``blocked_cost / rho(s0)`` (see :attr:`LearnConfig.blocked_cost`)."""
-    d = torch.stack([delta_cost(rho_s, rho3[:, a], rho_start) for a in range(3)], 1)
+    d = delta_cost(rho_s[:, None], rho3, rho_start[:, None])
     if blocked_cost:
         ch = blocked.double().to(d.device) * (float(blocked_cost) / rho_start.to(d.device).clamp(min=1).double())
         d[:, 0] = d[:, 0] - ch
     return d
+
+
+def field_at3(dist: torch.Tensor, pos3: torch.Tensor, head3: torch.Tensor) -> torch.Tensor:
+    """``[B, 3] int64`` ``dist [B, H, W, 4]`` at the three successor states ``(pos3 [B, 3, 2],
+    head3 [B, 3])`` (one gather; :func:`field_at` per action)."""
+    b = torch.arange(pos3.shape[0], device=dist.device)[:, None]
+    p = pos3.to(dist.device)
+    return dist[b, p[..., 0], p[..., 1], head3.to(dist.device)].to(torch.int64)
 
 
 def regret_and_best(rho3: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -48,6 +48,7 @@ class Rollout:
         from torchnav.keys import origin_fingerprint
 
         self.fingerprint = origin_fingerprint(self.world, self.state)
+        self._views = None  # keys.view_hash_map, built on first use
         return self.state
 
     def codes(self, scheme: str | None = None) -> torch.Tensor:
@@ -60,7 +61,11 @@ class Rollout:
         hit = getattr(self, "_codes", None)
         if hit is not None and hit[0] is self.state and hit[1] == scheme:
             return hit[2]
-        out = state_codes(self.world, self.state, self.fingerprint, scheme)
+        if scheme == "origin+view" and self._views is None:
+            from torchnav.keys import view_hash_map
+
+            self._views = view_hash_map(self.world)
+        out = state_codes(self.world, self.state, self.fingerprint, scheme, self._views)
         self._codes = (self.state, scheme, out)
         return out
 

@@ -24,7 +24,7 @@ from torchnav.genes import (
 )
 from torchnav.learning import (
     StepBuffer, accept_covers, action_delta_cost, add_covers, hindsight_chain, is_proposable, apply_death, camp_shares, counterfactual_credit, credit, evolve, field_at,
-    keyed_death, keyed_zone, max_shares, regret_and_best, seed_margin_alpha, select_zones, vote_shares,
+    field_at3, keyed_death, keyed_zone, max_shares, regret_and_best, seed_margin_alpha, select_zones, vote_shares,
 )
 from torchnav.metrics import domain_results, summarize
 from torchnav.policy import Rollout, rollout_pool
@@ -236,7 +236,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
         if sup:
             td = world.true_dist
             rho_s = field_at(td, s_pos, s_head)
-            rho3 = torch.stack([field_at(td, p3[:, a], h3[:, a]) for a in range(3)], 1)
+            rho3 = field_at3(td, p3, h3)
         if lc.covering == "step" and sup and any(covers[p] for p in sup):
             before = pool.K and int(pool.keyed.alive.sum())
             for p in sup:
@@ -305,7 +305,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                 entries = []
                 for en in settle:
                     r_s = field_at(lower, en["pos"], en["head"])
-                    r3 = torch.stack([field_at(lower, en["p3"][:, a], en["h3"][:, a]) for a in range(3)], 1)
+                    r3 = field_at3(lower, en["p3"], en["h3"])
                     dc3 = action_delta_cost(r_s, r3, rho0, en["blocked"], lc.blocked_cost)
                     valid = en["valid"].to(dc3.device)
                     share = en["share"]
