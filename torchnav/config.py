@@ -100,7 +100,7 @@ class TrainConfig:
         eval_every: held-out evaluation every k generations (0 = never); the frozen pool (as checkpointed,
             no learning).
         frozen_every: evaluation of the frozen pool on the training domains every k generations (0 =
-            never; default 1); the trainer keeps the best frozen pool so far (``torchnav eval RUN
+            never; default 5, as eval_every); the trainer keeps the best frozen pool so far (``torchnav eval RUN
             --best``). With ``frozen_every`` on, both evaluations also run after the last generation.
         paths_every: log a PNG of a few paths every k generations (0 = never).
         env, train_domains, heldout_domains, learn, pools: the sub-records.
@@ -114,7 +114,7 @@ class TrainConfig:
     predicates: str = "paper"
     device: str = "cpu"
     eval_every: int = 5
-    frozen_every: int = 1
+    frozen_every: int = 5
     paths_every: int = 10
     env: EnvConfig = field(default_factory=EnvConfig)
     train_domains: DomainsConfig = field(default_factory=DomainsConfig)
