@@ -429,7 +429,7 @@ class StepBuffer:
             return entry
         i = self.t % self.M
         out = self.slots[i]
-        self.slots[i] = {k: v.clone() for k, v in entry.items()}
+        self.slots[i] = dict(entry)  # the tensors are never written in place (drain replaces "valid")
         self.t += 1
         return out
 
