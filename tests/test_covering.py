@@ -158,7 +158,7 @@ def _trap_cfg(tmp_domain_dir, **learn):
     base.update(learn)
     return TrainConfig(
         name="trap", generations=2, train_domains=DomainsConfig(paths=(str(tmp_domain_dir),)),
-        heldout_domains=DomainsConfig(n=0), eval_every=1, paths_every=0, learn=LearnConfig(**base),
+        heldout_domains=DomainsConfig(n=0), eval_every=1, frozen_every=1, paths_every=0, learn=LearnConfig(**base),
         pools=(PoolSpec("supervised", "supervised"),),
     )
 
