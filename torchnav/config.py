@@ -101,7 +101,7 @@ class TrainConfig:
             no learning).
         frozen_every: evaluation of the frozen pool on the training domains every k generations (0 =
             never; default 5, as eval_every); the trainer keeps the best frozen pool so far (``torchnav eval RUN
-            --best``). With ``frozen_every`` on, both evaluations also run after the last generation.
+            --best``). Choose ``generations`` a multiple of both so that the last pool is evaluated.
         paths_every: log a PNG of a few paths every k generations (0 = never).
         env, train_domains, heldout_domains, learn, pools: the sub-records.
         tune: the gradient tuner's settings (``torchnav tune``; :class:`~torchnav.gradient.TuneConfig`).

@@ -565,10 +565,9 @@ class Trainer:
         self.pool, _ = evolve(self.pool, cfg.learn, self.generator, self.allowed)
         # the frozen pool (as checkpointed: no learning, weights and zones fixed): on the training domains
         # every `frozen_every` generations (the best one is kept), on the held-out domains every
-        # `eval_every`, and both after the last generation; one batch when both are due
-        last = g + 1 == cfg.generations
-        do_frozen = bool(cfg.frozen_every) and ((g + 1) % cfg.frozen_every == 0 or last)
-        do_held = bool(cfg.eval_every) and bool(self.heldout_domains) and ((g + 1) % cfg.eval_every == 0 or (last and cfg.frozen_every))
+        # `eval_every` (one batch when both are due); a resumed run evaluates at the same generations
+        do_frozen = bool(cfg.frozen_every) and (g + 1) % cfg.frozen_every == 0
+        do_held = bool(cfg.eval_every) and bool(self.heldout_domains) and (g + 1) % cfg.eval_every == 0
         doms = (self.train_domains if do_frozen else []) + (self.heldout_domains if do_held else [])
         if doms:
             res = self.evaluate(doms)
