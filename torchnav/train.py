@@ -237,7 +237,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
             td = world.true_dist
             rho_s = field_at(td, s_pos, s_head)
             rho3 = field_at3(td, p3, h3)
-        if lc.covering == "step" and sup and any(covers[p] for p in sup):
+        if sup and any(covers[p] for p in sup):  # supervised regret is known at once
             before = pool.K and int(pool.keyed.alive.sum())
             for p in sup:
                 if not covers[p]:
