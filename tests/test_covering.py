@@ -283,3 +283,105 @@ def test_resume_with_covering_equals_uninterrupted(trap_dir, tmp_path):
 def test_bad_covering_config(kwargs, field):
     with pytest.raises(ConfigError, match=field):
         LearnConfig(**kwargs)
+
+
+def test_view_hash_map_gives_the_same_codes():
+    from torchnav.env import step
+    from torchnav.keys import view_hash_map
+    from torchnav.office import office
+
+    world = make_world(office(2, 0, height=40, width=40))
+    state, _ = reset(world)
+    fp = origin_fingerprint(world, state)
+    views = view_hash_map(world)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(60):
+        state, _ = step(world, state, torch.randint(0, 3, (2,), generator=g))
+        assert torch.equal(state_codes(world, state, fp), state_codes(world, state, fp, views=views))
+
+
+def test_hindsight_chain_names_the_states_the_robot_will_reach():
+    """On a fully known memory the chain from the start (turn left = east) is the shortest path, and
+    each of its codes is the code the robot has when it walks there."""
+    from torchnav.env import step
+    from torchnav.learning import hindsight_chain
+
+    world = make_world([parse_ascii(TRAP)])
+    state, _ = reset(world)
+    fp = origin_fingerprint(world, state)
+    mem = torch.where(world.occupied, 1, -1).to(torch.int8)
+    chain = hindsight_chain(world.offsets, world.goal[0].tolist(), mem[0], world.true_dist[0], int(fp[0]),
+                            state.pos[0].tolist(), int(state.heading[0]), 1, 30, "origin+view")
+    assert len(chain) == 13  # |p*| = 14 actions: the proposal's own, then one at each of 13 states
+    s = replace(state, memory=mem)
+    for i, a in enumerate([1] + [x for _, x in chain[:-1]]):
+        s, _ = step(world, s, torch.tensor([a]))
+        s = replace(s, memory=mem)
+        assert int(state_codes(world, s, fp)[0]) == chain[i][0]
+    # the robot's own memory at the start: the chain stops where the view is not fully known
+    short = hindsight_chain(world.offsets, world.goal[0].tolist(), state.memory[0], world.true_dist[0], int(fp[0]),
+                            state.pos[0].tolist(), int(state.heading[0]), 1, 30, "origin+view")
+    assert len(short) < len(chain)
+
+
+def test_accept_covers_by_hand():
+    from torchnav.learning import accept_covers, add_covers
+
+    cfg = LearnConfig(covering="step", cover_accept="length")
+    kg = empty_keyed(1, 8, ("naive[forward]", "naive[left]", "naive[right]"))
+    kg, _, _ = add_covers(kg, cfg, [0, 0, 0], [10, 11, 12], [1, 2, 0], domains=[0, 0, 1], test_gen=3)
+    kg, _, _ = add_covers(kg, cfg, [0], [13], [2], domains=[1], test_gen=4)  # tested later
+    best = torch.tensor([[100.0, 80.0]], dtype=torch.float64)
+    # generation 3: domain 0 ran 95 steps (better: accept 10, 11), domain 1 ran 90 (worse: reject 12)
+    out, best2, acc, rej, passed = accept_covers(kg, 3, {(0, 0): 95, (0, 1): 90}, best)
+    assert acc.tolist() == [2] and rej.tolist() == [1] and passed == {(0, 0): True, (0, 1): False}
+    assert best2.tolist() == [[95.0, 80.0]]
+    assert out.accepted[0, :2].tolist() == [True, True] and not bool(out.alive[0, 2])
+    assert bool(out.alive[0, 3]) and not bool(out.accepted[0, 3])  # code 13 waits for generation 4
+    # the rejected (code, action) is tabu: proposing it again is skipped, another action is not
+    again, added, _ = add_covers(out, cfg, [0], [12], [0], domains=[1], test_gen=5)
+    assert added == 0
+    _, added, _ = add_covers(out, cfg, [0], [12], [1], domains=[1], test_gen=5)
+    assert added == 1
+    assert keyed_zone(out, True, "length")[0, :4].tolist() == [True, True, False, False]
+
+
+def test_dense_and_fast_conditions_agree_with_keyed_genes(trap_dir):
+    from torchnav.policy import rollout_pool
+    from torchnav.train import Trainer
+
+    tr = Trainer(_trap_cfg(trap_dir, tie_break="diluter"), None, log=False)
+    tr.train()
+    a, ta = rollout_pool(tr.world, tr.pset, tr.pool, record=True)
+    b, tb = rollout_pool(tr.world, tr.pset, tr.pool, record=True, dense=True)
+    assert torch.equal(ta, tb) and int(a.steps[0]) == 14
+
+
+def test_transfer_pool_keeps_the_keyed_genes(trap_dir):
+    from torchnav.genes import transfer_pool
+    from torchnav.predicates import predicate_set
+    from torchnav.train import Trainer
+
+    tr = Trainer(_trap_cfg(trap_dir, tie_break="diluter"), None, log=False)
+    tr.train()
+    big = predicate_set(tr.cfg.predicates, 12, 12, radius=tr.cfg.env.radius)
+    out = transfer_pool(tr.pool, tr.pset.names, big)
+    assert torch.equal(out.keyed.key, tr.pool.keyed.key) and torch.equal(out.keyed.alpha, tr.pool.keyed.alpha)
+    # evaluated on a larger copy of its map (walls added right and below: the same first view), the
+    # run re-expresses the pool over the larger predicate set and it still takes the shortest path
+    bigger = "".join(line + "#####\n" for line in TRAP.splitlines()) + "############\n" * 5
+    res = tr.evaluate([parse_ascii(bigger)])
+    assert res["supervised"]["summary"]["mean_cost"] == 1.0
+
+
+def test_cli_eval_best(trap_dir, tmp_path, capsys):
+    import json
+
+    from torchnav.cli import main
+    from torchnav.train import Trainer
+
+    tr = Trainer(_trap_cfg(trap_dir), tmp_path / "run", log=False)
+    tr.train()
+    assert main(["eval", str(tmp_path / "run"), "--best", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["pools"][0]["summary"]["mean_cost"] == 1.0 and out["pools"][0]["generation"] == 1
