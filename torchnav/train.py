@@ -117,7 +117,7 @@ def allowed_mask(pset, families, field: str = "learn.gene_families") -> torch.Te
 
 
 def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, generation: int,
-                     domains: torch.Tensor | None = None):
+                     domains: torch.Tensor | None = None, max_len: torch.Tensor | None = None):
     """One learning episode for every robot of ``world`` (``B = P * R``, pool-major).
 
     The pool's weights, ages, zones and deaths change at every step, in this order: each step's credit
@@ -132,6 +132,9 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     ``["cover_died"]`` ``[P] int64`` covering genes added, skipped for want of slots, and dead.
     ``domains [R] int64``: the training-domain index of each of a pool's robots (default ``0 .. R-1``),
     recorded in the covering genes for :func:`torchnav.learning.accept_covers` (the trainer's job).
+    ``max_len [B] float64`` (optional): a robot still running after this many steps stops there as a
+    failure (with ``cover_accept = "length"`` the trainer passes each domain's best accepted length: a
+    longer test episode can no longer pass).
     """
     from torchnav.gradient import next_states
 
@@ -274,7 +277,11 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
                 if cycles:
                     last_act = torch.where(acted_k.view(B, -1), t_now[:, None], last_act)
         ro.advance(actions)
-        if cycles and bool(fail_now.any()):  # a cycle: the episode ends here as a failure
+        if max_len is not None:  # a test that can no longer pass stops here
+            over = ~ro.state.done & (ro.state.steps.double() > max_len.to(ro.state.steps.device))
+            if bool(over.any()):
+                fail_now = fail_now | over.to(fail_now.device)
+        if bool(fail_now.any()):  # a cycle (or an over-long test): the episode ends here as a failure
             ro.state = replace(ro.state, done=ro.state.done | fail_now.to(ro.state.done.device))
             fail_now = torch.zeros_like(fail_now)
         if cycles:
@@ -506,8 +513,10 @@ class Trainer:
             kg = replace(kg, active=keyed_zone(kg, cfg.learn.cover_probation, cfg.learn.cover_accept))
             self.pool = replace(self.pool, keyed=kg)
 
+        cut = cfg.learn.cover_accept == "length" and self.pool.keyed is not None
         if cfg.mode == "batch":
-            self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g)
+            max_len = self.best_len.reshape(-1) if cut else None  # pool-major, like the robots
+            self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g, max_len=max_len)
             path0 = st["path0"]
             results = domain_results(self.world, state)
             judge(results, list(range(D)), st)
@@ -524,7 +533,8 @@ class Trainer:
             robot_steps = 0
             for i in order:
                 world = make_world(pool_major([self.train_domains[i]], P), cfg.env, self.device, shape=self.shape)
-                self.pool, state, st = learning_episode(world, self.pset, self.pool, cfg, g, domains=torch.tensor([i]))
+                self.pool, state, st = learning_episode(world, self.pset, self.pool, cfg, g, domains=torch.tensor([i]),
+                                                        max_len=self.best_len[:, i].clone() if cut else None)
                 if i == 0:
                     path0 = st["path0"]
                 res_i = domain_results(world, state)
