@@ -248,7 +248,7 @@ def _eval_run(args, target: Path) -> int:
     from torchnav.policy.rollout import evaluate_pools
 
     _refuse_world_args_for_run(args)
-    run = load_run(target)
+    run = load_run(target, best=args.best)
     pset, train, held = _run_pset(run)
     if args.maps:
         from torchnav.world.maps import load_many
@@ -264,11 +264,13 @@ def _eval_run(args, target: Path) -> int:
     res = evaluate_pools(pset, run.pool, domains, run.cfg.env, fusion, args.device)
     naive = _naive_results([domains], len(domains), run.cfg.env, args.device)
     pools = []
-    for spec, r in zip(run.cfg.pools, res):
+    for p, (spec, r) in enumerate(zip(run.cfg.pools, res)):
+        gen = run.best[p]["generation"] + 1 if run.best is not None else run.generation
         pools.append({"name": spec.name, "potential": spec.potential, "M0": spec.M0, "dM": spec.dM,
-                      "fusion": fusion, "kind": run.kind, "generation": run.generation, **r})
+                      "fusion": fusion, "kind": run.kind, "best": run.best is not None, "generation": gen, **r})
     what = "generation" if run.kind == "train" else "rounds"
-    _print_pools(args, pools, naive, lambda pl: f"pool {pl['name']} ({pl['potential']}), {what} {pl['generation']}")
+    _print_pools(args, pools, naive, lambda pl: f"pool {pl['name']} ({pl['potential']}), "
+                 f"{'best frozen pool, after ' if pl['best'] else ''}{what} {pl['generation']}")
     return 0
 
 
@@ -339,11 +341,14 @@ def _run_config(args):
 
 
 def _costs_line(pools: dict) -> str:
+    """Per pool: the learning episodes' mean C, then ``/f`` the frozen pool's on the training domains
+    and ``/h`` on the held-out domains when they were evaluated this generation."""
     parts = []
     for k, v in pools.items():
-        held = f"/{v['heldout']['mean_cost']:.3f}" if "heldout" in v else ""
-        parts.append(f"{k} {v['mean_cost']:.3f}{held}")
-    return " ".join(parts)
+        frozen = f" f{v['frozen']['mean_cost']:.3f}" if "frozen" in v else ""
+        held = f" h{v['heldout']['mean_cost']:.3f}" if "heldout" in v else ""
+        parts.append(f"{k} {v['mean_cost']:.3f}{frozen}{held}")
+    return "  ".join(parts)
 
 
 def cmd_train(args) -> int:
@@ -364,9 +369,10 @@ def cmd_train(args) -> int:
         bar.set_postfix_str(f"C {line}", refresh=False)
         bar.update(1)
         if bar.disable:
+            keys = " ".join(f"{k} {v['covering_genes']}" for k, v in m["pools"].items() if "covering_genes" in v)
             devs = " ".join(f"{k} {100 * v['deviation_rate']:.1f}%" for k, v in m["pools"].items())
-            print(f"generation {m['generation']:3d}  C {line}  deviations {devs}  "
-                  f"({m['robot_steps_per_s']:.0f} robot-steps/s)", flush=True)
+            print(f"generation {m['generation']:3d}  C {line}  deviations {devs}" + (f"  keys {keys}" if keys else "")
+                  + f"  ({m['robot_steps_per_s']:.0f} robot-steps/s)", flush=True)
 
     tr.train(callback=report)
     bar.close()
@@ -454,6 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fusion rule (default: vote for pool files, the run's own rule for runs)")
     p.add_argument("--predicates", default="paper", help="predicate preset for the built-in 'naive' pool")
     p.add_argument("--heldout", action="store_true", help="for a run: evaluate on its held-out domains")
+    p.add_argument("--best", action="store_true",
+                   help="for a training run: its best frozen pools (lowest frozen training cost at an evaluation) instead of the last")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=cmd_eval)
 

@@ -17,6 +17,11 @@ from torchnav.world.env import EnvConfig
 from torchnav.world.sets import DomainsConfig
 
 POTENTIALS = ("supervised", "classical", "retrospective")
+COVERING = ("off", "end", "step")
+ON_CYCLE = ("kill", "fail", "off")
+ACCEPT = ("none", "length")
+TIE_BREAKS = ("none", "diluter", "seed_margin")
+CREDITS = ("voters", "counterfactual")
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,102 @@ class LearnConfig:
             only be left by forward: the robot blocks until the cap, and with no voter for that step
             nobody is ever charged for it. Kept seeds still only vote: their votes are averaged with
             every other gene of their action, so they do not dictate the policy.
+
+    Covering, keys, tie-break and credit (none in the paper; every default is the paper's rule, so a
+    config that does not name them trains exactly as before):
+
+        covering: ``"off"`` (default), ``"end"`` or ``"step"``. XCS-style covering: where the action a
+            robot took had a positive regret under its pool's own potential (``rho(s'_a) - min_b
+            rho(s'_b) > 0``; supervised: the true map at once; classical and retrospective: the memory
+            map when the step is settled, ``M`` steps later), a *covering gene* is added to the pool's
+            keyed block (:class:`~torchnav.policy.genes.KeyedGenes`): key = that state's code
+            (:mod:`torchnav.policy.keys`), ``key_alpha = 1``, no other term (so ``c = +1`` at that state and
+            ``-1`` everywhere else), action = the best action under the same potential (ties forward,
+            left, right), weight ``w_cover``, born mature and active. ``"end"`` records the states
+            during the episode and adds the genes after it; ``"step"`` adds each gene as soon as its
+            regret is known (supervised: before the action is taken, which is then decided again with
+            the new gene; retrospective: at settle time, for later visits). A state whose key already
+            has a live covering gene in the pool is skipped.
+        cover_potentials: the potentials whose pools cover (default all three).
+        cover_per_episode: at most this many new covering genes (not tabu, key not yet covered) per
+            robot and episode, the first ones of the episode (0 = no limit). It does not limit the
+            supervised pool's ``"step"`` genes (each is exact and acts at once). With
+            ``cover_accept = "length"`` a domain's genes are accepted or rejected together, so a small
+            number makes the test precise.
+        cover_capacity: keyed slots per pool (covering genes and diluters). Keyed genes are outside
+            the active-zone count ``N`` and the GA's slots (they are never a GA parent and never
+            evicted for a child). When the block is full, a new covering gene takes the slots of the
+            covering gene idle longest (steps since it last acted, or since birth, if more than 0) and
+            its diluters (``evict_idle``, default True), else it is skipped (history:
+            ``cover_skipped``).
+        evict_idle: see ``cover_capacity``. Why: hindsight covering genes of the retrospective pool
+            pile up at states the policy no longer visits (measured on the 20 paper maps: the block of
+            1024 slots was full after 6 generations and the pool stopped learning).
+        key_scheme: the state code, ``"origin+view"`` (default) or ``"origin"`` (:mod:`torchnav.policy.keys`).
+        tie_break: ``"none"`` (default), ``"diluter"`` or ``"seed_margin"``. Under pi_2 a covering
+            gene's camp scores exactly 1 at its state, and so does a lone naive seed's camp; ties go to
+            the lower action, so without help a correction to ``right`` (or to ``left`` against
+            ``forward``) never acts. ``"diluter"``: each covering gene comes with a diluter for each of
+            the two other actions, a keyed gene with ``key_alpha = 1`` and ``1/3`` on each
+            ``naive[...]`` predicate: since exactly one naive predicate is +1, ``alpha . b = -1/3``
+            always, so ``c = 1/3`` at the key's state and ``-2/3`` elsewhere. At its state it pulls
+            that camp's weighted mean below 1 and so the covering gene's camp wins; elsewhere it never
+            votes. Diluters take no credit (weight ``w_diluter``, fixed) and die with their covering
+            gene. ``"seed_margin"``: the naive seeds get ``seed_margin`` on each naive predicate
+            besides their own, so a seed's condition is ``(1 - m) / (1 + 3 m) < 1`` where it votes
+            (and negative elsewhere: the initial policy is still pi_0); any vote of exactly 1 beats a
+            camp of seeds.
+        seed_margin: ``m`` above (default 0.05: seeds vote 0.826).
+        w_cover, w_diluter: initial weights of covering genes and (fixed) weights of diluters.
+        credit: ``"voters"`` (default; the paper: the reward of the action taken goes to the genes
+            that voted for it, ``R c_g / Z``) or ``"counterfactual"``: every gene with ``c_g > 0`` is
+            paid the reward of its *own* action, ``beta * (rho(s) - rho(s'_a)) / rho(s0)``, shared
+            within its camp by ``c_g / Z_a``, whether or not that action was taken (for the camp of the
+            action taken this is the paper's credit). It needs each action's successor potential only,
+            so it exists for every potential (classical/retrospective: on the field at settle time).
+            Needs ``fusion = "vote"``.
+        cover_probation: (with covering) a covering gene acts in the evaluated, frozen pool only once it
+            has acted in a learning episode (voted for the action taken) and is still alive after it;
+            in learning episodes every live keyed gene acts. Default True. Why: a covering gene of the
+            classical or retrospective potential is a hindsight correction (the memory of the settle
+            time knew more than the robot will when it takes the correction), and untested ones put
+            the frozen pool into loops (measured: frozen C = 10, step cap, on office-s0-00 while the
+            learning episodes ended at 1.6-2.3). Supervised covering genes made with ``"step"`` act at
+            once and are never on probation.
+        on_cycle: (with covering) what happens when a robot is back at a state with its memory
+            unchanged since the last visit (a stateless policy then cycles until the step cap):
+            ``"kill"`` (default) every covering gene that acted for that robot since that visit dies at
+            once and the step is decided again; ``"fail"`` the robot's episode ends there as a failure
+            (its length is the cap; with ``cover_accept = "length"`` the untested genes of its domain
+            are then rejected, and the pool's tested genes stay as they were); ``"off"``. Why: a hindsight correction (turn away from what the robot would only see by
+            going there) is undone by the naive genes, which do not know what the correction knew,
+            and the 2-step cycle of turns costs the pool nothing under any potential (turn regret 1
+            earns 0), so weight-based death alone let the robot sit at the cap.
+        cover_accept: ``"none"`` (default) or ``"length"``: a covering gene is *tested* by the first
+            learning episode that could use it (``"step"`` genes of the supervised pool: the episode
+            that made them; the others: the next one) and at the end of that episode the untested genes
+            of each training domain are accepted if that domain's episode was no longer than its best
+            accepted episode so far (``|p|``, the robot's own step count: no map knowledge), else they
+            die and their ``(key, action)`` is never proposed again (``tabu``). With ``"length"`` the
+            frozen pool acts with accepted genes only, covering genes do not die by weight (death is
+            by rejection, or eviction when idle; their weight is held at ``w_min`` at least), and the classical and retrospective pools add their
+            genes at the episode's end. Why: hindsight covering genes are right only in the memory
+            context they were made in; measured on office-s0-00..04 with ``"none"``, the retrospective
+            frozen pool reached 1.06-1.86 at its best but ended at 10 (the step cap) on 2 of 5 maps and
+            above naive on a third. With ``"length"`` the frozen pool of every domain is, at every
+            generation, exactly a configuration that a learning episode ran (the policy is
+            deterministic and keyed genes fire only on their own floor), so its cost never rises.
+        cover_chain: (classical and retrospective pools) a proposal is a chain of up to this many
+            covering genes: the state where the taken action had a positive regret, then the states
+            along the greedy path of the same settle-time field from there (:func:`hindsight_chain`),
+            each with its best action; the chain counts as one proposal for ``cover_per_episode`` and
+            is tested as a whole. Default 1 (a single gene). Why: a hindsight correction that turns
+            away from a dead end the robot has not seen yet is undone by the naive genes at the next
+            state (they do not know what the correction knew): measured on the 20 paper maps, about 3
+            of 4 single-gene proposals were rejected, most of them for a cycle.
+        cover_min_regret: (classical and retrospective pools) a state is proposed only where the taken
+            action's regret under the settle-time field is at least this many steps. Default 1 (any
+            positive regret).
     """
 
     fusion: str = "vote"
@@ -82,8 +183,53 @@ class LearnConfig:
     gene_families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
     blocked_cost: float = 0.0
     keep_seeds: bool = False
+    covering: str = "off"
+    cover_potentials: tuple = POTENTIALS
+    cover_per_episode: int = 0
+    cover_capacity: int = 1024
+    key_scheme: str = "origin+view"
+    tie_break: str = "none"
+    seed_margin: float = 0.05
+    w_cover: float = 1.0
+    w_diluter: float = 1.0
+    credit: str = "voters"
+    cover_probation: bool = True
+    on_cycle: str = "kill"
+    evict_idle: bool = True
+    cover_accept: str = "none"
+    cover_chain: int = 1
+    cover_min_regret: int = 1
 
     def __post_init__(self):
+        from torchnav.policy.keys import SCHEMES
+
+        for f, allowed in (("covering", COVERING), ("tie_break", TIE_BREAKS), ("credit", CREDITS), ("key_scheme", SCHEMES),
+                           ("on_cycle", ON_CYCLE), ("cover_accept", ACCEPT)):
+            if getattr(self, f) not in allowed:
+                raise ConfigError(f"learn.{f}", f"must be one of {list(allowed)}, got {getattr(self, f)!r}")
+        if not isinstance(self.cover_potentials, tuple) or not all(p in POTENTIALS for p in self.cover_potentials):
+            raise ConfigError("learn.cover_potentials", f"must be a list of {list(POTENTIALS)}, got {self.cover_potentials!r}")
+        for f in ("cover_probation", "evict_idle"):
+            if not isinstance(getattr(self, f), bool):
+                raise ConfigError(f"learn.{f}", f"must be true or false, got {getattr(self, f)!r}")
+        if isinstance(self.cover_min_regret, bool) or not isinstance(self.cover_min_regret, int) or self.cover_min_regret < 1:
+            raise ConfigError("learn.cover_min_regret", f"must be an integer >= 1, got {self.cover_min_regret!r}")
+        if isinstance(self.cover_chain, bool) or not isinstance(self.cover_chain, int) or self.cover_chain < 1:
+            raise ConfigError("learn.cover_chain", f"must be an integer >= 1, got {self.cover_chain!r}")
+        for f in ("cover_per_episode", "cover_capacity"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ConfigError(f"learn.{f}", f"must be an integer >= 0, got {v!r}")
+        if self.covering != "off" and self.cover_capacity < 3:
+            raise ConfigError("learn.cover_capacity", f"must hold a covering gene and its diluters (>= 3), got {self.cover_capacity}")
+        if not isinstance(self.seed_margin, (int, float)) or isinstance(self.seed_margin, bool) or not 0 < self.seed_margin < 1:
+            raise ConfigError("learn.seed_margin", f"must be a number in (0, 1), got {self.seed_margin!r}")
+        for f in ("w_cover", "w_diluter"):
+            v = getattr(self, f)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > self.w_min:
+                raise ConfigError(f"learn.{f}", f"must be a number above w_min = {self.w_min}, got {v!r}")
+        if self.credit == "counterfactual" and self.fusion != "vote":
+            raise ConfigError("learn.credit", "'counterfactual' shares credit within vote camps and needs fusion = 'vote'")
         if self.fusion not in ("vote", "max"):
             raise ConfigError("learn.fusion", f"must be 'vote' or 'max', got {self.fusion!r}")
         for f in ("beta", "w_seed", "w0", "sigma", "blocked_cost"):
@@ -209,7 +355,11 @@ class TrainConfig:
             random order, as in the paper).
         predicates: predicate preset (see :data:`torchnav.policy.predicates.PRESETS`).
         device: torch device.
-        eval_every: held-out evaluation every k generations (0 = never).
+        eval_every: held-out evaluation every k generations (0 = never); the frozen pool (as checkpointed,
+            no learning).
+        frozen_every: evaluation of the frozen pool on the training domains every k generations (0 =
+            never; default 5, as eval_every); the trainer keeps the best frozen pool so far (``torchnav eval RUN
+            --best``). Choose ``generations`` a multiple of both so that the last pool is evaluated.
         paths_every: log a PNG of a few paths every k generations (0 = never).
         env, train_domains, heldout_domains, learn, pools: the sub-records.
         tune: the gradient tuner's settings (``torchnav tune``; :class:`~torchnav.learn.gradient.TuneConfig`).
@@ -222,6 +372,7 @@ class TrainConfig:
     predicates: str = "paper"
     device: str = "cpu"
     eval_every: int = 5
+    frozen_every: int = 5
     paths_every: int = 10
     env: EnvConfig = field(default_factory=EnvConfig)
     train_domains: DomainsConfig = field(default_factory=DomainsConfig)
@@ -233,7 +384,7 @@ class TrainConfig:
     def __post_init__(self):
         if self.mode not in ("batch", "sequential"):
             raise ConfigError("mode", f"must be 'batch' or 'sequential', got {self.mode!r}")
-        for f in ("generations", "eval_every", "paths_every"):
+        for f in ("generations", "eval_every", "frozen_every", "paths_every"):
             v = getattr(self, f)
             if not isinstance(v, int) or v < 0:
                 raise ConfigError(f, f"must be an integer >= 0, got {v!r}")

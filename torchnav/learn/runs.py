@@ -21,7 +21,6 @@ from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict, r
 CHECKPOINT = "checkpoint.pt"
 CKPT_FORMAT = "torchnav-checkpoint"
 POOL_FILE = "pool.pt"
-BEST_POOL = "best_pool.pt"
 
 
 def check_run_name(name: str, field: str = "--name") -> str:
@@ -82,6 +81,8 @@ class Run:
         pool: the pools (``P`` = the run's pool specs, in order).
         generation: generations trained (train) or rounds run (tune).
         history: per-generation (per-round) metric dicts.
+        best: with ``best=True``, per pool ``{"generation", "mean_cost", "success_rate"}`` of the best frozen
+            pool (the pool as it was after that generation, 0-based); else None.
         checkpoint: the raw checkpoint dict (train runs; :meth:`Trainer.resume` continues from it).
     """
 
@@ -92,6 +93,7 @@ class Run:
     generation: int
     history: list
     checkpoint: dict | None = None
+    best: list | None = None
 
     @property
     def pool_names(self) -> list[str]:
@@ -108,8 +110,9 @@ def _read_json(path: Path, what: str):
 def load_run(path, best: bool = False) -> Run:
     """Read a run folder of either kind, or a ``checkpoint.pt`` given directly.
 
-    ``best``: a training run's best frozen pool (:data:`BEST_POOL`, kept by the trainer) instead of its
-    last one. Anything else raises ConfigError saying what was expected.
+    ``best``: a training run's best frozen pools (the lowest frozen training cost at an evaluation,
+    kept in the checkpoint by the trainer) instead of its last ones. Anything else raises ConfigError
+    saying what was expected.
     """
     path = Path(path)
     if path.is_file() or (path / CHECKPOINT).exists():
@@ -117,9 +120,13 @@ def load_run(path, best: bool = False) -> Run:
         folder = path.parent if path.is_file() else path
         cfg = from_dict(ck["config"], source=str(path))
         pool = pool_from_state_dict(ck["pool"], source=str(path))
+        chosen = None
         if best:
-            pool = _best_pool(folder)
-        return Run(folder, "train", cfg, pool, int(ck["generation"]), list(ck["history"]), ck)
+            if ck.get("best_pool") is None:
+                raise ConfigError("--best", f"{path} keeps no best pool (no frozen evaluation yet: frozen_every = 0, or "
+                                  "no evaluated generation)")
+            pool, chosen = pool_from_state_dict(ck["best_pool"], source=str(path)), list(ck["best"])
+        return Run(folder, "train", cfg, pool, int(ck["generation"]), list(ck["history"]), ck, chosen)
     if (path / POOL_FILE).exists():
         if best:
             raise ConfigError("--best", f"{path} is a tuning run: its {POOL_FILE} already holds the best round")
@@ -132,11 +139,3 @@ def load_run(path, best: bool = False) -> Run:
         raise ConfigError("run", f"{path} is not a run folder (expected {CHECKPOINT} from torchnav train or "
                           f"{POOL_FILE} + config.json from torchnav tune)")
     raise ConfigError("run", f"no such run folder or checkpoint: {path}")
-
-
-def _best_pool(folder: Path, last: GenePool) -> GenePool:
-    f = folder / BEST_POOL
-    if not f.exists():
-        raise ConfigError("--best", f"{folder} keeps no best pool ({BEST_POOL}); it was trained before the trainer kept one")
-    obj = read_torch_file(f, "pool", POOL_FORMAT)
-    return pool_from_state_dict(obj["pool"], source=str(f))

@@ -19,9 +19,9 @@ from __future__ import annotations
 import torch
 
 from torchnav.world.env import Seen
+from torchnav.policy.predicates import FACTORED, keyed_columns
 from torchnav.policy.genes import GenePool
 
-FACTORED = ("vision", "position", "goal")
 
 
 def _safe_l1(pool: GenePool) -> torch.Tensor:
@@ -29,13 +29,53 @@ def _safe_l1(pool: GenePool) -> torch.Tensor:
     return torch.where(l1 > 0, l1, torch.ones_like(l1))
 
 
-def dense_conditions(pset, pool: GenePool, obs) -> torch.Tensor:
-    """Reference: ``[P, R, G]`` conditions from the full predicate vector ``b = pset(obs) [B, n]``."""
+_KEYED_CACHE: list = []  # [(alpha, key_alpha, ka / l1, alpha / l1 transposed or None)]: the last block seen
+
+
+def _keyed_factors(keyed):
+    """``(key_alpha / l1 [P, K], (alpha / l1) transposed [P, ns, K] or None when alpha is all zero)``,
+    cached on the identity of the block's ``alpha`` and ``key_alpha`` tensors (they are replaced, never
+    written, when genes are added or die; weights and ages change every step)."""
+    if _KEYED_CACHE and _KEYED_CACHE[0][0] is keyed.alpha and _KEYED_CACHE[0][1] is keyed.key_alpha:
+        return _KEYED_CACHE[0][2], _KEYED_CACHE[0][3]
+    l1 = keyed.l1()
+    inv = 1.0 / torch.where(l1 > 0, l1, torch.ones_like(l1))
+    ka = keyed.key_alpha * inv
+    al = (keyed.alpha * inv[..., None]).transpose(1, 2).contiguous() if bool((keyed.alpha != 0).any()) else None
+    _KEYED_CACHE[:] = [(keyed.alpha, keyed.key_alpha, ka, al)]
+    return ka, al
+
+
+def keyed_conditions(keyed, b_small: torch.Tensor, codes: torch.Tensor) -> torch.Tensor:
+    """``[P, R, K]`` conditions of the keyed genes (:class:`torchnav.policy.genes.KeyedGenes`):
+    ``(alpha . b_small + key_alpha * k) / (||alpha||_1 + |key_alpha|)``, ``k = +1`` where
+    ``codes [P, R] int64`` equals the gene's key, else ``-1``. ``b_small [P, R, ns]`` holds the
+    :func:`keyed_columns` predicates (``ns`` may be 0). An empty slot (key -1) never matches."""
+    ka, al = _keyed_factors(keyed)
+    match = codes[:, :, None] == keyed.key[:, None, :]
+    c = torch.where(match, ka[:, None, :], -ka[:, None, :])
+    if al is not None:
+        c = c + torch.bmm(b_small.to(al.dtype), al)
+    return c
+
+
+def _small_index(pset) -> torch.Tensor:
+    names = keyed_columns(pset)
+    return torch.tensor([pset.index(n) for n in names], dtype=torch.int64)
+
+
+def dense_conditions(pset, pool: GenePool, obs, codes: torch.Tensor | None = None) -> torch.Tensor:
+    """Reference: ``[P, R, G]`` conditions from the full predicate vector ``b = pset(obs) [B, n]``;
+    with a keyed block (``codes [B]`` needed), ``[P, R, G + K]``."""
     P, G, n = pool.shape
     b = pset(obs)  # [B, n]
     B = b.shape[0]
     c = torch.einsum("prn,pgn->prg", b.view(P, B // P, n).to(pool.alpha.dtype), pool.alpha)
-    return c / _safe_l1(pool)[:, None, :]
+    c = c / _safe_l1(pool)[:, None, :]
+    if pool.keyed is None:
+        return c
+    bs = b[:, _small_index(pset).to(b.device)].view(P, B // P, -1)
+    return torch.cat([c, keyed_conditions(pool.keyed, bs, codes.view(P, B // P))], -1)
 
 
 class Conditions:
@@ -115,8 +155,10 @@ class Conditions:
         fams = [self.pset.family(name)(obs) for name in self.small_names]
         return torch.cat(fams, dim=1)
 
-    def __call__(self, obs) -> torch.Tensor:
-        """``[P, R, G]`` conditions at observation ``obs`` (equal to :func:`dense_conditions`)."""
+    def __call__(self, obs, keyed=None, codes: torch.Tensor | None = None) -> torch.Tensor:
+        """``[P, R, G]`` conditions at observation ``obs`` (equal to :func:`dense_conditions`); with a keyed
+        block ``keyed`` (:class:`~torchnav.policy.genes.KeyedGenes`) and the robots' state ``codes [B]``,
+        ``[P, R, G + K]`` (the dense genes, then the keyed ones)."""
         P, G, _ = self.pool.shape
         R = self.R
         total = self.act_v.clone() if self.act_v is not None else torch.zeros(P, R, G, device=self.pool.device)
@@ -125,7 +167,13 @@ class Conditions:
         for src, col, s0, s1, size_col in self.affine:
             coord = (obs.pos if src == "pos" else obs.goal)[:, col].to(total.dtype).view(P, R, 1)
             total += (coord * s0[:, None, :] - s1[:, None, :]) / sizes[:, :, size_col : size_col + 1]
+        bs = None
         if self.small_alpha is not None:
             bs = self.small_predicates(obs).to(total.dtype).view(P, R, -1)
             total += torch.bmm(bs, self.small_alpha)
-        return total * self.inv_l1[:, None, :]
+        c = total * self.inv_l1[:, None, :]
+        if keyed is None:
+            return c
+        if bs is None:
+            bs = torch.zeros(P, R, 0, device=c.device, dtype=c.dtype)
+        return torch.cat([c, keyed_conditions(keyed, bs, codes.view(P, R))], -1)

@@ -773,6 +773,17 @@ def _ego(H, W, radius):
     return [Egocentric(int(math.floor(radius))), Heading(), Naive(), DeadEnd(radius), Distance(H, W), Obstacles(radius)]
 
 
+#: the families :class:`~torchnav.policy.conditions.Conditions` evaluates incrementally or in closed form
+#: (the others are evaluated densely each step)
+FACTORED = ("vision", "position", "goal")
+
+
+def keyed_columns(pset) -> list[str]:
+    """The predicate names a keyed gene's ``alpha`` ranges over: every family of ``pset`` but vision,
+    position and goal (:data:`FACTORED`), in the predicate set's order."""
+    return [name for fam in pset.slices if fam not in FACTORED for name in pset.names[pset.slices[fam]]]
+
+
 #: family name -> class: every predicate family torchnav defines.
 FAMILIES = {cls.family_name: cls for cls in (Vision, Position, Heading, Goal, Distance, Naive, Predictive, DeadEnd,
                                              Obstacles, Egocentric)}

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import torch
 
 from torchnav.policy.conditions import Conditions, dense_conditions
-from torchnav.world.env import State, World, reset, step
 from torchnav.policy.fusion import fuse
-from torchnav.policy.genes import GenePool
+from torchnav.policy.genes import GenePool, joint
+from torchnav.world.env import State, World, reset, step
 from torchnav.world.planning import MemoryField
 
 
@@ -24,7 +24,9 @@ class Rollout:
     """A stateful episode driver (``Policy`` state lives in the fields and the condition cache).
 
     Attributes: ``world``, ``state``, ``seen``, ``lower`` / ``upper`` (:class:`MemoryField`),
-    ``cond`` (:class:`Conditions`).
+    ``cond`` (:class:`Conditions`), ``fingerprint [B] int64`` (the origin fingerprints,
+    :func:`torchnav.policy.keys.origin_fingerprint`). With a keyed block in ``pool`` (``pool.keyed``),
+    conditions, fusion and :meth:`codes` cover the ``G + K`` genes.
     """
 
     world: World
@@ -46,7 +48,29 @@ class Rollout:
         self.lower = MemoryField(self.world, self.state, "free")
         self.upper = MemoryField(self.world, self.state, "occupied") if self.pset.needs_upper else None
         self.cond.reset(self.state.memory)
+        from torchnav.policy.keys import origin_fingerprint
+
+        self.fingerprint = origin_fingerprint(self.world, self.state)
+        self._views = None  # keys.view_hash_map, built on first use
         return self.state
+
+    def codes(self, scheme: str | None = None) -> torch.Tensor:
+        """``[B] int64`` the state codes of the current states (scheme: the pool's keyed block's); cached
+        per state."""
+        from torchnav.policy.keys import state_codes
+
+        if scheme is None:
+            scheme = self.pool.keyed.scheme if self.pool.keyed is not None else "origin+view"
+        hit = getattr(self, "_codes", None)
+        if hit is not None and hit[0] is self.state and hit[1] == scheme:
+            return hit[2]
+        if scheme == "origin+view" and self._views is None:
+            from torchnav.policy.keys import view_hash_map
+
+            self._views = view_hash_map(self.world)
+        out = state_codes(self.world, self.state, self.fingerprint, scheme, self._views)
+        self._codes = (self.state, scheme, out)
+        return out
 
     def observation(self):
         from torchnav.policy.predicates import make_observation
@@ -56,9 +80,14 @@ class Rollout:
     def decide(self):
         """``(obs, c [P, R, G], actions [B], info)`` for the current state."""
         obs = self.observation()
-        c = dense_conditions(self.pset, self.pool, obs) if self.dense else self.cond(obs)
         p = self.pool
-        actions, info = fuse(self.fusion, c, p.weight, p.action, p.active)
+        codes = self.codes() if p.keyed is not None else None
+        if self.dense:
+            c = dense_conditions(self.pset, p, obs, codes)
+        else:
+            c = self.cond(obs, p.keyed, codes)
+        weight, action, _, active = joint(p)
+        actions, info = fuse(self.fusion, c, weight, action, active)
         return obs, c, actions.reshape(-1), info
 
     def advance(self, actions: torch.Tensor) -> State:
