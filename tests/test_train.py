@@ -159,6 +159,12 @@ def test_shipped_configs_load():
     assert from_dict(to_dict(paper)) == paper
     single = load_config(root / "single.toml")
     assert single.train_domains.n == 1 and single.learn == paper.learn and single.pools == paper.pools
+    # the paper's rules as written: no covering, every learner option at its LearnConfig default
+    written = load_config(root / "paper-as-written.toml")
+    assert written.learn.covering == "off" and written.learn.tie_break == "none" and written.learn.credit == "voters"
+    assert written.learn == replace(LearnConfig(), beta=10.0, p_add_term=1.0)
+    assert load_config(root / "single-as-written.toml").learn == written.learn
+    assert paper.learn.covering == "step" and paper.learn.cover_accept == "length"
 
 
 def test_existing_run_is_refused_and_checkpoints_are_checked(tmp_path):

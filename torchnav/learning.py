@@ -132,8 +132,9 @@ class LearnConfig:
             ``"kill"`` (default) every covering gene that acted for that robot since that visit dies at
             once and the step is decided again; ``"fail"`` the robot's episode ends there as a failure
             (its length is the cap; with ``cover_accept = "length"`` the untested genes of its domain
-            are then rejected, and the pool's tested genes stay as they were); ``"off"``. Why: a hindsight correction (turn away from what the robot would only see by
-            going there) is undone by the naive genes, which do not know what the correction knew,
+            are then rejected, and the pool's tested genes stay as they were); ``"off"``. Why: a
+            hindsight correction (turn away from what the robot would only see by going there) is
+            undone by the naive genes, which do not know what the correction knew,
             and the 2-step cycle of turns costs the pool nothing under any potential (turn regret 1
             earns 0), so weight-based death alone let the robot sit at the cap.
         cover_accept: ``"none"`` (default) or ``"length"``: a covering gene is *tested* by the first
@@ -143,8 +144,10 @@ class LearnConfig:
             accepted episode so far (``|p|``, the robot's own step count: no map knowledge), else they
             die and their ``(key, action)`` is never proposed again (``tabu``). With ``"length"`` the
             frozen pool acts with accepted genes only, covering genes do not die by weight (death is
-            by rejection, or eviction when idle; their weight is held at ``w_min`` at least), and the classical and retrospective pools add their
-            genes at the episode's end. Why: hindsight covering genes are right only in the memory
+            by rejection, or eviction when idle; their weight is held at ``w_min`` at least), the
+            classical and retrospective pools add their genes at the episode's end, and the trainer
+            stops a learning episode that has run longer than its domain's best accepted one (it can
+            no longer pass; it counts as a failure in the learning-episode costs). Why: hindsight covering genes are right only in the memory
             context they were made in; measured on office-s0-00..04 with ``"none"``, the retrospective
             frozen pool reached 1.06-1.86 at its best but ended at 10 (the step cap) on 2 of 5 maps and
             above naive on a third. With ``"length"`` the frozen pool of every domain is, at every
