@@ -9,7 +9,7 @@ Each row: training C, held-out C, real-map C, success rates, wall time, robot-st
 JSON object (and, with ``--markdown``, the README's table).
 
     python benchmarks/baselines.py [--budget 600] [--methods naive,cautious,lcs,tune,ppo,dagger,evo,xcsf]
-                                   [--config configs/paper.toml] [--real ../shared/maps]
+                                   [--config configs/paper.toml] [--real ../shared/maps] [--out FILE]
 """
 
 from __future__ import annotations
@@ -152,6 +152,7 @@ def main():
     ap.add_argument("--real", default=str(ROOT.parent / "shared" / "maps"), help="real maps folder ('' for none)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--out", help="also write the JSON here, rewritten after every method (a crash keeps the rows done)")
     args = ap.parse_args()
     cfg = load_config(args.config, args.set)
     train, held, _ = load_sets(cfg.train_domains, cfg.heldout_domains)
@@ -161,9 +162,16 @@ def main():
         from torchnav.world.maps import load_many
 
         sets["real"] = load_many([real / "office", real / "movingai", real / "movingai_crops"])
-    rows = [run(m, cfg, sets, args.budget, args.seed) for m in args.methods.split(",") if m]
     out = {"benchmark": "baselines", "budget_seconds": args.budget, "config": args.config, "overrides": args.set,
-           "domains": {k: len(v) for k, v in sets.items()}, "rows": rows}
+           "domains": {k: len(v) for k, v in sets.items()}, "rows": []}
+    for m in args.methods.split(","):
+        if m:
+            out["rows"].append(run(m, cfg, sets, args.budget, args.seed))
+            if args.out:
+                tmp = Path(args.out).with_suffix(".tmp")
+                tmp.write_text(json.dumps(out, indent=2))
+                tmp.replace(args.out)
+    rows = out["rows"]
     print(json.dumps(out, indent=2))
     if args.markdown:
         print(markdown(rows, args.budget))

@@ -287,6 +287,8 @@ def _print_pools(args, pools, naive, title) -> None:
         return
     for pl in pools:
         print(format_table(pl["domains"], pl["summary"], title=title(pl), naive=naive))
+        if "deviation_rate" in pl:
+            print(f"deviating from pi_0: {100 * pl['deviation_rate']:.1f}% of the steps")
         print()
 
 

@@ -64,11 +64,18 @@ def test_the_evo_zero_solution_is_pi0_and_fitness_is_per_pool():
     space = AlphaSpace(pset, extra_per_action=2)
     naive = evaluate_policy(lambda o: o["naive"], DOMS, OPTS)["domains"]
     x = torch.zeros(1, space.length)
-    assert evaluate_pools(pset, space.pools(x), DOMS)[0]["domains"] == naive
+    zero = evaluate_pools(pset, space.pools(x), DOMS)[0]
+    assert [d.pop("deviations") for d in zero["domains"]] == [0] * len(DOMS) and zero["deviation_rate"] == 0.0
+    assert zero["domains"] == naive
     xs = torch.randn(3, space.length, generator=torch.Generator().manual_seed(0))
     batched = evaluate_pools(pset, space.pools(xs), DOMS)
     for i in range(3):
         assert batched[i]["domains"] == evaluate_pools(pset, space.pools(xs[i : i + 1]), DOMS)[0]["domains"]
+        doms = batched[i]["domains"]
+        assert all(0 <= d["deviations"] <= d["length"] for d in doms)
+        assert batched[i]["deviation_rate"] == sum(d["deviations"] for d in doms) / sum(d["length"] for d in doms)
+    far = evaluate_pools(pset, space.pools(20 * xs), DOMS)  # large random alpha departs from pi_0
+    assert any(d["deviations"] > 0 for r in far for d in r["domains"])
 
 
 def test_evo_runs_a_fixed_number_of_generations():

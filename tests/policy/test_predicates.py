@@ -524,3 +524,19 @@ def test_observation_take_and_devices():
     ps = predicate_set("paper+predictive", 6, 6)
     assert torch.equal(ps(sub), ps(obs)[[2, 0]])
     assert obs.memory.device == world.device and obs.naive.dtype == torch.int64
+
+
+def test_deadend_parallel_and_serial_kernels_agree(monkeypatch):
+    """Small batches search dead ends on one thread (predicates.DEADEND_SERIAL_MAX): both kernels give
+    the same values on a random walk in mixed-size maps."""
+    import torchnav.policy.predicates as predicates
+
+    rng = np.random.default_rng(7)
+    doms = [random_domain(rng, 9 + i, 13 - i, 0.3) for i in range(5)]
+    _, obs_list = _random_walk(doms, 7, 15, radius=5.0)
+    de = predicates.DeadEnd(radius=5)
+    for obs in obs_list:
+        monkeypatch.setattr(predicates, "DEADEND_SERIAL_MAX", 10**9)
+        serial = de(obs)
+        monkeypatch.setattr(predicates, "DEADEND_SERIAL_MAX", -1)
+        assert torch.equal(serial, de(obs))

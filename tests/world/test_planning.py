@@ -209,6 +209,27 @@ def test_field_stays_exact_along_a_rollout(rng):
         assert np.array_equal(_np(hi.dist_t[0]), py_dist_array(occ_hi, d.goal))
 
 
+@pytest.mark.parametrize("unknown", ["free", "occupied"])
+def test_parallel_and_serial_repair_kernels_agree(rng, unknown, monkeypatch):
+    """MemoryField repairs on one thread for small batches (planning.SERIAL_MAX): both kernels must
+    give the same fields and re-valued counts at every step, for a batch of mixed sizes."""
+    import torchnav.world.planning as planning
+
+    doms = [random_domain(rng, 14 + i, 18 - i, 0.3, name=f"r{i}") for i in range(7)]
+    world = make_world(doms)
+    state, seen = reset(world)
+    fields = {}
+    for mode in ("serial", "parallel"):
+        fields[mode] = MemoryField(world, state, unknown)
+    while not bool(state.done.all()):
+        state, seen = step(world, state, fields["serial"].naive_actions(state))
+        for mode, f in fields.items():
+            monkeypatch.setattr(planning, "SERIAL_MAX", 10**9 if mode == "serial" else -1)
+            f.update(seen)
+        assert np.array_equal(fields["serial"].dist, fields["parallel"].dist)
+        assert np.array_equal(fields["serial"].revalued, fields["parallel"].revalued)
+
+
 def test_shortest_path_has_length_pstar(rng):
     doms = [random_domain(rng, 20, 20, 0.3, name=f"r{i}") for i in range(4)]
     world = make_world(doms)

@@ -79,7 +79,8 @@ def seed_mask(cfg: TrainConfig, device="cpu", G: int | None = None) -> torch.Ten
 
 
 def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, generation: int,
-                     domains: torch.Tensor | None = None, max_len: torch.Tensor | None = None):
+                     domains: torch.Tensor | None = None, max_len: torch.Tensor | None = None,
+                     views: torch.Tensor | None = None):
     """One learning episode for every robot of ``world`` (``B = P * R``, pool-major).
 
     The pool's weights, ages, zones and deaths change at every step, in this order: each step's credit
@@ -96,14 +97,16 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     recorded in the covering genes for :func:`torchnav.learn.genetic.accept_covers` (the trainer's job).
     ``max_len [B] float64`` (optional): a robot still running after this many steps stops there as a
     failure (with ``cover_accept = "length"`` the trainer passes each domain's best accepted length: a
-    longer test episode can no longer pass).
+    longer test episode can no longer pass). ``views [B, H, W] int64`` (optional): the world's
+    :func:`~torchnav.policy.keys.view_hash_map`, which a caller running many episodes on one world
+    computes once.
     """
     from torchnav.learn.gradient import next_states
 
     lc = cfg.learn
     P, G, _ = pool.shape
     keep = seed_mask(cfg, pool.device, G) if lc.keep_seeds else None
-    ro = Rollout(world, pset, with_zones(pool, lc, keep), lc.fusion)
+    ro = Rollout(world, pset, with_zones(pool, lc, keep), lc.fusion, views=views)
     R = ro.R
     dev = pool.device
     specs = cfg.pools
@@ -371,6 +374,7 @@ class Trainer:
         self._log = log and self.run_dir is not None
         P = len(cfg.pools)
         self.world = make_world(pool_major(self.train_domains, P), cfg.env, self.device, shape=self.shape)
+        self._views = None  # keys.view_hash_map of self.world, computed on first use
 
     # ---------------------------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:
@@ -466,7 +470,12 @@ class Trainer:
         cut = cfg.learn.cover_accept == "length" and self.pool.keyed is not None
         if cfg.mode == "batch":
             max_len = self.best_len.reshape(-1) if cut else None  # pool-major, like the robots
-            self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g, max_len=max_len)
+            if self._views is None and self.pool.keyed is not None and self.pool.keyed.scheme == "origin+view":
+                from torchnav.policy.keys import view_hash_map
+
+                self._views = view_hash_map(self.world)  # the same world every generation: hash it once
+            self.pool, state, st = learning_episode(self.world, self.pset, self.pool, cfg, g, max_len=max_len,
+                                                    views=self._views)
             path0 = st["path0"]
             results = domain_results(self.world, state)
             judge(results, list(range(D)), st)
@@ -530,8 +539,14 @@ class Trainer:
         do_frozen = bool(cfg.frozen_every) and (g + 1) % cfg.frozen_every == 0
         do_held = bool(cfg.eval_every) and bool(self.heldout_domains) and (g + 1) % cfg.eval_every == 0
         doms = (self.train_domains if do_frozen else []) + (self.heldout_domains if do_held else [])
+        do_paths = self.logger is not None and bool(cfg.paths_every) and (g + 1) % cfg.paths_every == 0
+        paths = None
         if doms:
-            res = self.evaluate(doms)
+            # the paths figure is the first 3 training domains: recorded in the same batch when it is due
+            res = self.evaluate(doms, record=do_paths and do_frozen)
+            if do_paths and do_frozen:
+                n = min(3, D)
+                paths = {k: {"domains": r["domains"][:n], "trajectory": r["trajectory"][:, :n]} for k, r in res.items()}
             for p, spec in enumerate(cfg.pools):
                 rs = res[spec.name]["domains"]
                 m = metrics["pools"][spec.name]
@@ -549,8 +564,8 @@ class Trainer:
         if self.logger is not None:
             self.logger.log_generation(metrics, self.pool, self.pset.names, [s.name for s in cfg.pools],
                                        [d.name for d in self.train_domains])
-            if cfg.paths_every and (g + 1) % cfg.paths_every == 0:
-                self.logger.log_paths(self.train_domains[:3], self.evaluate(self.train_domains[:3], record=True), g)
+            if do_paths:
+                self.logger.log_paths(self.train_domains[:3], paths or self.evaluate(self.train_domains[:3], record=True), g)
         self.generation += 1
         self.history.append(metrics)
         if self.run_dir is not None:

@@ -105,9 +105,7 @@ def deadend_batch(mem, pos, heading, goal, radius, max_cells, mark, queue, qdist
     B, H, W = mem.shape
     n_chunks = mark.shape[0]
     for ch in prange(n_chunks):
-        lo = ch * B // n_chunks
-        hi = (ch + 1) * B // n_chunks
-        for b in range(lo, hi):
+        for b in range(ch, B, n_chunks):  # interleaved, as in world.kernels.update_batch
             s = stamps[ch] + 1
             if s >= 2147483647:
                 mark[ch, :] = 0
@@ -117,6 +115,22 @@ def deadend_batch(mem, pos, heading, goal, radius, max_cells, mark, queue, qdist
                 mem[b], pos[b, 0], pos[b, 1], heading[b], goal[b, 0], goal[b, 1],
                 radius, max_cells, np.int32(s), mark[ch], queue[ch], qdist[ch],
             )
+
+
+@njit(**_OPTS)
+def deadend_batch_serial(mem, pos, heading, goal, radius, max_cells, mark, queue, qdist, stamps, out):
+    """:func:`deadend_batch` on one thread (the first scratch row): each robot's search is small (at
+    most ``max_cells`` cells), so a thread launch (about 0.35 ms on 2 cores) costs more than it saves."""
+    for b in range(mem.shape[0]):
+        s = stamps[0] + 1
+        if s >= 2147483647:
+            mark[0, :] = 0
+            s = 1
+        stamps[0] = s
+        out[b] = deadend_one(
+            mem[b], pos[b, 0], pos[b, 1], heading[b], goal[b, 0], goal[b, 1],
+            radius, max_cells, np.int32(s), mark[0], queue[0], qdist[0],
+        )
 
 
 def make_deadend_scratch(n_chunks: int, H: int, W: int, max_cells: int) -> tuple:

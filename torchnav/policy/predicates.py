@@ -87,6 +87,7 @@ HEADING_NAMES = ("north", "east", "south", "west")
 ACTION_NAMES = ("forward", "left", "right")
 _DR = (-1, 0, 1, 0)
 _DC = (0, 1, 0, -1)
+DEADEND_SERIAL_MAX = 256  # batches up to this size search dead ends on one thread (see world.planning.SERIAL_MAX)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -527,7 +528,8 @@ class DeadEnd(Family):
             mem = mem.astype(np.int8)
         out = np.empty(B, dtype=np.float32)
         mark, queue, qdist, stamps = self._get_scratch(H, W)
-        predicate_kernels.deadend_batch(
+        fn = predicate_kernels.deadend_batch if B > DEADEND_SERIAL_MAX else predicate_kernels.deadend_batch_serial
+        fn(
             mem, cpu(obs.pos).astype(np.int64, copy=False), cpu(obs.heading).astype(np.int64, copy=False),
             cpu(obs.goal).astype(np.int64, copy=False), self.radius, self.max_cells,
             mark, queue, qdist, stamps, out,

@@ -26,7 +26,9 @@ class Rollout:
     Attributes: ``world``, ``state``, ``seen``, ``lower`` / ``upper`` (:class:`MemoryField`),
     ``cond`` (:class:`Conditions`), ``fingerprint [B] int64`` (the origin fingerprints,
     :func:`torchnav.policy.keys.origin_fingerprint`). With a keyed block in ``pool`` (``pool.keyed``),
-    conditions, fusion and :meth:`codes` cover the ``G + K`` genes.
+    conditions, fusion and :meth:`codes` cover the ``G + K`` genes. ``views [B, H, W] int64`` (optional):
+    :func:`torchnav.policy.keys.view_hash_map` of ``world``, for a caller that runs many episodes on one
+    world (the trainer); built on first use otherwise.
     """
 
     world: World
@@ -34,6 +36,7 @@ class Rollout:
     pool: GenePool
     fusion: str = "vote"
     dense: bool = False
+    views: torch.Tensor | None = None
 
     def __post_init__(self):
         P = self.pool.shape[0]
@@ -51,7 +54,7 @@ class Rollout:
         from torchnav.policy.keys import origin_fingerprint
 
         self.fingerprint = origin_fingerprint(self.world, self.state)
-        self._views = None  # keys.view_hash_map, built on first use
+        self._views = self.views  # keys.view_hash_map, built on first use unless given
         return self.state
 
     def codes(self, scheme: str | None = None) -> torch.Tensor:
@@ -100,18 +103,25 @@ class Rollout:
         return self.state
 
 
-def rollout_pool(world: World, pset, pool: GenePool, fusion: str = "vote", record: bool = False, dense: bool = False):
+def rollout_pool(world: World, pset, pool: GenePool, fusion: str = "vote", record: bool = False, dense: bool = False,
+                 stats: dict | None = None):
     """Run a fixed pool to the end of every episode.
 
     Returns ``(state, trajectory)`` with ``trajectory [T + 1, B, 3]`` (row, col, heading) if ``record``.
+    ``stats`` (a dict, optional) receives ``"deviations" [B] int64``: each robot's steps on which the
+    pool's action differed from pi_0's (0 = the robot followed pi_0 exactly).
     """
     ro = Rollout(world, pset, pool, fusion, dense)
     traj = [torch.cat([ro.state.pos, ro.state.heading[:, None]], 1)] if record else None
+    dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)
     while not bool(ro.state.done.all()):
-        _, _, actions, _ = ro.decide()
+        obs, _, actions, _ = ro.decide()
+        dev += ((actions != obs.naive.to(actions.device)) & ~ro.state.done.to(actions.device)).to(dev.device)
         ro.advance(actions)
         if record:
             traj.append(torch.cat([ro.state.pos, ro.state.heading[:, None]], 1))
+    if stats is not None:
+        stats["deviations"] = dev
     return ro.state, (torch.stack(traj) if record else None)
 
 
@@ -129,7 +139,9 @@ def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion:
     re-expressed by predicate name over a set of the larger size
     (:func:`~torchnav.policy.genes.transfer_pool`, built by ``pset``'s preset and radius). Returns one
     ``{"summary", "domains"}`` dict per pool (``torchnav.world.metrics`` records), plus
-    ``"trajectory" [T + 1, D, 3]`` with ``record``.
+    ``"trajectory" [T + 1, D, 3]`` with ``record``. Each domain record also has ``"deviations"``, the
+    steps on which the pool's action differed from pi_0's, and each pool ``"deviation_rate"``, their
+    share of all its steps.
     """
     from torchnav.policy.genes import transfer_pool
     from torchnav.policy.predicates import predicate_set
@@ -143,12 +155,16 @@ def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion:
         bigger = predicate_set(pset.preset, *shape, radius=pset.radius)
         pool, pset = transfer_pool(pool, pset.names, bigger), bigger
     world = make_world(pool_major(domains, P), env_config or EnvConfig(), device, shape=shape)
-    state, traj = rollout_pool(world, pset, pool.to(world.device), fusion, record=record)
+    stats: dict = {}
+    state, traj = rollout_pool(world, pset, pool.to(world.device), fusion, record=record, stats=stats)
     res = domain_results(world, state)
+    for r, n in zip(res, stats["deviations"].tolist()):
+        r["deviations"] = int(n)
     out = []
     for p in range(P):
         r = res[p * D : (p + 1) * D]
-        out.append({"summary": summarize(r), "domains": r})
+        rate = sum(x["deviations"] for x in r) / max(1, sum(x["length"] for x in r))
+        out.append({"summary": summarize(r), "domains": r, "deviation_rate": rate})
         if record:
             out[-1]["trajectory"] = traj[:, p * D : (p + 1) * D]
     return out

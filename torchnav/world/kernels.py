@@ -354,6 +354,27 @@ def make_scratch(n_chunks: int, H: int, W: int) -> tuple:
     return tuple(np.zeros((n_chunks,) + a.shape, dtype=a.dtype) for a in one)
 
 
+@njit(**_OPTS)
+def update_robot(occ, dist, cells, newmask, value, todo, mark, inv, tent, fifo_s, fifo_d):
+    """One robot of :func:`update_batch`: ``occ [H, W]``, ``dist [H, W, 4]``, ``cells [K, 2]``,
+    ``newmask [K]``, ``todo [K, 2] int64`` scratch. Returns the states re-valued."""
+    k = 0
+    for j in range(cells.shape[0]):
+        if newmask[j]:
+            r = cells[j, 0]
+            c = cells[j, 1]
+            if occ[r, c] != value:
+                occ[r, c] = value
+                todo[k, 0] = r
+                todo[k, 1] = c
+                k += 1
+    if k == 0:
+        return 0
+    if value:
+        return repair_blocked(occ, dist, todo, k, mark, inv, tent, fifo_s, fifo_d)
+    return repair_freed(occ, dist, todo, k, mark, fifo_s)
+
+
 @njit(parallel=True, **_OPTS)
 def update_batch(occ, dist, cells, newmask, value, mark, inv, tent, fifo_s, fifo_d):
     """Apply newly seen cells to every robot's field and repair it.
@@ -362,32 +383,32 @@ def update_batch(occ, dist, cells, newmask, value, mark, inv, tent, fifo_s, fifo
     and ``newmask [B, K] bool`` say which stencil cells changed; ``value`` is the new ``occ`` value
     (1: cells became occupied, distances grow; 0: cells became free, distances shrink). Robots are
     split into ``C`` chunks, one per row of the scratch arrays from :func:`make_scratch`.
-    Returns ``[B] int64`` states re-valued per robot.
+    Returns ``[B] int64`` states re-valued per robot. Launching the threads costs about 0.35 ms on a
+    2-core machine, so few robots with new cells go to :func:`update_batch_serial` (same result).
     """
-    B, H, W = occ.shape
+    B = occ.shape[0]
     K = cells.shape[1]
     n_chunks = mark.shape[0]
     out = np.zeros(B, dtype=np.int64)
     for ch in prange(n_chunks):
-        lo = ch * B // n_chunks
-        hi = (ch + 1) * B // n_chunks
         todo = np.empty((K, 2), dtype=np.int64)
-        for b in range(lo, hi):
-            k = 0
-            for j in range(K):
-                if newmask[b, j]:
-                    r = cells[b, j, 0]
-                    c = cells[b, j, 1]
-                    if occ[b, r, c] != value:
-                        occ[b, r, c] = value
-                        todo[k, 0] = r
-                        todo[k, 1] = c
-                        k += 1
-            if k > 0:
-                if value:
-                    out[b] = repair_blocked(occ[b], dist[b], todo, k, mark[ch], inv[ch], tent[ch], fifo_s[ch], fifo_d[ch])
-                else:
-                    out[b] = repair_freed(occ[b], dist[b], todo, k, mark[ch], fifo_s[ch])
+        # robots interleaved over the chunks: a batch is pool- or domain-major, and neighbours tend to
+        # finish together, so contiguous chunks would leave one thread with all the work
+        for b in range(ch, B, n_chunks):
+            out[b] = update_robot(occ[b], dist[b], cells[b], newmask[b], value, todo,
+                                  mark[ch], inv[ch], tent[ch], fifo_s[ch], fifo_d[ch])
+    return out
+
+
+@njit(**_OPTS)
+def update_batch_serial(occ, dist, cells, newmask, value, mark, inv, tent, fifo_s, fifo_d):
+    """:func:`update_batch` on one thread (the first row of the scratch arrays)."""
+    B = occ.shape[0]
+    out = np.zeros(B, dtype=np.int64)
+    todo = np.empty((cells.shape[1], 2), dtype=np.int64)
+    for b in range(B):
+        out[b] = update_robot(occ[b], dist[b], cells[b], newmask[b], value, todo,
+                              mark[0], inv[0], tent[0], fifo_s[0], fifo_d[0])
     return out
 
 

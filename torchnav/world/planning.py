@@ -26,6 +26,13 @@ _DR_T = torch.from_numpy(kernels.DR)  # [4] row step of each heading (CPU, where
 _DC_T = torch.from_numpy(kernels.DC)
 
 
+# A numba thread launch costs about 0.35 ms on this project's 2-core machine, more than the repairs of
+# a small batch: with at most this many robots with new cells the field is repaired on one thread
+# (measured: 35% less wall time for the 60-robot paper training, 15% for a 120-robot evaluation,
+# and parallel wins again at about 1,000 robots)
+SERIAL_MAX = 128
+
+
 def _chunks(B: int) -> int:
     import numba
 
@@ -134,7 +141,9 @@ class MemoryField:
             mask, value = seen.new_free, 0
         cells = seen.cells.detach().cpu().numpy()
         m = mask.detach().cpu().numpy()
-        self.revalued = kernels.update_batch(self.occ, self.dist, cells, m, value, *self._scratch)
+        busy = int(m.any(1).sum())  # robots with new cells: only they have work
+        fn = kernels.update_batch if busy > SERIAL_MAX else kernels.update_batch_serial
+        self.revalued = fn(self.occ, self.dist, cells, m, value, *self._scratch)
 
     def at(self, pos: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
         """``[B] int64`` distance of each robot's state ``(pos [B, 2], heading [B])``, on ``pos.device``."""

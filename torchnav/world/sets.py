@@ -21,18 +21,21 @@ class DomainsConfig:
     Attributes:
         n: number of generated office maps (ignored when ``paths`` is given); 0 = none.
         seed: office generator seed.
+        start: the first generated map: maps ``start .. start + n - 1`` of the seed's sequence
+            (``n = 1, start = 3`` is the fourth default map alone, as in a single-domain run).
         height, width: office map size.
         paths: map files or folders instead of generated maps.
     """
 
     n: int = 20
     seed: int = 0
+    start: int = 0
     height: int = 100
     width: int = 100
     paths: tuple = ()
 
     def __post_init__(self):
-        for f in ("n", "height", "width"):
+        for f in ("n", "start", "height", "width"):
             v = getattr(self, f)
             if not isinstance(v, int) or v < 0:
                 raise ConfigError(f, f"must be an integer >= 0, got {v!r}")
@@ -47,7 +50,7 @@ class DomainsConfig:
             return []
         from torchnav.world.office import office
 
-        return office(n=self.n, seed=self.seed, height=self.height, width=self.width)
+        return office(n=self.n, seed=self.seed, height=self.height, width=self.width, start=self.start)
 
 
 def common_shape(domains: Sequence, at_least: tuple[int, int] | None = None) -> tuple[int, int]:
