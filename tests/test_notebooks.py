@@ -48,7 +48,7 @@ def test_notebook_runs_and_shows_its_figures(name, tmp_path):
         overrides = ["generations=1", "train_domains.n=2", "heldout_domains.n=1", "eval_every=1", "paths_every=1"]
         overrides += [f"{t}.{k}=40" for t in ("train_domains", "heldout_domains") for k in ("height", "width")]
         small = (f"CONFIG = 'configs/quick.toml'\nOVERRIDES = {json.dumps(overrides)}\nRUNS = {str(tmp_path / 'runs')!r}\n"
-                 "RUN_NAME = 'nb'\nTUNE_ROUNDS = 1")
+                 "RUN_NAME = 'nb'\nTUNE_ROUNDS = 1\nCOVER_GENERATIONS = 2")
     params[0].source = small
     for c in nb.cells:
         if c.cell_type == "code":
