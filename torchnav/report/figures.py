@@ -21,13 +21,19 @@ import numpy as np
 from torchnav.report.render import draw_domain, new_figure
 
 
-def _save_curves(series, ylabel: str, title: str, out, errors=None) -> Path:
-    """One line (with optional error bars) per ``name -> (x, y)`` of ``series``, saved as a PNG."""
+def _save_curves(series, ylabel: str, title: str, out, errors=None, frozen=None) -> Path:
+    """One line (with optional error bars) per ``name -> (x, y)`` of ``series``, saved as a PNG;
+    ``frozen`` (optional) ``name -> (x, y)``: the frozen pool's cost at its evaluations, dashed, in the
+    same colour."""
     fig = new_figure(figsize=(7, 4.5))
     ax = fig.add_subplot()
     for name, (x, y) in series.items():
         yerr = None if errors is None else errors[name]
-        ax.errorbar(x, y, yerr=yerr, capsize=3 if yerr is not None else 0, marker="o", ms=3, label=name)
+        line = ax.errorbar(x, y, yerr=yerr, capsize=3 if yerr is not None else 0, marker="o", ms=3,
+                           label=f"{name} (learning episodes)" if frozen else name)
+        if frozen and frozen.get(name) and frozen[name][0]:
+            fx, fy = frozen[name]
+            ax.plot(fx, fy, "s--", ms=5, color=line.lines[0].get_color(), label=f"{name} (frozen pool)")
     ax.set_xlabel("generation")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -43,13 +49,25 @@ def fig_mean_std(history, out) -> Path:
     names = list(history[0]["pools"])
     series = {n: (g, [m["pools"][n]["mean_cost"] for m in history]) for n in names}
     errors = {n: [m["pools"][n]["std_cost"] for m in history] for n in names}
-    return _save_curves(series, "cost C = |p| / |p*|  (mean, bars: std over domains)", "Cost against generation", out, errors)
+    return _save_curves(series, "cost C = |p| / |p*|  (mean, bars: std over domains)", "Cost against generation", out, errors,
+                        frozen=_frozen(history, lambda f: f["mean_cost"]))
+
+
+def _frozen(history, value) -> dict:
+    """``pool -> (generations, values)`` of the frozen-pool evaluations in ``history`` (the trainer's
+    ``frozen`` records, every ``frozen_every`` generations; empty lists when there are none)."""
+    out = {}
+    for n in history[0]["pools"]:
+        pts = [(m["generation"], value(m["pools"][n]["frozen"])) for m in history if "frozen" in m["pools"][n]]
+        out[n] = ([g for g, _ in pts], [v for _, v in pts])
+    return out
 
 
 def fig_single_cost(history, out, domain: int = 0, domain_name: str = "") -> Path:
     g = [m["generation"] for m in history]
     series = {n: (g, [m["pools"][n]["costs"][domain] for m in history]) for n in history[0]["pools"]}
-    return _save_curves(series, "cost C on the domain", f"Cost against generation on {domain_name or f'domain {domain}'}", out)
+    return _save_curves(series, "cost C on the domain", f"Cost against generation on {domain_name or f'domain {domain}'}", out,
+                        frozen=_frozen(history, lambda f: f["costs"][domain]))
 
 
 def fig_convergence(domain, paths: list[tuple[str, np.ndarray]], out) -> Path:
