@@ -41,11 +41,21 @@ def _window_rows(policy, sets, opts) -> dict:
     return {name: _summary(evaluate_policy(policy, doms, opts)) for name, doms in sets.items() if doms}
 
 
+def _pools_rows(pset, pool, sets, env) -> list[dict]:
+    """One ``{set name: summary}`` per pool of ``pool`` (every pool evaluated in one batch per set)."""
+    rows = [{} for _ in range(pool.shape[0])]
+    for name, doms in sets.items():
+        if doms:
+            for p, r in enumerate(evaluate_pools(pset, pool, doms, env)):
+                rows[p][name] = _summary(r)
+    return rows
+
+
 def _pool_rows(pset, pool, sets, env) -> dict:
-    return {name: _summary(evaluate_pools(pset, pool, doms, env)[0]) for name, doms in sets.items() if doms}
+    return _pools_rows(pset, pool, sets, env)[0]
 
 
-def run(method: str, cfg, sets: dict, budget: float, seed: int) -> dict:
+def run(method: str, cfg, sets: dict, budget: float, seed: int, overrides=()) -> dict:
     env = cfg.env
     opts = env_options(env)
     train = sets["train"]
@@ -79,13 +89,16 @@ def run(method: str, cfg, sets: dict, budget: float, seed: int) -> dict:
         best = getattr(tr, "best_pool", None)
         out["robot_steps"] = int(sum(m["robot_steps"] for m in tr.history))
         out["generations"] = tr.generation
-        out["eval"] = _pool_rows(pset, best if best is not None else pool, sets, env)
-        for p in range(1, pool.shape[0]):
-            out.setdefault("other_pools", {})[cfg.pools[p].name] = _pool_rows(pset, _one(best if best is not None else pool, p), sets, env)
+        rows = _pools_rows(pset, best if best is not None else pool, sets, env)  # the best frozen pools
+        out["pool"] = cfg.pools[0].name
+        out["eval"] = rows[0]
+        out["other_pools"] = {cfg.pools[p].name: rows[p] for p in range(1, len(rows))}
     elif method == "tune":
         from torchnav.learn.gradient import Tuner
 
-        tcfg = load_config(ROOT / "configs" / "tune.toml")
+        # the same maps and world as the other rows: the --set overrides of domains, env and tune apply here too
+        tcfg = load_config(ROOT / "configs" / "tune.toml",
+                           [o for o in overrides if o.split("=")[0].split(".")[0] in ("train_domains", "heldout_domains", "env", "tune")])
         tuner = Tuner(tcfg)
         tuner.run()
         out["robot_steps"] = int(sum(m["robot_steps"] for m in tuner.history))
@@ -122,24 +135,24 @@ def run(method: str, cfg, sets: dict, budget: float, seed: int) -> dict:
     return out
 
 
-def _one(pool, p):
-    from dataclasses import fields, replace
-
-    return replace(pool, **{f.name: getattr(pool, f.name)[p : p + 1] for f in fields(pool) if f.name != "spec"})
-
-
 def markdown(rows: list[dict], budget: float) -> str:
     head = "| method | training C | held-out C | real maps C | success (train / held-out / real) | wall time | robot-steps |"
     lines = [head, "|---|---|---|---|---|---|---|"]
+
+    def cells(e: dict) -> str:
+        cost = " | ".join(f"{e[k]['mean_cost']:.3f} ± {e[k]['std_cost']:.3f}" if k in e else "-"
+                          for k in ("train", "heldout", "real"))
+        succ = " / ".join(f"{100 * e[k]['success_rate']:.0f}%" if k in e else "-" for k in ("train", "heldout", "real"))
+        return f"{cost} | {succ}"
+
     for r in rows:
         if "skipped" in r:
             lines.append(f"| {r['method']} | - | - | - | {r['skipped']} | - | - |")
             continue
-        e = r["eval"]
-        c = lambda k: f"{e[k]['mean_cost']:.3f} ± {e[k]['std_cost']:.3f}" if k in e else "-"  # noqa: E731
-        s = " / ".join(f"{100 * e[k]['success_rate']:.0f}%" if k in e else "-" for k in ("train", "heldout", "real"))
-        lines.append(f"| {r['method']} | {c('train')} | {c('heldout')} | {c('real')} | {s} | {r['seconds']:.0f} s | "
-                     f"{r['robot_steps']:,} |")
+        label = f"{r['method']} ({r['pool']})" if "pool" in r else r["method"]
+        lines.append(f"| {label} | {cells(r['eval'])} | {r['seconds']:.0f} s | {r['robot_steps']:,} |")
+        for name, e in r.get("other_pools", {}).items():  # the run's other pools: same run, same time
+            lines.append(f"| {r['method']} ({name}) | {cells(e)} | same run | same run |")
     return "\n".join(lines)
 
 
@@ -166,7 +179,7 @@ def main():
            "domains": {k: len(v) for k, v in sets.items()}, "rows": []}
     for m in args.methods.split(","):
         if m:
-            out["rows"].append(run(m, cfg, sets, args.budget, args.seed))
+            out["rows"].append(run(m, cfg, sets, args.budget, args.seed, args.set))
             if args.out:
                 tmp = Path(args.out).with_suffix(".tmp")
                 tmp.write_text(json.dumps(out, indent=2))

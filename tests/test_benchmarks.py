@@ -17,7 +17,8 @@ TINY = {
     "policy_throughput.py": ["--B", "4", "--G", "8", "--steps", "2", "--dense-steps", "1"],
     "train_throughput.py": ["--generations", "1", "--domains", "2", "--big-domains", "3", "--size", "40"],
     "stateless_bound.py": ["--n", "2", "--candidates", "2"],
-    "baselines.py": ["--budget", "2", "--methods", "naive,cautious,dagger,evo,xcsf", "--real", "",
+    "baselines.py": ["--budget", "2", "--methods", "naive,cautious,lcs,tune,dagger,evo,xcsf", "--real", "",
+                     "--set", "generations=1", "--set", "tune.rounds=1", "--set", "tune.steps=2",
                      *[x for o in ("train_domains.n=2", "heldout_domains.n=1", "train_domains.height=30",
                                    "train_domains.width=30", "heldout_domains.height=30", "heldout_domains.width=30")
                        for x in ("--set", o)]],

@@ -162,7 +162,9 @@ def test_shipped_configs_load():
     assert quick.generations == 1 and quick.learn.beta == 3.0
     assert from_dict(to_dict(paper)) == paper
     single = load_config(root / "single.toml")
-    assert single.train_domains.n == 1 and single.learn == paper.learn and single.pools == paper.pools
+    # the same learner; only the keyed block is smaller (one map needs under 40 slots)
+    assert single.train_domains.n == 1 and single.pools == paper.pools
+    assert replace(single.learn, cover_capacity=paper.learn.cover_capacity) == paper.learn
     # the paper's rules as written: no covering, every learner option at its LearnConfig default
     written = load_config(root / "paper-as-written.toml")
     assert written.learn.covering == "off" and written.learn.tie_break == "none" and written.learn.credit == "voters"
