@@ -22,6 +22,8 @@ ON_CYCLE = ("kill", "fail", "off")
 ACCEPT = ("none", "length")
 TIE_BREAKS = ("none", "diluter", "seed_margin")
 CREDITS = ("voters", "counterfactual")
+# the default families of new genes and of the tuner: the heuristic predicates and heading
+HEURISTIC_FAMILIES = ("naive", "deadend", "obstacle", "distance", "heading")
 
 
 @dataclass(frozen=True)
@@ -184,7 +186,7 @@ class LearnConfig:
     n_action_mutate: int = 2
     n_crossover: int = 4
     n_terms: int = 2
-    gene_families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
+    gene_families: tuple = HEURISTIC_FAMILIES
     blocked_cost: float = 0.0
     keep_seeds: bool = False
     covering: str = "off"
@@ -291,7 +293,7 @@ class TuneConfig:
     steps: int = 200
     lr: float = 0.05
     tau: float = 0.3
-    families: tuple = ("naive", "deadend", "obstacle", "distance", "heading")
+    families: tuple = HEURISTIC_FAMILIES
     extra_per_action: int = 4
     n_terms: int = 3
     init_scale: float = 0.1

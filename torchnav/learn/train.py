@@ -467,6 +467,15 @@ class Trainer:
             kg = replace(kg, active=keyed_zone(kg, cfg.learn.cover_probation, cfg.learn.cover_accept))
             self.pool = replace(self.pool, keyed=kg)
 
+        def absorb(st):
+            """Add one learning episode's credit, deviation and covering counts to the generation's."""
+            cred_pos.add_(st["credit_pos"].cpu())
+            cred_neg.add_(st["credit_neg"].cpu())
+            devs.add_(st["deviations"].cpu())
+            for k in st:
+                if k in cov:
+                    cov[k] += st[k]
+
         cut = cfg.learn.cover_accept == "length" and self.pool.keyed is not None
         if cfg.mode == "batch":
             max_len = self.best_len.reshape(-1) if cut else None  # pool-major, like the robots
@@ -480,12 +489,7 @@ class Trainer:
             results = domain_results(self.world, state)
             judge(results, list(range(D)), st)
             robot_steps = int(state.steps.sum())
-            cred_pos += st["credit_pos"].cpu()
-            cred_neg += st["credit_neg"].cpu()
-            devs += st["deviations"].cpu()
-            for k in st:
-                if k in cov:
-                    cov[k] += st[k]
+            absorb(st)
         else:
             order = torch.randperm(D, generator=self.generator).tolist()
             per = [None] * (P * D)
@@ -501,12 +505,7 @@ class Trainer:
                 for p, r in enumerate(res_i):
                     per[p * D + i] = r
                 robot_steps += int(state.steps.sum())
-                cred_pos += st["credit_pos"].cpu()
-                cred_neg += st["credit_neg"].cpu()
-                devs += st["deviations"].cpu()
-                for k in st:
-                    if k in cov:
-                        cov[k] += st[k]
+                absorb(st)
             results = per
         dt = time.perf_counter() - t0
         metrics = {"generation": g, "robot_steps": robot_steps, "robot_steps_per_s": robot_steps / dt, "seconds": dt,

@@ -93,6 +93,21 @@ def deadend_one(mem, r, c, h, goal_r, goal_c, radius, max_cells, stamp, mark, qu
     return np.float32(0.0) if far_unknown else np.float32(1.0)
 
 
+@njit(**_OPTS)
+def deadend_row(mem, pos, heading, goal, radius, max_cells, mark, queue, qdist, stamps, ch, b):
+    """``deadend_one`` for robot ``b`` with scratch row ``ch`` (a fresh stamp; the row's marks are
+    cleared when its stamps would overflow int32)."""
+    s = stamps[ch] + 1
+    if s >= 2147483647:
+        mark[ch, :] = 0
+        s = 1
+    stamps[ch] = s
+    return deadend_one(
+        mem[b], pos[b, 0], pos[b, 1], heading[b], goal[b, 0], goal[b, 1],
+        radius, max_cells, np.int32(s), mark[ch], queue[ch], qdist[ch],
+    )
+
+
 @njit(parallel=True, **_OPTS)
 def deadend_batch(mem, pos, heading, goal, radius, max_cells, mark, queue, qdist, stamps, out):
     """``out[b] = deadend_one(...)`` for every robot ``b``.
@@ -102,19 +117,11 @@ def deadend_batch(mem, pos, heading, goal, radius, max_cells, mark, queue, qdist
     ``queue, qdist [C, >= max_cells + 1] int32``, ``stamps [C] int64`` (the last stamp used in each
     row; a row is cleared when its stamps would overflow int32).
     """
-    B, H, W = mem.shape
+    B = mem.shape[0]
     n_chunks = mark.shape[0]
     for ch in prange(n_chunks):
         for b in range(ch, B, n_chunks):  # interleaved, as in world.kernels.update_batch
-            s = stamps[ch] + 1
-            if s >= 2147483647:
-                mark[ch, :] = 0
-                s = 1
-            stamps[ch] = s
-            out[b] = deadend_one(
-                mem[b], pos[b, 0], pos[b, 1], heading[b], goal[b, 0], goal[b, 1],
-                radius, max_cells, np.int32(s), mark[ch], queue[ch], qdist[ch],
-            )
+            out[b] = deadend_row(mem, pos, heading, goal, radius, max_cells, mark, queue, qdist, stamps, ch, b)
 
 
 @njit(**_OPTS)
@@ -122,15 +129,7 @@ def deadend_batch_serial(mem, pos, heading, goal, radius, max_cells, mark, queue
     """:func:`deadend_batch` on one thread (the first scratch row): each robot's search is small (at
     most ``max_cells`` cells), so a thread launch (about 0.35 ms on 2 cores) costs more than it saves."""
     for b in range(mem.shape[0]):
-        s = stamps[0] + 1
-        if s >= 2147483647:
-            mark[0, :] = 0
-            s = 1
-        stamps[0] = s
-        out[b] = deadend_one(
-            mem[b], pos[b, 0], pos[b, 1], heading[b], goal[b, 0], goal[b, 1],
-            radius, max_cells, np.int32(s), mark[0], queue[0], qdist[0],
-        )
+        out[b] = deadend_row(mem, pos, heading, goal, radius, max_cells, mark, queue, qdist, stamps, 0, b)
 
 
 def make_deadend_scratch(n_chunks: int, H: int, W: int, max_cells: int) -> tuple:
