@@ -1,5 +1,5 @@
-"""Keyed genes, covering, the pi_2 tie-break, counterfactual credit, probation and cycle kill, against
-hand-computed numbers on hand-made pools and a tiny map."""
+"""Keyed genes, covering, the pi_2 tie-break, counterfactual credit, the length test and the cycle guard,
+against hand-computed numbers on hand-made pools and a tiny map."""
 
 from __future__ import annotations
 
@@ -8,16 +8,17 @@ from dataclasses import replace
 import pytest
 import torch
 
-from torchnav.learn.config import DomainsConfig, PoolSpec, TrainConfig
-from torchnav.world.env import make_world, reset
 from torchnav.errors import ConfigError
-from torchnav.policy.fusion import fuse_vote
-from torchnav.policy.genes import ROLE_COVER, ROLE_DILUTER, empty_keyed, load_pool, save_pool
-from torchnav.world.maps import parse_ascii
-from torchnav.policy.keys import mix64, origin_fingerprint, state_codes
-from torchnav.learn.config import LearnConfig
-from torchnav.learn.covering import add_covers, keyed_death, keyed_zone
+from torchnav.learn.config import CoverConfig, DomainsConfig, LearnConfig, PoolSpec, TrainConfig
+from torchnav.learn.covering import CoverLedger, Proposal, accept_covers, add_covers, frozen_zone, seed_margin_alpha
 from torchnav.learn.credit import action_delta_cost, camp_shares, counterfactual_credit, regret_and_best, vote_shares
+from torchnav.learn.episode import learning_episode
+from torchnav.learn.train import Trainer
+from torchnav.policy.fusion import fuse_vote
+from torchnav.policy.genes import empty_keyed, load_pool, save_pool
+from torchnav.policy.keys import mix64, origin_fingerprint, state_codes
+from torchnav.world.env import make_world, reset
+from torchnav.world.maps import parse_ascii
 
 # A corridor south from S that is blocked at row 4 (the naive planner walks in, sees the wall from
 # (2, 3) and walks back); the shortest path turns east at once and goes round: |p*| = 14.
@@ -53,19 +54,17 @@ def test_state_codes_name_the_state_on_this_floor():
     state, _ = reset(world)
     fp = origin_fingerprint(world, state)
     assert int(fp[0]) == int(fp[1]) and int(fp[0]) == int(fp[2])  # the first view cannot tell them apart
-    for scheme in ("origin", "origin+view"):
-        c = state_codes(world, state, fp, scheme)
-        assert bool((c >= 0).all()) and int(c[0]) == int(c[1])
+    c = state_codes(world, state, fp)
+    assert bool((c >= 0).all()) and int(c[0]) == int(c[1])
     # another heading is another state
     turned = replace(state, heading=(state.heading + 1) % 4)
     assert int(state_codes(world, turned, fp)[0]) != int(state_codes(world, state, fp)[0])
-    # at (3, 3) the floors differ within the view: only "origin+view" tells them apart
+    # at (3, 3) the floors differ within the view (same first view, same pose): the view part tells them apart
     at = replace(state, pos=torch.tensor([[3, 3], [3, 3], [3, 3]]))
     mem = torch.where(torch.from_numpy(world.occupied.numpy()), 1, -1).to(torch.int8)  # everything seen
     at = replace(at, memory=mem)
-    v = state_codes(world, at, fp, "origin+view")
-    o = state_codes(world, at, fp, "origin")
-    assert int(o[0]) == int(o[2]) and int(v[0]) != int(v[2]) and int(v[0]) == int(v[1])
+    v = state_codes(world, at, fp)
+    assert int(v[0]) != int(v[2]) and int(v[0]) == int(v[1])
     # a floor with another goal has another fingerprint
     moved = parse_ascii(TRAP.replace("###G###", "##G.###"))
     w2 = make_world([d, moved])
@@ -75,31 +74,36 @@ def test_state_codes_name_the_state_on_this_floor():
 
 
 def _keyed(P=1, K=6, cols=("naive[forward]", "naive[left]", "naive[right]")):
-    return empty_keyed(P, K, cols)
+    return empty_keyed(P, K, cols), CoverLedger.empty(P, K)
 
 
 def test_keyed_conditions_by_hand():
     from torchnav.policy.conditions import keyed_conditions
 
-    cfg = LearnConfig(covering="step", tie_break="diluter")
-    kg, added, full = add_covers(_keyed(), cfg, [0], [77], [2])  # cover code 77 -> right, + 2 diluters
+    kg, ledger = _keyed()
+    kg, ledger, added, full = add_covers(kg, ledger, CoverConfig(), [Proposal(0, 0, 77, 2)])  # code 77 -> right
     assert (added, full) == (1, 0)
-    assert kg.role[0, :3].tolist() == [ROLE_COVER, ROLE_DILUTER, ROLE_DILUTER]
-    assert kg.action[0, :3].tolist() == [2, 0, 1]
-    # robot 0 is at code 77, robot 1 elsewhere; naive says forward (+1, -1, -1) for both
+    assert kg.action[0, 0] == 2 and kg.key[0, 0] == 77 and float(kg.key_alpha[0, 0]) == 1.0
+    # robot 0 is at code 77, robot 1 elsewhere: c = +1 and -1 (the key is the only term)
     b = torch.tensor([[[1.0, -1.0, -1.0], [1.0, -1.0, -1.0]]])
     c = keyed_conditions(kg, b, torch.tensor([[77, 5]]))
-    assert torch.allclose(c[0, 0, :3], torch.tensor([1.0, 1 / 3, 1 / 3]))
-    assert torch.allclose(c[0, 1, :3], torch.tensor([-1.0, -2 / 3, -2 / 3]))
-    assert torch.equal(c[0, :, 3:], torch.zeros(2, 3))  # empty slots: c = 0, never a vote
-    # the same code again is skipped; a full block skips and counts
-    kg2, added, full = add_covers(kg, cfg, [0, 0], [77, 78], [1, 1])
+    assert c[0, :, 0].tolist() == [1.0, -1.0]
+    assert torch.equal(c[0, :, 1:], torch.zeros(2, 5))  # empty slots: c = 0, never a vote
+    # the same code again is skipped; a full block of genes that have just been born skips and counts
+    kg2, ledger2, added, full = add_covers(kg, ledger, CoverConfig(), [Proposal(0, 0, 77, 1), Proposal(0, 0, 78, 1)])
     assert (added, full) == (1, 0)
-    _, added, full = add_covers(kg2, cfg, [0], [79], [0])
-    assert (added, full) == (0, 1)
+    small, sl = _keyed(K=2)
+    small, sl, _, _ = add_covers(small, sl, CoverConfig(), [Proposal(0, 0, 1, 0), Proposal(0, 0, 2, 0)])
+    _, _, added, full = add_covers(small, sl, CoverConfig(), [Proposal(0, 0, 3, 0)], min_idle=1)
+    assert (added, full) == (0, 1)  # both genes are 0 steps idle, below min_idle
+    # once one has been idle long enough it gives up its slot: the idlest (age - hit_age) goes
+    aged = replace(small, age=torch.tensor([[5, 9]]))
+    sl = replace(sl, hit_age=torch.tensor([[0, 8]]))  # idle 5 and 1 steps
+    out, _, added, full = add_covers(aged, sl, CoverConfig(), [Proposal(0, 0, 3, 0)], min_idle=2)
+    assert (added, full) == (1, 0) and out.key[0].tolist() == [3, 2]
 
 
-def test_diluter_breaks_pi2s_tie_with_the_naive_seed():
+def test_seed_margin_breaks_pi2s_tie_with_the_naive_seed():
     # the naive seed votes forward with c = 1 (weight 5); a covering gene votes right with c = 1
     c = torch.tensor([[[1.0, 1.0]]])
     w = torch.tensor([[5.0, 1.0]])
@@ -107,14 +111,18 @@ def test_diluter_breaks_pi2s_tie_with_the_naive_seed():
     on = torch.ones(1, 2, dtype=torch.bool)
     a, score = fuse_vote(c, w, act, on)
     assert int(a) == 0  # a tie of 1.0 and 1.0 goes to forward: the correction never acts
-    # with the diluter of forward (c = 1/3, weight 1): forward's mean is (5 + 1/3) / 6 < 1
-    c = torch.tensor([[[1.0, 1.0, 1 / 3]]])
-    a, score = fuse_vote(c, torch.tensor([[5.0, 1.0, 1.0]]), torch.tensor([[0, 2, 0]]), torch.ones(1, 3, dtype=torch.bool))
-    assert int(a) == 2 and torch.isclose(score[0, 0, 0], torch.tensor((5 + 1 / 3) / 6))
-    # seed margin: the seed itself votes (1 - m) / (1 + 3 m) < 1
+    # seed margin m: the seed carries 1 + m on its own naive column and m on the two others, so where
+    # its naive predicate is +1 (the others -1) it votes ((1 + m) - 2 m) / (1 + 3 m) = (1 - m) / (1 + 3 m)
     m = 0.05
-    c = torch.tensor([[[(1 - m) / (1 + 3 * m), 1.0]]])
-    a, _ = fuse_vote(c, w, act, on)
+    names = ["naive[forward]", "naive[left]", "naive[right]", "distance"]
+    alpha = torch.zeros(1, 3, 4)
+    alpha[0, [0, 1, 2], [0, 1, 2]] = 1.0
+    out = seed_margin_alpha(alpha, names, m)
+    assert torch.allclose(out[0], torch.tensor([[1 + m, m, m, 0.0], [m, 1 + m, m, 0.0], [m, m, 1 + m, 0.0]]))
+    b = torch.tensor([1.0, -1.0, -1.0, 0.5])
+    cond = (out[0] @ b) / out[0].abs().sum(-1)
+    assert torch.allclose(cond, torch.tensor([(1 - m) / (1 + 3 * m), -(1 + m) / (1 + 3 * m), -(1 + m) / (1 + 3 * m)]))
+    a, _ = fuse_vote(torch.tensor([[[float(cond[0]), 1.0]]]), w, act, on)
     assert int(a) == 2
 
 
@@ -151,14 +159,14 @@ def test_regret_and_the_counterfactual_pay_on_the_trap_map():
     assert torch.allclose(dc, torch.tensor([[-3 / 14, 1 / 14, 1 / 14]], dtype=torch.float64))
 
 
-def _trap_cfg(tmp_domain_dir, **learn):
+def _trap_cfg(tmp_domain_dir, pools=(PoolSpec("supervised", "supervised"),), learn=None, **cover):
     base = dict(capacity=8, active_size=8, min_life=10, n_new=0, n_mutate=0, n_action_mutate=0, n_crossover=0,
-                beta=10.0, covering="step", tie_break="diluter", cover_capacity=64)
-    base.update(learn)
+                beta=10.0, keep_seeds=True, cover=CoverConfig(**{"capacity": 64, **cover}))
+    base.update(learn or {})
     return TrainConfig(
         name="trap", generations=2, train_domains=DomainsConfig(paths=(str(tmp_domain_dir),)),
         heldout_domains=DomainsConfig(n=0), eval_every=1, frozen_every=1, paths_every=0, learn=LearnConfig(**base),
-        pools=(PoolSpec("supervised", "supervised"),),
+        pools=pools,
     )
 
 
@@ -169,7 +177,7 @@ def trap_dir(tmp_path):
 
 
 def test_supervised_step_covering_follows_the_shortest_path_at_once(trap_dir):
-    from torchnav.learn.train import Trainer
+    from torchnav.policy.rollout import rollout_pool
 
     tr = Trainer(_trap_cfg(trap_dir), None, log=False)
     h = tr.train()
@@ -179,74 +187,122 @@ def test_supervised_step_covering_follows_the_shortest_path_at_once(trap_dir):
     assert h[0]["pools"]["supervised"]["frozen"]["mean_cost"] == 1.0
     n = h[0]["pools"]["supervised"]["covering_genes"]
     assert n >= 1 and h[1]["pools"]["supervised"]["covering_genes"] == n  # nothing left to cover
-    kg = tr.pool.keyed
-    cover = kg.alive[0] & (kg.role[0] == ROLE_COVER)
-    assert int((kg.alive[0] & (kg.role[0] == ROLE_DILUTER)).sum()) == 2 * int(cover.sum())
-    assert bool((kg.hits[0][cover] > 0).all()) and bool(kg.active[0][kg.alive[0]].all())
-    # without a tie-break the covering gene for "left" still wins its tie with forward here, but a
-    # correction to "right" could not; the supervised gain is real on the frozen pool either way
-    from torchnav.policy.rollout import rollout_pool
-
+    assert h[0]["pools"]["supervised"]["cover_accepted"] == n  # tested by the episode that made them
+    kg, ledger = tr.pool.keyed, tr.ledger
+    assert bool((ledger.hits[0][kg.alive[0]] > 0).all()) and torch.equal(kg.active, kg.alive & ledger.accepted)
     state, _ = rollout_pool(tr.world, tr.pset, tr.pool)
     assert int(state.steps[0]) == 14 and bool(state.success[0])
 
 
 def test_covering_genes_do_not_fire_on_another_floor(trap_dir):
     from torchnav.policy.rollout import rollout_pool
-    from torchnav.learn.train import Trainer
+    from torchnav.world.planning import naive_rollout
 
     tr = Trainer(_trap_cfg(trap_dir), None, log=False)
     tr.train()
     other = parse_ascii(TRAP.replace("###G###", "##G.###"))  # another goal: another fingerprint
     world = make_world([other])
     state, _ = rollout_pool(world, tr.pset, tr.pool)
-    from torchnav.world.planning import naive_rollout
-
     ns, _ = naive_rollout(world)
     assert int(state.steps[0]) == int(ns.steps[0])
 
 
-def test_keyed_death_takes_the_diluters_and_probation_zone():
-    cfg = LearnConfig(covering="end", tie_break="diluter")
-    kg, _, _ = add_covers(_keyed(K=9), cfg, [0, 0, 0], [10, 11, 12], [0, 1, 2])
-    kg = replace(kg, weight=torch.where(kg.key == 11, 0.001, kg.weight), hits=torch.tensor([[1, 0, 0, 0, 0, 0, 1, 0, 0]]))
-    # probation: only the covering genes that have acted (codes 10 and 12) and their diluters
-    z = keyed_zone(kg, True)
-    assert z[0].tolist() == [True, True, True, False, False, False, True, True, True]
-    assert bool(keyed_zone(kg, False)[0].all())
-    out, n = keyed_death(kg, 0.01)
-    assert n.tolist() == [1]
-    assert out.alive[0].tolist() == [True, True, True, False, False, False, True, True, True]
-    assert out.key[0, 3:6].tolist() == [-1, -1, -1]
-    # an explicit kill (cycle) of code 12's covering gene
-    kill = torch.zeros(1, 9, dtype=torch.bool)
-    kill[0, 6] = True
-    out, n = keyed_death(out, 0.01, kill)
-    assert out.alive[0].tolist() == [True, True, True] + [False] * 6
+def _start_code(world):
+    state, _ = reset(world)
+    return int(state_codes(world, state, origin_fingerprint(world, state))[0])
 
 
-def test_cycle_kill_removes_a_correction_the_naive_genes_undo(trap_dir):
-    """A hand-made covering gene 'turn left' at the start: the naive genes turn back right, the robot is
-    at the start again with the same memory, and a stateless policy would cycle to the step cap."""
-    from torchnav.learn.train import Trainer, learning_episode
+@pytest.mark.parametrize("credit", ["voters", "counterfactual"])
+def test_an_episode_that_cycles_fails_and_pays_by_hand(trap_dir, credit):
+    """A hand-made covering gene 'turn left' (east) at the start, in a supervised pool that does not cover.
 
-    cfg = _trap_cfg(trap_dir, covering="end", cover_potentials=("retrospective",))
+    Step 1, at S facing south: the gene (c = 1) beats the forward seed (c = (1 - m) / (1 + 3 m) = 0.826,
+    the tie-break) and the robot turns east. Step 2: pi_0 turns back south (right). Step 3: the robot is
+    at the start again with its memory unchanged (turning reveals nothing), so the cycle guard ends the
+    episode after this step, a failure. Rewards (beta = 1, |p*| = 14; true distances from the start:
+    forward 17, left 13, right 13; from (0, 3) facing east: 13, and 14 after turning right):
+    dC(S, forward) = -3/14, dC(S, left) = +1/14, dC((0, 3) east, right) = -1/14. The paper's credit pays
+    the genes that voted for the action taken: the keyed gene 2 x 1/14, the right seed -1/14, the forward
+    seed nothing. Counterfactual credit also pays the forward seed its own action at S: 2 x -3/14."""
+    cfg = _trap_cfg(trap_dir, potentials=(), learn={"beta": 1.0, "credit": credit})
     tr = Trainer(cfg, None, log=False)
-    state, _ = reset(tr.world)
-    code0 = int(state_codes(tr.world, state, origin_fingerprint(tr.world, state))[0])
-    kg, _, _ = add_covers(tr.pool.keyed, cfg.learn, [0], [code0], [1])  # left (east) at the start
-    pool = replace(tr.pool, keyed=kg)
-    out, st, stats = learning_episode(tr.world, tr.pset, pool, cfg, 0)
-    assert bool(st.success[0]) and int(stats["cover_looped"][0]) == 1
-    assert not bool((out.keyed.alive[0] & (out.keyed.key[0] == code0)).any())
-    no = replace(cfg, learn=replace(cfg.learn, on_cycle="off"))
-    _, st2, _ = learning_episode(tr.world, tr.pset, pool, no, 0)
-    assert not bool(st2.success[0]) and int(st2.steps[0]) == int(tr.world.cap[0])
+    keyed, ledger, _, _ = add_covers(tr.pool.keyed, tr.ledger, cfg.learn.cover, [Proposal(0, 0, _start_code(tr.world), 1)])
+    pool = replace(tr.pool, keyed=keyed)
+    ep = learning_episode(tr.world, tr.pset, pool, ledger, cfg, 0)
+    assert int(ep.state.steps[0]) == 3 and not bool(ep.state.success[0]) and int(ep.stats.cover_looped[0]) == 1
+    dw = (ep.pool.weight[0, :3] - pool.weight[0, :3]).double()
+    forward = -6 / 14 if credit == "counterfactual" else 0.0
+    assert torch.allclose(dw, torch.tensor([forward, 0.0, -1 / 14], dtype=torch.float64), atol=1e-6)
+    assert abs(float(ep.pool.keyed.weight[0, 0] - keyed.weight[0, 0]) - 2 / 14) < 1e-6
+    assert int(ep.ledger.hits[0, 0]) == 2  # the keyed gene voted for the action taken at steps 1 and 3
+    # the trainer's length test then rejects the gene (its domain's episode failed at the cap length
+    # 3 <= inf passes: the first episode of a domain always passes; a later, longer one does not)
+    lengths = {(0, 0): float(tr.world.cap[0])}
+    _, out, best, acc, rej, passed = accept_covers(ep.pool.keyed, replace(ep.ledger, test_gen=torch.zeros_like(ep.ledger.test_gen)),
+                                                   0, lengths, torch.tensor([[20.0]], dtype=torch.float64))
+    assert rej.tolist() == [1] and passed == {(0, 0): False} and int(out.tabu_n[0]) == 1
+
+
+def test_retrospective_covering_proposes_a_hindsight_chain_and_tests_it(trap_dir):
+    """A retrospective pool whose delay outlasts the episode settles every step on the final memory map.
+
+    Generation 0: pi_0 walks south into the corridor, sees the wall, walks back and round by the west:
+    20 steps. On the final memory map forward at the start costs 17 (the dead end is known) and both
+    turns 13 (the west route is known, the unknown east counts as free), so forward wasted 4 >=
+    min_regret steps and the proposal is 'left' (east; ties go to left) at the start. Its chain follows
+    the settle-time field one state on, forward at (0, 3) facing east, and stops at (0, 4), whose view the
+    robot never saw. Generation 1 tests the chain: left, forward; at (0, 4) pi_0, which knows the west
+    route, turns back west and south to the start, where the chain fires again: the robot is back at
+    (0, 4) facing east with its memory unchanged, the cycle guard ends the episode (a failure, C = 10),
+    and both genes fail their test: they die and their pairs go into the tabu ring. The frozen pool
+    stays pi_0."""
+    pools = (PoolSpec("retro", "retrospective", M0=10_000, dM=0),)
+    tr = Trainer(_trap_cfg(trap_dir, pools=pools, chain=8, min_regret=4, per_episode=1), None, log=False)
+    g0 = tr.train_generation()["pools"]["retro"]
+    assert g0["costs"] == [20 / 14] and g0["covered"] == 2 and g0["cover_accepted"] == 0
+    kg, ledger = tr.pool.keyed, tr.ledger
+    live = torch.nonzero(kg.alive[0]).flatten().tolist()
+    assert int(kg.key[0, live[0]]) == _start_code(tr.world) and [int(kg.action[0, g]) for g in live] == [1, 0]
+    assert [int(ledger.test_gen[0, g]) for g in live] == [1, 1] and not bool(kg.active[0].any())  # untested: not frozen
+    g1 = tr.train_generation()["pools"]["retro"]
+    assert g1["costs"] == [10.0] and g1["cover_looped"] == 1
+    assert (g1["cover_rejected"], g1["cover_accepted"], g1["covering_genes"]) == (2, 0, 0)
+    assert int(tr.ledger.tabu_n[0]) == 2
+    assert g1["frozen"]["mean_cost"] == 20 / 14
+
+
+def test_classical_covering_finds_nothing_pi0_does_not_know(trap_dir):
+    """The classical potential settles at once on the memory map just observed: what the robot knows then
+    is what pi_0 already planned with, so no action it took shows 4 steps of regret; the pool stays pi_0."""
+    pools = (PoolSpec("classical", "classical"),)
+    tr = Trainer(_trap_cfg(trap_dir, pools=pools, min_regret=4), None, log=False)
+    h = tr.train()
+    assert [m["pools"]["classical"]["covered"] for m in h] == [0, 0]
+    assert [m["pools"]["classical"]["mean_cost"] for m in h] == [20 / 14, 20 / 14]
+
+
+def test_accept_covers_by_hand():
+    cfg = CoverConfig()
+    kg, ledger = _keyed(K=8)
+    kg, ledger, _, _ = add_covers(kg, ledger, cfg, [Proposal(0, 0, 10, 1), Proposal(0, 0, 11, 2), Proposal(0, 1, 12, 0)],
+                                  test_gen=3)
+    kg, ledger, _, _ = add_covers(kg, ledger, cfg, [Proposal(0, 1, 13, 2)], test_gen=4)  # tested later
+    best = torch.tensor([[100.0, 80.0]], dtype=torch.float64)
+    # generation 3: domain 0 ran 95 steps (better: accept 10, 11), domain 1 ran 90 (worse: reject 12)
+    out, led, best2, acc, rej, passed = accept_covers(kg, ledger, 3, {(0, 0): 95, (0, 1): 90}, best)
+    assert acc.tolist() == [2] and rej.tolist() == [1] and passed == {(0, 0): True, (0, 1): False}
+    assert best2.tolist() == [[95.0, 80.0]]
+    assert led.accepted[0, :2].tolist() == [True, True] and not bool(out.alive[0, 2]) and int(out.key[0, 2]) == -1
+    assert bool(out.alive[0, 3]) and not bool(led.accepted[0, 3])  # code 13 waits for generation 4
+    # the rejected (code, action) is tabu: proposing it again is skipped, another action is not
+    _, _, added, _ = add_covers(out, led, cfg, [Proposal(0, 1, 12, 0)], test_gen=5)
+    assert added == 0
+    _, _, added, _ = add_covers(out, led, cfg, [Proposal(0, 1, 12, 1)], test_gen=5)
+    assert added == 1
+    assert frozen_zone(out, led)[0, :4].tolist() == [True, True, False, False]
 
 
 def test_pool_files_and_checkpoints_keep_the_keyed_block(trap_dir, tmp_path):
-    from torchnav.learn.train import Trainer
-
     cfg = _trap_cfg(trap_dir)
     tr = Trainer(cfg, tmp_path / "run", log=False)
     tr.train()
@@ -255,33 +311,49 @@ def test_pool_files_and_checkpoints_keep_the_keyed_block(trap_dir, tmp_path):
     assert back.keyed is not None and torch.equal(back.keyed.key, tr.pool.keyed.key)
     re = Trainer.resume(tmp_path / "run", log=False)
     assert torch.equal(re.pool.keyed.weight, tr.pool.keyed.weight) and re.best == tr.best
+    assert torch.equal(re.ledger.accepted, tr.ledger.accepted) and torch.equal(re.ledger.tabu, tr.ledger.tabu)
     res = re.evaluate(re.train_domains, best=True)
     assert res["supervised"]["summary"]["mean_cost"] == 1.0
 
 
-def test_resume_with_covering_equals_uninterrupted(trap_dir, tmp_path):
-    from torchnav.learn.train import Trainer
+def test_a_checkpoint_of_an_older_version_is_refused_by_name(trap_dir, tmp_path):
+    tr = Trainer(_trap_cfg(trap_dir), tmp_path / "run", log=False)
+    tr.train_generation()
+    sd = tr.state_dict()
+    sd["version"] = 1
+    from torchnav.policy.genes import atomic_save
 
-    cfg = _trap_cfg(trap_dir, covering="end", cover_per_episode=1)
+    atomic_save(sd, tmp_path / "run" / "checkpoint.pt")
+    with pytest.raises(ConfigError, match="checkpoint.version.*older torchnav"):
+        Trainer.resume(tmp_path / "run", log=False)
+
+
+def test_resume_with_covering_equals_uninterrupted(trap_dir, tmp_path):
+    pools = (PoolSpec("supervised", "supervised"), PoolSpec("retro", "retrospective", M0=10_000, dM=0))
+    cfg = _trap_cfg(trap_dir, pools=pools)
     full = Trainer(replace(cfg, generations=3), tmp_path / "full", log=False)
     full.train()
     part = Trainer(replace(cfg, generations=2), tmp_path / "part", log=False)
     part.train()
     re = Trainer.resume(tmp_path / "part", replace(cfg, generations=3), log=False)
     re.train()
-    for k in ("key", "weight", "alive", "active", "hits"):
+    for k in ("key", "weight", "alive", "active"):
         assert torch.equal(getattr(full.pool.keyed, k), getattr(re.pool.keyed, k)), k
+    assert torch.equal(full.ledger.hits, re.ledger.hits)
     assert [m["pools"] for m in full.history] == [m["pools"] for m in re.history]
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    ({"covering": "always"}, "covering"), ({"tie_break": "coin"}, "tie_break"), ({"credit": "all"}, "credit"),
-    ({"credit": "counterfactual", "fusion": "max"}, "credit"), ({"cover_potentials": ("oracle",)}, "cover_potentials"),
-    ({"seed_margin": 1.5}, "seed_margin"), ({"cover_capacity": -1}, "cover_capacity"), ({"key_scheme": "x"}, "key_scheme"),
+    ({"potentials": ("oracle",)}, "potentials"), ({"seed_margin": 1.5}, "seed_margin"), ({"capacity": 0}, "capacity"),
+    ({"chain": 0}, "chain"), ({"min_regret": 0}, "min_regret"), ({"per_episode": -1}, "per_episode"),
 ])
 def test_bad_covering_config(kwargs, field):
-    with pytest.raises(ConfigError, match=field):
-        LearnConfig(**kwargs)
+    with pytest.raises(ConfigError, match=f"learn.cover.{field}"):
+        CoverConfig(**kwargs)
+    with pytest.raises(ConfigError, match="learn.credit"):
+        LearnConfig(credit="all")
+    with pytest.raises(ConfigError, match="learn.credit"):
+        LearnConfig(credit="counterfactual", fusion="max")
 
 
 def test_view_hash_map_gives_the_same_codes():
@@ -310,7 +382,7 @@ def test_hindsight_chain_names_the_states_the_robot_will_reach():
     fp = origin_fingerprint(world, state)
     mem = torch.where(world.occupied, 1, -1).to(torch.int8)
     chain = hindsight_chain(world.offsets, world.goal[0].tolist(), mem[0], world.true_dist[0], int(fp[0]),
-                            state.pos[0].tolist(), int(state.heading[0]), 1, 30, "origin+view")
+                            state.pos[0].tolist(), int(state.heading[0]), 1, 30)
     assert len(chain) == 13  # |p*| = 14 actions: the proposal's own, then one at each of 13 states
     s = replace(state, memory=mem)
     for i, a in enumerate([1] + [x for _, x in chain[:-1]]):
@@ -319,37 +391,14 @@ def test_hindsight_chain_names_the_states_the_robot_will_reach():
         assert int(state_codes(world, s, fp)[0]) == chain[i][0]
     # the robot's own memory at the start: the chain stops where the view is not fully known
     short = hindsight_chain(world.offsets, world.goal[0].tolist(), state.memory[0], world.true_dist[0], int(fp[0]),
-                            state.pos[0].tolist(), int(state.heading[0]), 1, 30, "origin+view")
+                            state.pos[0].tolist(), int(state.heading[0]), 1, 30)
     assert len(short) < len(chain)
-
-
-def test_accept_covers_by_hand():
-    from torchnav.learn.covering import accept_covers, add_covers
-
-    cfg = LearnConfig(covering="step", cover_accept="length")
-    kg = empty_keyed(1, 8, ("naive[forward]", "naive[left]", "naive[right]"))
-    kg, _, _ = add_covers(kg, cfg, [0, 0, 0], [10, 11, 12], [1, 2, 0], domains=[0, 0, 1], test_gen=3)
-    kg, _, _ = add_covers(kg, cfg, [0], [13], [2], domains=[1], test_gen=4)  # tested later
-    best = torch.tensor([[100.0, 80.0]], dtype=torch.float64)
-    # generation 3: domain 0 ran 95 steps (better: accept 10, 11), domain 1 ran 90 (worse: reject 12)
-    out, best2, acc, rej, passed = accept_covers(kg, 3, {(0, 0): 95, (0, 1): 90}, best)
-    assert acc.tolist() == [2] and rej.tolist() == [1] and passed == {(0, 0): True, (0, 1): False}
-    assert best2.tolist() == [[95.0, 80.0]]
-    assert out.accepted[0, :2].tolist() == [True, True] and not bool(out.alive[0, 2])
-    assert bool(out.alive[0, 3]) and not bool(out.accepted[0, 3])  # code 13 waits for generation 4
-    # the rejected (code, action) is tabu: proposing it again is skipped, another action is not
-    again, added, _ = add_covers(out, cfg, [0], [12], [0], domains=[1], test_gen=5)
-    assert added == 0
-    _, added, _ = add_covers(out, cfg, [0], [12], [1], domains=[1], test_gen=5)
-    assert added == 1
-    assert keyed_zone(out, True, "length")[0, :4].tolist() == [True, True, False, False]
 
 
 def test_dense_and_fast_conditions_agree_with_keyed_genes(trap_dir):
     from torchnav.policy.rollout import rollout_pool
-    from torchnav.learn.train import Trainer
 
-    tr = Trainer(_trap_cfg(trap_dir, tie_break="diluter"), None, log=False)
+    tr = Trainer(_trap_cfg(trap_dir), None, log=False)
     tr.train()
     a, ta = rollout_pool(tr.world, tr.pset, tr.pool, record=True)
     b, tb = rollout_pool(tr.world, tr.pset, tr.pool, record=True, dense=True)
@@ -359,9 +408,8 @@ def test_dense_and_fast_conditions_agree_with_keyed_genes(trap_dir):
 def test_transfer_pool_keeps_the_keyed_genes(trap_dir):
     from torchnav.policy.genes import transfer_pool
     from torchnav.policy.predicates import predicate_set
-    from torchnav.learn.train import Trainer
 
-    tr = Trainer(_trap_cfg(trap_dir, tie_break="diluter"), None, log=False)
+    tr = Trainer(_trap_cfg(trap_dir), None, log=False)
     tr.train()
     big = predicate_set(tr.cfg.predicates, 12, 12, radius=tr.cfg.env.radius)
     out = transfer_pool(tr.pool, tr.pset.names, big)
@@ -377,7 +425,6 @@ def test_cli_eval_best(trap_dir, tmp_path, capsys):
     import json
 
     from torchnav.cli import main
-    from torchnav.learn.train import Trainer
 
     tr = Trainer(_trap_cfg(trap_dir), tmp_path / "run", log=False)
     tr.train()

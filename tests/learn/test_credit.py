@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import torch
 
-from torchnav.learn.credit import RetroBuffer, blocked_charge, credit, delta_cost, max_shares, vote_shares
+from dataclasses import dataclass
+
+from torchnav.learn.credit import StepBuffer, action_delta_cost, credit, delta_cost, max_shares, vote_shares
 
 
 def test_vote_credit_by_hand_on_a_three_gene_pool():
@@ -39,28 +41,34 @@ def test_delta_cost_by_hand():
     assert torch.allclose(d, torch.tensor([0.02, -0.02, 0.0], dtype=torch.float64))
 
 
-def test_retro_buffer_delays_by_M_and_drains_at_episode_end():
-    buf = RetroBuffer(2, B=1, G=1, device="cpu")
-    def entry(t):
-        return (torch.tensor([[t, 0]]), torch.tensor([0]), torch.tensor([[t + 1, 0]]), torch.tensor([0]),
-                torch.ones(1, 1), torch.tensor([True]))
-    assert buf.push(*entry(0)) is None
-    assert buf.push(*entry(1)) is None
-    due = buf.push(*entry(2))  # step 0 settles at t = 2
-    assert due[0].tolist() == [[0, 0]]
-    left = buf.drain(torch.tensor([True]))
-    assert sorted(e[0][0, 0].item() for e in left) == [1, 2]
-    assert buf.drain(torch.tensor([True])) == []
-    zero = RetroBuffer(0, B=1, G=1, device="cpu")
-    assert zero.push(*entry(5))[0].tolist() == [[5, 0]]  # M = 0 settles at once
+@dataclass(frozen=True)
+class _Step:
+    t: int
+    valid: torch.Tensor
 
 
-def test_blocked_forward_is_charged_cost_over_rho0():
-    # blocked forward: charged cost / rho(s0); a move or a turn is not
-    pos = torch.tensor([[3, 3], [3, 3], [3, 3]])
-    head = torch.tensor([0, 0, 0])
-    pos2 = torch.tensor([[3, 3], [2, 3], [3, 3]])
-    head2 = torch.tensor([0, 0, 1])
-    ch = blocked_charge(pos, head, pos2, head2, torch.tensor([50, 50, 50]), 1.0)
-    assert torch.allclose(ch, torch.tensor([0.02, 0.0, 0.0], dtype=torch.float64))
-    assert not bool(blocked_charge(pos, head, pos2, head2, torch.tensor([50, 50, 50]), 0.0).any())
+def test_step_buffer_delays_by_M_and_drains_at_episode_end():
+    buf = StepBuffer(2)
+    both = torch.tensor([True, True])
+    assert buf.push(_Step(0, both)) is None
+    assert buf.push(_Step(1, both)) is None
+    due = buf.push(_Step(2, both))  # step 0 settles at t = 2
+    assert due.t == 0
+    # robot 1's episode ends: its pending steps 1 and 2 come back restricted to it; robot 0 keeps its own
+    left = buf.drain(torch.tensor([False, True]))
+    assert sorted(e.t for e in left) == [1, 2] and all(e.valid.tolist() == [False, True] for e in left)
+    assert buf.drain(torch.tensor([False, True])) == []
+    assert buf.push(_Step(3, both)).valid.tolist() == [True, False]  # step 1, robot 0 only now
+    assert StepBuffer(0).push(_Step(5, both)).t == 5  # M = 0 settles at once
+
+
+def test_a_blocked_forward_is_charged_cost_over_rho0():
+    # rho(s) = 10 for three states; successors forward/left/right; the first state's forward is blocked
+    rho_s = torch.tensor([10, 10, 10])
+    rho3 = torch.tensor([[10, 11, 11], [9, 11, 11], [10, 11, 11]])
+    blocked = torch.tensor([True, False, True])
+    d = action_delta_cost(rho_s, rho3, torch.tensor([50, 50, 50]), blocked, 1.0)
+    # forward: 0 - 1/50 where blocked, +1/50 for the move; turns -1/50, never charged
+    assert torch.allclose(d, torch.tensor([[-0.02, -0.02, -0.02], [0.02, -0.02, -0.02], [-0.02, -0.02, -0.02]], dtype=torch.float64))
+    assert torch.allclose(action_delta_cost(rho_s, rho3, torch.tensor([50, 50, 50]), blocked, 0.0)[:, 0],
+                          torch.tensor([0.0, 0.02, 0.0], dtype=torch.float64))

@@ -10,11 +10,12 @@ import torch
 from conftest import REPO
 from torchnav.learn.config import DomainsConfig, PoolSpec, TrainConfig, apply_overrides, from_dict, load_config, to_dict
 from torchnav.errors import ConfigError
-from torchnav.learn.config import LearnConfig
+from torchnav.learn.config import CoverConfig, LearnConfig
 from torchnav.learn.credit import delta_cost, field_at, vote_shares
 from torchnav.policy.rollout import Rollout
 from torchnav.learn.runs import load_checkpoint, prepare_run_dir
-from torchnav.learn.train import Trainer, initial_pool, learning_episode
+from torchnav.learn.episode import learning_episode
+from torchnav.learn.train import Trainer, initial_pool
 from torchnav.policy.rollout import pool_major
 
 SMALL = dict(n=3, height=40, width=40)
@@ -43,7 +44,8 @@ def test_retrospective_with_M0_equals_classical():
     tr.pool, _ = __import__("torchnav.learn.genetic", fromlist=["evolve"]).evolve(pool, cfg.learn, gen, tr.allowed)
     p = tr.pool
     same = replace(p, **{k: getattr(p, k)[:1].expand_as(getattr(p, k)).clone() for k in ("alpha", "action", "weight", "age", "alive", "active")})
-    out, state, _ = learning_episode(world, tr.pset, same, cfg, generation=0)
+    ep = learning_episode(world, tr.pset, same, None, cfg, generation=0)
+    out, state = ep.pool, ep.state
     assert torch.allclose(out.weight[0], out.weight[1], atol=1e-6)
     assert torch.equal(out.alive[0], out.alive[1])
 
@@ -69,7 +71,7 @@ def test_retrospective_with_huge_M_equals_the_final_map_potential():
     for sh, (p0, h0), (p1, h1), was in steps:
         dc = delta_cost(field_at(final, p0, h0), field_at(final, p1, h1), rho0) * was
         want += cfg.learn.beta * (sh.double() * dc[:, None]).sum(0)
-    out, _, _ = learning_episode(world, tr.pset, pool, cfg, generation=0)
+    out = learning_episode(world, tr.pset, pool, None, cfg, generation=0).pool
     assert torch.allclose((out.weight[0] - pool.weight[0]).double(), want, atol=1e-5)
 
 
@@ -79,7 +81,8 @@ def test_supervised_credit_sums_to_beta_per_successful_episode():
     cfg = tiny(pools=(PoolSpec("supervised", "supervised"),))
     cfg = replace(cfg, learn=replace(cfg.learn, w_min=-1e9))
     tr, world, pool = _world_and_pool(cfg)
-    out, state, st = learning_episode(world, tr.pset, pool, cfg, generation=0)
+    ep = learning_episode(world, tr.pset, pool, None, cfg, generation=0)
+    out, state = ep.pool, ep.state
     assert bool(state.success.all())
     gained = float((out.weight - pool.weight).sum())
     assert abs(gained - cfg.learn.beta * world.batch_size) < 1e-4
@@ -164,13 +167,37 @@ def test_shipped_configs_load():
     single = load_config(root / "single.toml")
     # the same learner; only the keyed block is smaller (one map needs under 40 slots)
     assert single.train_domains.n == 1 and single.pools == paper.pools
-    assert replace(single.learn, cover_capacity=paper.learn.cover_capacity) == paper.learn
+    assert replace(single.learn, cover=replace(single.learn.cover, capacity=paper.learn.cover.capacity)) == paper.learn
+    # the shipped covering learner is the [learn.cover] table's defaults (all three potentials cover)
+    assert replace(paper.learn.cover, potentials=CoverConfig().potentials) == CoverConfig()
+    assert sorted(paper.learn.cover.potentials) == sorted(CoverConfig().potentials)
     # the paper's rules as written: no covering, every learner option at its LearnConfig default
     written = load_config(root / "paper-as-written.toml")
-    assert written.learn.covering == "off" and written.learn.tie_break == "none" and written.learn.credit == "voters"
+    assert written.learn.cover is None and written.learn.credit == "voters"
     assert written.learn == replace(LearnConfig(), beta=10.0, p_add_term=1.0)
     assert load_config(root / "single-as-written.toml").learn == written.learn
-    assert paper.learn.covering == "step" and paper.learn.cover_accept == "length"
+
+
+def test_the_cover_table_parses_and_overrides():
+    """``[learn.cover]`` turns covering on (an empty table: the defaults); ``--set learn.cover.KEY=V``
+    reaches into it; an unknown key or a wrong type names the dotted field."""
+    assert from_dict({"learn": {"cover": {}}}).learn.cover == CoverConfig()
+    assert from_dict({"learn": {}}).learn.cover is None
+    cfg = from_dict(apply_overrides({"learn": {"cover": {"capacity": 8}}}, ["learn.cover.chain=3", "learn.beta=2"]))
+    assert cfg.learn.cover == CoverConfig(capacity=8, chain=3) and cfg.learn.beta == 2.0
+    assert from_dict(apply_overrides({}, ["learn.cover.chain=2"])).learn.cover == CoverConfig(chain=2)
+    with pytest.raises(ConfigError, match=r"learn\.cover\.nope: unknown key"):
+        from_dict({"learn": {"cover": {"nope": 1}}})
+    with pytest.raises(ConfigError, match=r"learn\.cover\.capacity"):
+        from_dict({"learn": {"cover": {"capacity": "big"}}})
+    with pytest.raises(ConfigError, match=r"learn\.cover\.seed_margin"):
+        from_dict({"learn": {"cover": {"seed_margin": 1.0}}})
+    with pytest.raises(ConfigError, match=r"learn\.cover: .*fusion"):
+        from_dict({"learn": {"fusion": "max", "cover": {}}})
+    with pytest.raises(ConfigError, match=r"learn\.cover: expected a table"):
+        from_dict({"learn": {"cover": 3}})
+    with pytest.raises(ConfigError, match=r"learn\.beta is not a table"):
+        apply_overrides({"learn": {"beta": 1.0}}, ["learn.beta.x=1"])
 
 
 def test_existing_run_is_refused_and_checkpoints_are_checked(tmp_path):
@@ -218,15 +245,16 @@ def test_deviations_count_the_steps_that_leave_the_naive_action():
     cfg = tiny(pools=(PoolSpec("supervised", "supervised"),))
     cfg = replace(cfg, learn=replace(cfg.learn, beta=0.0))  # weights fixed: the pool acts as built
     tr, world, pool = _world_and_pool(cfg)
-    _, state, st = learning_episode(world, tr.pset, pool, cfg, generation=0)
-    assert int(state.steps.sum()) > 0 and int(st["deviations"][0]) == 0  # the naive seeds are pi_0
+    ep = learning_episode(world, tr.pset, pool, None, cfg, generation=0)
+    state, st = ep.state, ep.stats
+    assert int(state.steps.sum()) > 0 and int(st.deviations[0]) == 0  # the naive seeds are pi_0
     # swap the seeds' left and right actions: every step where pi_0 turns is now a deviation
     swapped = replace(pool, action=pool.action.clone())
     swapped.action[:, 1], swapped.action[:, 2] = 2, 1
-    _, _, st = learning_episode(world, tr.pset, swapped, cfg, generation=0)
+    st = learning_episode(world, tr.pset, swapped, None, cfg, generation=0).stats
     ro, turns = Rollout(world, tr.pset, swapped), 0
     while not bool(ro.state.done.all()):
         obs, _, actions, _ = ro.decide()
         turns += int(((obs.naive != 0) & ~ro.state.done).sum())
         ro.advance(actions)
-    assert turns > 0 and int(st["deviations"][0]) == turns
+    assert turns > 0 and int(st.deviations[0]) == turns

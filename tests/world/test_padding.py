@@ -152,7 +152,7 @@ def test_learning_credit_is_the_same_alone_and_padded(potential):
 
     from torchnav.learn.config import PoolSpec, TrainConfig
     from torchnav.learn.config import LearnConfig
-    from torchnav.learn.train import learning_episode
+    from torchnav.learn.episode import learning_episode
 
     rng = np.random.default_rng(7)
     d = random_domain(rng, 9, 8, 0.25)
@@ -164,7 +164,8 @@ def test_learning_credit_is_the_same_alone_and_padded(potential):
         pset = predicate_set("heuristic", *shape, radius=3)
         pool = _random_pool(pset, np.random.default_rng(1))
         pool = replace(pool, age=torch.full_like(pool.age, 1000))
-        new_pool, state, _ = learning_episode(world, pset, pool, cfg, generation=0)
+        ep = learning_episode(world, pset, pool, None, cfg, generation=0)
+        new_pool, state = ep.pool, ep.state
         out.append((new_pool.weight, int(state.steps[0])))
     assert out[0][1] == out[1][1]
     assert torch.equal(out[0][0], out[1][0])

@@ -1,7 +1,8 @@
 """Typed configuration records for training runs, read from TOML files with command-line overrides.
 
 A run file has top-level keys (``name``, ``generations``, ...) and the tables ``[env]``,
-``[train_domains]``, ``[heldout_domains]``, ``[learn]``, ``[tune]`` and an array ``[[pools]]``. Unknown keys and
+``[train_domains]``, ``[heldout_domains]``, ``[learn]`` (the paper's rules) with an optional ``[learn.cover]``
+(the covering learner), ``[tune]`` and an array ``[[pools]]``. Unknown keys and
 wrong types raise :class:`~torchnav.errors.ConfigError` naming the key and the file.
 """
 
@@ -17,23 +18,74 @@ from torchnav.world.env import EnvConfig
 from torchnav.world.sets import DomainsConfig
 
 POTENTIALS = ("supervised", "classical", "retrospective")
-COVERING = ("off", "end", "step")
-ON_CYCLE = ("kill", "fail", "off")
-ACCEPT = ("none", "length")
-TIE_BREAKS = ("none", "diluter", "seed_margin")
 CREDITS = ("voters", "counterfactual")
 # the default families of new genes and of the tuner: the heuristic predicates and heading
 HEURISTIC_FAMILIES = ("naive", "deadend", "obstacle", "distance", "heading")
 
 
+def _int_at_least(field_name: str, value, lo: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise ConfigError(field_name, f"must be an integer >= {lo}, got {value!r}")
+
+
+def _number_at_least(field_name: str, value, lo: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= lo:
+        raise ConfigError(field_name, f"must be a number >= {lo}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class CoverConfig:
+    """The covering learner (the ``[learn.cover]`` table; its presence turns covering on).
+
+    Where the action a robot took had a positive regret under its pool's own potential, a *covering
+    gene* (a keyed gene whose key is that state's code, :mod:`torchnav.policy.keys`) proposes the best
+    action; it is tested by its domain's next learning episode and kept only if that episode got no
+    longer (:mod:`torchnav.learn.covering`). docs/model.md, section 6b, gives the rules and the
+    measurement behind each value. The defaults are the values of ``configs/paper.toml``.
+
+    Attributes:
+        potentials: the potentials whose pools cover.
+        capacity: keyed slots ``K`` per pool (a full block gives the slot of the gene idle longest).
+        per_episode: at most this many new proposals per robot and episode (0 = no limit); the
+            supervised pool's genes, exact and acting at once, are not limited.
+        chain: (classical and retrospective pools) a proposal is a chain of up to this many genes
+            along the settle-time field.
+        min_regret: (classical and retrospective pools) propose only where the taken action wasted
+            at least this many steps in hindsight.
+        seed_margin: the pi_2 tie-break ``m``: the naive seeds carry ``m`` on every naive predicate, so
+            they vote ``(1 - m) / (1 + 3 m) < 1`` and a covering gene's 1 beats them (0 = no tie-break).
+        w_cover: the weight a covering gene is born with.
+    """
+
+    potentials: tuple = POTENTIALS
+    capacity: int = 320
+    per_episode: int = 1
+    chain: int = 8
+    min_regret: int = 4
+    seed_margin: float = 0.05
+    w_cover: float = 1.0
+
+    def __post_init__(self):
+        if not isinstance(self.potentials, tuple) or not all(p in POTENTIALS for p in self.potentials):
+            raise ConfigError("learn.cover.potentials", f"must be a list of {list(POTENTIALS)}, got {self.potentials!r}")
+        _int_at_least("learn.cover.capacity", self.capacity, 1)
+        _int_at_least("learn.cover.per_episode", self.per_episode, 0)
+        _int_at_least("learn.cover.chain", self.chain, 1)
+        _int_at_least("learn.cover.min_regret", self.min_regret, 1)
+        if isinstance(self.seed_margin, bool) or not isinstance(self.seed_margin, (int, float)) or not 0 <= self.seed_margin < 1:
+            raise ConfigError("learn.cover.seed_margin", f"must be a number in [0, 1), got {self.seed_margin!r}")
+        _number_at_least("learn.cover.w_cover", self.w_cover, 0)
+
+
 @dataclass(frozen=True)
 class LearnConfig:
-    """Learner settings shared by every pool of a run.
+    """Learner settings shared by every pool of a run: the paper's rules (docs/model.md, section 6),
+    and optionally the covering learner (``cover``). Defaults are the paper's rules.
 
     Attributes:
         fusion: ``"vote"`` (pi_2, the paper's choice) or ``"max"`` (pi_1).
-        beta: reward scale, ``R = beta * dC``.
-        capacity: gene slots ``G`` per pool.
+        beta: reward scale, ``r = beta * dC``.
+        capacity: dense gene slots ``G`` per pool.
         active_size: ``N``, the size of the active zone.
         min_life: steps a gene must live before it may become active.
         w_seed: initial weight of the 3 naive seed genes (they start mature and active).
@@ -42,133 +94,19 @@ class LearnConfig:
         n_new: random new genes per generation.
         n_mutate: Gaussian alpha mutations per generation (children of weight-chosen parents).
         sigma: standard deviation of the alpha mutation, relative to the gene's mean ``|alpha|``.
-        p_add_term: probability that a mutation also adds one new random term. Note that a condition
-            is invariant to the scale of ``alpha``, so Gaussian noise alone turns a one-term gene (the
-            naive seeds) into an exact clone, or, when the noise flips the sign, into its negation.
+        p_add_term: probability that a mutation also adds one new random term.
         n_action_mutate: action mutations per generation.
         n_crossover: crossovers per generation (two weight-chosen parents, uniform mask).
         n_terms: terms of a new random gene.
-        gene_families: predicate families new random genes and added terms draw from
-            (empty = every predicate). Names are family names (``obstacle``, not ``obstacles``); an
-            unknown name is an error.
-        blocked_cost: charge for a step that leaves the state unchanged (a forward into an obstacle):
-            such a step gets ``dC = -blocked_cost / rho(s0)`` instead of the 0 that every potential
-            gives it (``s' = s``). Default 0 is the paper's reward ``R = beta * dC`` exactly. Why it
-            exists: under ``R = beta * dC`` a gene that drives a robot into a wall is never penalised,
-            and a stateless policy that blocks once blocks until the step cap (same state, same
-            decision). Under pi_2 such genes are easy to make (ties go to forward, so any forward gene
-            with ``c = 1`` beats a turning naive gene), and they were what made the untuned learner
-            collapse (almost all of its deviations from the naive action were blocked forwards). The
-            naive policy never walks into a known wall, so the charge never touches the naive genes,
-            and only blocked steps change.
-        keep_seeds: the 3 naive seed genes (slots 0..2 of a seeded pool) never die (their weight is
-            held at ``w_min``) and are always in the active zone (counted in ``N``). Default False (the
-            paper's rule: every gene can die). Why it exists: pi_2 has no fallback but forward, so if the
-            seed for some action dies, or is outranked out of the top ``N`` (weights are sums of credit,
-            and forward genes earn far more of it than turning genes), a state that needs that turn can
-            only be left by forward: the robot blocks until the cap, and with no voter for that step
-            nobody is ever charged for it. Kept seeds still only vote: their votes are averaged with
-            every other gene of their action, so they do not dictate the policy.
-
-    Covering, keys, tie-break and credit (none in the paper; every default is the paper's rule, so a
-    config that does not name them trains exactly as before):
-
-        covering: ``"off"`` (default), ``"end"`` or ``"step"``. XCS-style covering: where the action a
-            robot took had a positive regret under its pool's own potential (``rho(s'_a) - min_b
-            rho(s'_b) > 0``; supervised: the true map at once; classical and retrospective: the memory
-            map when the step is settled, ``M`` steps later), a *covering gene* is added to the pool's
-            keyed block (:class:`~torchnav.policy.genes.KeyedGenes`): key = that state's code
-            (:mod:`torchnav.policy.keys`), ``key_alpha = 1``, no other term (so ``c = +1`` at that state and
-            ``-1`` everywhere else), action = the best action under the same potential (ties forward,
-            left, right), weight ``w_cover``, born mature and active. ``"end"`` records the states
-            during the episode and adds the genes after it; ``"step"`` adds each gene as soon as its
-            regret is known (supervised: before the action is taken, which is then decided again with
-            the new gene; retrospective: at settle time, for later visits). A state whose key already
-            has a live covering gene in the pool is skipped.
-        cover_potentials: the potentials whose pools cover (default all three).
-        cover_per_episode: at most this many new covering genes (not tabu, key not yet covered) per
-            robot and episode, the first ones of the episode (0 = no limit). It does not limit the
-            supervised pool's ``"step"`` genes (each is exact and acts at once). With
-            ``cover_accept = "length"`` a domain's genes are accepted or rejected together, so a small
-            number makes the test precise.
-        cover_capacity: keyed slots per pool (covering genes and diluters). Keyed genes are outside
-            the active-zone count ``N`` and the GA's slots (they are never a GA parent and never
-            evicted for a child). When the block is full, a new covering gene takes the slots of the
-            covering gene idle longest (steps since it last acted, or since birth, if more than 0) and
-            its diluters (``evict_idle``, default True), else it is skipped (history:
-            ``cover_skipped``).
-        evict_idle: see ``cover_capacity``. Why: hindsight covering genes of the retrospective pool
-            pile up at states the policy no longer visits (measured on the 20 paper maps: the block of
-            1024 slots was full after 6 generations and the pool stopped learning).
-        key_scheme: the state code, ``"origin+view"`` (default) or ``"origin"`` (:mod:`torchnav.policy.keys`).
-        tie_break: ``"none"`` (default), ``"diluter"`` or ``"seed_margin"``. Under pi_2 a covering
-            gene's camp scores exactly 1 at its state, and so does a lone naive seed's camp; ties go to
-            the lower action, so without help a correction to ``right`` (or to ``left`` against
-            ``forward``) never acts. ``"diluter"``: each covering gene comes with a diluter for each of
-            the two other actions, a keyed gene with ``key_alpha = 1`` and ``1/3`` on each
-            ``naive[...]`` predicate: since exactly one naive predicate is +1, ``alpha . b = -1/3``
-            always, so ``c = 1/3`` at the key's state and ``-2/3`` elsewhere. At its state it pulls
-            that camp's weighted mean below 1 and so the covering gene's camp wins; elsewhere it never
-            votes. Diluters take no credit (weight ``w_diluter``, fixed) and die with their covering
-            gene. ``"seed_margin"``: the naive seeds get ``seed_margin`` on each naive predicate
-            besides their own, so a seed's condition is ``(1 - m) / (1 + 3 m) < 1`` where it votes
-            (and negative elsewhere: the initial policy is still pi_0); any vote of exactly 1 beats a
-            camp of seeds.
-        seed_margin: ``m`` above (default 0.05: seeds vote 0.826).
-        w_cover, w_diluter: initial weights of covering genes and (fixed) weights of diluters.
-        credit: ``"voters"`` (default; the paper: the reward of the action taken goes to the genes
-            that voted for it, ``R c_g / Z``) or ``"counterfactual"``: every gene with ``c_g > 0`` is
-            paid the reward of its *own* action, ``beta * (rho(s) - rho(s'_a)) / rho(s0)``, shared
-            within its camp by ``c_g / Z_a``, whether or not that action was taken (for the camp of the
-            action taken this is the paper's credit). It needs each action's successor potential only,
-            so it exists for every potential (classical/retrospective: on the field at settle time).
-            Needs ``fusion = "vote"``.
-        cover_probation: (with covering) a covering gene acts in the evaluated, frozen pool only once it
-            has acted in a learning episode (voted for the action taken) and is still alive after it;
-            in learning episodes every live keyed gene acts. Default True. Why: a covering gene of the
-            classical or retrospective potential is a hindsight correction (the memory of the settle
-            time knew more than the robot will when it takes the correction), and untested ones put
-            the frozen pool into loops (measured: frozen C = 10, step cap, on office-s0-00 while the
-            learning episodes ended at 1.6-2.3). Supervised covering genes made with ``"step"`` act at
-            once and are never on probation.
-        on_cycle: (with covering) what happens when a robot is back at a state with its memory
-            unchanged since the last visit (a stateless policy then cycles until the step cap):
-            ``"kill"`` (default) every covering gene that acted for that robot since that visit dies at
-            once and the step is decided again; ``"fail"`` the robot's episode ends there as a failure
-            (its length is the cap; with ``cover_accept = "length"`` the untested genes of its domain
-            are then rejected, and the pool's tested genes stay as they were); ``"off"``. Why: a
-            hindsight correction (turn away from what the robot would only see by going there) is
-            undone by the naive genes, which do not know what the correction knew,
-            and the 2-step cycle of turns costs the pool nothing under any potential (turn regret 1
-            earns 0), so weight-based death alone let the robot sit at the cap.
-        cover_accept: ``"none"`` (default) or ``"length"``: a covering gene is *tested* by the first
-            learning episode that could use it (``"step"`` genes of the supervised pool: the episode
-            that made them; the others: the next one) and at the end of that episode the untested genes
-            of each training domain are accepted if that domain's episode was no longer than its best
-            accepted episode so far (``|p|``, the robot's own step count: no map knowledge), else they
-            die and their ``(key, action)`` is never proposed again (``tabu``). With ``"length"`` the
-            frozen pool acts with accepted genes only, covering genes do not die by weight (death is
-            by rejection, or eviction when idle; their weight is held at ``w_min`` at least), the
-            classical and retrospective pools add their genes at the episode's end, and the trainer
-            stops a learning episode that has run longer than its domain's best accepted one (it can
-            no longer pass; it counts as a failure in the learning-episode costs). Why: hindsight
-            covering genes are right only in the memory
-            context they were made in; measured on office-s0-00..04 with ``"none"``, the retrospective
-            frozen pool reached 1.06-1.86 at its best but ended at 10 (the step cap) on 2 of 5 maps and
-            above naive on a third. With ``"length"`` the frozen pool of every domain is, at every
-            generation, exactly a configuration that a learning episode ran (the policy is
-            deterministic and keyed genes fire only on their own floor), so its cost never rises.
-        cover_chain: (classical and retrospective pools) a proposal is a chain of up to this many
-            covering genes: the state where the taken action had a positive regret, then the states
-            along the greedy path of the same settle-time field from there (:func:`hindsight_chain`),
-            each with its best action; the chain counts as one proposal for ``cover_per_episode`` and
-            is tested as a whole. Default 1 (a single gene). Why: a hindsight correction that turns
-            away from a dead end the robot has not seen yet is undone by the naive genes at the next
-            state (they do not know what the correction knew): measured on the 20 paper maps, about 3
-            of 4 single-gene proposals were rejected, most of them for a cycle.
-        cover_min_regret: (classical and retrospective pools) a state is proposed only where the taken
-            action's regret under the settle-time field is at least this many steps. Default 1 (any
-            positive regret).
+        gene_families: predicate families new random genes and added terms draw from (empty = every
+            predicate); an unknown name is an error.
+        blocked_cost: charge for a forward into an obstacle, ``dC = -blocked_cost / rho(s0)`` (0: the
+            paper's reward; docs/model.md, section 8).
+        keep_seeds: the 3 naive seed genes never die and always act (docs/model.md, section 8).
+        credit: ``"voters"`` (the paper: the reward of the action taken goes to the genes that voted for
+            it) or ``"counterfactual"`` (every gene with ``c > 0`` is paid the reward of its own action;
+            needs ``fusion = "vote"``; docs/model.md, section 6).
+        cover: the covering learner (:class:`CoverConfig`), or None (the paper's learner).
     """
 
     fusion: str = "vote"
@@ -189,61 +127,26 @@ class LearnConfig:
     gene_families: tuple = HEURISTIC_FAMILIES
     blocked_cost: float = 0.0
     keep_seeds: bool = False
-    covering: str = "off"
-    cover_potentials: tuple = POTENTIALS
-    cover_per_episode: int = 0
-    cover_capacity: int = 1024
-    key_scheme: str = "origin+view"
-    tie_break: str = "none"
-    seed_margin: float = 0.05
-    w_cover: float = 1.0
-    w_diluter: float = 1.0
     credit: str = "voters"
-    cover_probation: bool = True
-    on_cycle: str = "kill"
-    evict_idle: bool = True
-    cover_accept: str = "none"
-    cover_chain: int = 1
-    cover_min_regret: int = 1
+    cover: CoverConfig | None = None
 
     def __post_init__(self):
-        from torchnav.policy.keys import SCHEMES
-
-        for f, allowed in (("covering", COVERING), ("tie_break", TIE_BREAKS), ("credit", CREDITS), ("key_scheme", SCHEMES),
-                           ("on_cycle", ON_CYCLE), ("cover_accept", ACCEPT)):
-            if getattr(self, f) not in allowed:
-                raise ConfigError(f"learn.{f}", f"must be one of {list(allowed)}, got {getattr(self, f)!r}")
-        if not isinstance(self.cover_potentials, tuple) or not all(p in POTENTIALS for p in self.cover_potentials):
-            raise ConfigError("learn.cover_potentials", f"must be a list of {list(POTENTIALS)}, got {self.cover_potentials!r}")
-        for f in ("cover_probation", "evict_idle"):
-            if not isinstance(getattr(self, f), bool):
-                raise ConfigError(f"learn.{f}", f"must be true or false, got {getattr(self, f)!r}")
-        if isinstance(self.cover_min_regret, bool) or not isinstance(self.cover_min_regret, int) or self.cover_min_regret < 1:
-            raise ConfigError("learn.cover_min_regret", f"must be an integer >= 1, got {self.cover_min_regret!r}")
-        if isinstance(self.cover_chain, bool) or not isinstance(self.cover_chain, int) or self.cover_chain < 1:
-            raise ConfigError("learn.cover_chain", f"must be an integer >= 1, got {self.cover_chain!r}")
-        for f in ("cover_per_episode", "cover_capacity"):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise ConfigError(f"learn.{f}", f"must be an integer >= 0, got {v!r}")
-        if self.covering != "off" and self.cover_capacity < 3:
-            raise ConfigError("learn.cover_capacity", f"must hold a covering gene and its diluters (>= 3), got {self.cover_capacity}")
-        if not isinstance(self.seed_margin, (int, float)) or isinstance(self.seed_margin, bool) or not 0 < self.seed_margin < 1:
-            raise ConfigError("learn.seed_margin", f"must be a number in (0, 1), got {self.seed_margin!r}")
-        for f in ("w_cover", "w_diluter"):
-            v = getattr(self, f)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > self.w_min:
-                raise ConfigError(f"learn.{f}", f"must be a number above w_min = {self.w_min}, got {v!r}")
-        if self.credit == "counterfactual" and self.fusion != "vote":
-            raise ConfigError("learn.credit", "'counterfactual' shares credit within vote camps and needs fusion = 'vote'")
         if self.fusion not in ("vote", "max"):
             raise ConfigError("learn.fusion", f"must be 'vote' or 'max', got {self.fusion!r}")
+        if self.credit not in CREDITS:
+            raise ConfigError("learn.credit", f"must be one of {list(CREDITS)}, got {self.credit!r}")
+        if self.credit == "counterfactual" and self.fusion != "vote":
+            raise ConfigError("learn.credit", "'counterfactual' shares credit within vote camps and needs fusion = 'vote'")
+        if self.cover is not None and self.fusion != "vote":
+            raise ConfigError("learn.cover", "covering genes win through pi_2's vote and need fusion = 'vote'")
         for f in ("beta", "w_seed", "w0", "sigma", "blocked_cost"):
             v = getattr(self, f)
             if not isinstance(v, (int, float)) or not v >= 0:
                 raise ConfigError(f"learn.{f}", f"must be a number >= 0, got {v!r}")
         if not self.w_seed > self.w_min or not self.w0 > self.w_min:
             raise ConfigError("learn.w_min", f"must be below w_seed and w0, got {self.w_min!r}")
+        if self.cover is not None and not self.cover.w_cover > self.w_min:
+            raise ConfigError("learn.cover.w_cover", f"must be above w_min = {self.w_min}, got {self.cover.w_cover!r}")
         if not isinstance(self.keep_seeds, bool):
             raise ConfigError("learn.keep_seeds", f"must be true or false, got {self.keep_seeds!r}")
         if not isinstance(self.gene_families, tuple) or not all(isinstance(f, str) for f in self.gene_families):
@@ -264,6 +167,10 @@ class LearnConfig:
             raise ConfigError("learn.active_size", f"must hold the 3 kept naive genes (>= 3) with keep_seeds, got {self.active_size}")
         if self.active_size > self.capacity:
             raise ConfigError("learn.active_size", f"N = {self.active_size} exceeds the capacity {self.capacity}")
+
+    def covers(self, potential: str) -> bool:
+        """Whether pools of ``potential`` cover."""
+        return self.cover is not None and potential in self.cover.potentials
 
 
 @dataclass(frozen=True)
@@ -413,6 +320,7 @@ class TrainConfig:
 
 _SUB = {"env": EnvConfig, "train_domains": DomainsConfig, "heldout_domains": DomainsConfig, "learn": LearnConfig,
         "tune": TuneConfig}
+_NESTED = {(LearnConfig, "cover"): CoverConfig}  # tables inside tables: [learn.cover]
 
 
 def _coerce(key: str, value, default, source):
@@ -448,6 +356,10 @@ def _build(cls, data: dict, prefix: str, source):
             if not isinstance(v, dict):
                 raise ConfigError(key, f"expected a table, got {type(v).__name__}", source)
             kwargs[k] = _build(_SUB[k], v, f"{k}.", source)
+        elif (cls, k) in _NESTED:
+            if v is not None and not isinstance(v, dict):
+                raise ConfigError(key, f"expected a table [{key}], got {type(v).__name__}", source)
+            kwargs[k] = None if v is None else _build(_NESTED[cls, k], v, f"{key}.", source)
         elif cls is TrainConfig and k == "pools":
             if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
                 raise ConfigError(key, "expected an array of tables [[pools]]", source)
@@ -497,13 +409,17 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         parts = key.split(".")
         if len(parts) == 1:
             out[key] = parse_value(text)
-        elif len(parts) == 2 and parts[0] != "pools":
-            out.setdefault(parts[0], {})
-            if not isinstance(out[parts[0]], dict):
-                raise ConfigError(key, f"{parts[0]} is not a table", "--set")
-            out[parts[0]][parts[1]] = parse_value(text)
+        elif 2 <= len(parts) <= 3 and parts[0] != "pools":
+            table = out
+            for i, part in enumerate(parts[:-1]):
+                sub = table.get(part)
+                if not isinstance(sub, (dict, type(None))):
+                    raise ConfigError(key, f"{'.'.join(parts[: i + 1])} is not a table", "--set")
+                table[part] = dict(sub or {})  # a copy: the caller's dict is never written
+                table = table[part]
+            table[parts[-1]] = parse_value(text)
         else:
-            raise ConfigError(key, "expected 'key' or 'table.key' (pools are set in the TOML file)", "--set")
+            raise ConfigError(key, "expected 'key', 'table.key' or 'learn.cover.key' (pools are set in the TOML file)", "--set")
     return out
 
 

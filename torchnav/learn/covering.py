@@ -1,33 +1,83 @@
 """Covering: keyed genes that single out one state of one floor as the robot knows it (XCS-style).
 
-Where the action a robot took had a positive regret under its pool's own potential, the learner adds a
-*covering gene* whose condition has a single key term (the state's code, :mod:`torchnav.policy.keys`),
-proposing the best action; :attr:`~torchnav.learn.config.LearnConfig.covering` and the options after it
-say when, how many, how they are tested and when they die. This module holds the pure pieces:
-:func:`add_covers`, :func:`accept_covers`, :func:`hindsight_chain`, :func:`is_proposable`,
-:func:`keyed_death`, :func:`keyed_zone`, :func:`seed_margin_alpha`; the trainer
-(:mod:`torchnav.learn.train`) strings them together.
+Where the action a robot took had a positive regret under its pool's own potential, the learner proposes
+a *covering gene* whose condition has a single key term (the state's code, :mod:`torchnav.policy.keys`)
+and whose action is the best one under the same potential (docs/model.md, section 6b). The genes
+themselves are policy (:class:`~torchnav.policy.genes.KeyedGenes`, in ``pool.keyed``); what the learner
+keeps about each slot (how often it acted, which domain made it, whether it passed its test, the
+rejected pairs) is the :class:`CoverLedger`, slot for slot beside them.
+
+The pieces, each a function of records: :class:`Proposal` (one proposed gene), :func:`add_covers`,
+:func:`accept_covers` (the length test), :func:`hindsight_chain` (a proposal continued along the
+settle-time field), :func:`is_proposable`, :func:`frozen_zone`, :func:`seed_margin_alpha` (the pi_2
+tie-break). :mod:`torchnav.learn.episode` and :mod:`torchnav.learn.train` string them together.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, fields, replace
 
 import torch
 
 from torchnav.errors import ConfigError
-from torchnav.learn.config import LearnConfig
-from torchnav.policy.genes import ROLE_COVER, ROLE_DILUTER, KeyedGenes
+from torchnav.learn.config import CoverConfig
+from torchnav.policy.genes import KeyedGenes
+from torchnav.policy.keys import codes_at
+from torchnav.world.env import ACTIONS, successors_at
 
 
-def naive_columns(columns) -> list[int]:
-    """Indices of ``naive[forward|left|right]`` in a keyed block's ``columns``."""
-    from torchnav.world.env import ACTIONS
+@dataclass(frozen=True)
+class Proposal:
+    """One proposed covering gene: in pool ``pool``, for the state with code ``code`` (made by a robot on
+    training domain ``domain``), take ``action``."""
 
-    try:
-        return [list(columns).index(f"naive[{a}]") for a in ACTIONS]
-    except ValueError:
-        raise ConfigError("learn.tie_break", "'diluter' needs the 'naive' predicate family") from None
+    pool: int
+    domain: int
+    code: int
+    action: int
+
+
+@dataclass(frozen=True)
+class CoverLedger:
+    """The covering learner's bookkeeping for the ``K`` keyed slots of ``P`` pools (``[P, K]`` unless
+    stated, aligned with ``pool.keyed``).
+
+    Attributes: ``hits`` int64 (steps of learning episodes on which the slot's gene voted for the action
+    taken), ``hit_age`` int64 (the gene's age when it last did, 0 if never), ``domain`` int64 (the
+    training domain whose robot proposed it), ``test_gen`` int64 (the generation whose learning episode
+    tests it), ``accepted`` bool (it passed that test), ``tabu`` int64 (a ring of rejected
+    ``(key, action)`` tags, -1 empty) and ``tabu_n [P]`` int64 (tags written so far).
+    """
+
+    hits: torch.Tensor
+    hit_age: torch.Tensor
+    domain: torch.Tensor
+    test_gen: torch.Tensor
+    accepted: torch.Tensor
+    tabu: torch.Tensor
+    tabu_n: torch.Tensor
+
+    @classmethod
+    def empty(cls, P: int, K: int, device="cpu") -> "CoverLedger":
+        z = dict(device=device)
+        return cls(hits=torch.zeros(P, K, dtype=torch.int64, **z), hit_age=torch.zeros(P, K, dtype=torch.int64, **z),
+                   domain=torch.full((P, K), -1, dtype=torch.int64, **z), test_gen=torch.zeros(P, K, dtype=torch.int64, **z),
+                   accepted=torch.zeros(P, K, dtype=torch.bool, **z), tabu=torch.full((P, K), -1, dtype=torch.int64, **z),
+                   tabu_n=torch.zeros(P, dtype=torch.int64, **z))
+
+    def to(self, device) -> "CoverLedger":
+        return replace(self, **{f.name: getattr(self, f.name).to(device) for f in fields(self)})
+
+    def state_dict(self) -> dict:
+        return {f.name: getattr(self, f.name).detach().cpu().clone() for f in fields(self)}
+
+    @classmethod
+    def from_state_dict(cls, sd: dict, source: str = "checkpoint") -> "CoverLedger":
+        names = [f.name for f in fields(cls)]
+        missing = [k for k in names if k not in sd]
+        if missing:
+            raise ConfigError(f"cover_ledger.{missing[0]}", "missing from the checkpoint", source=source)
+        return cls(**{k: sd[k] for k in names})
 
 
 def cover_tag(code: int, action: int) -> int:
@@ -35,207 +85,146 @@ def cover_tag(code: int, action: int) -> int:
     return (int(code) * 3 + int(action)) % (1 << 63)
 
 
-def add_covers(keyed: KeyedGenes, cfg: LearnConfig, pools: list[int], codes: list[int], best: list[int],
-               domains: list[int] | None = None, test_gen: int = 0, min_idle: int = 1):
-    """Add a covering gene (and, with ``tie_break = "diluter"``, its two diluters) for each
-    ``(pool, state code, best action)``; see :attr:`LearnConfig.covering`. ``domains``: the training
-    domain of each (default -1), ``test_gen``: the generation whose episode tests them. A code that
-    already has a live covering gene in its pool (or comes twice), or whose ``(code, action)`` is tabu,
-    is skipped. When the block is full, the covering gene idle longest (at least ``min_idle`` steps since
-    it last acted or was born) gives up its slots (``evict_idle``); else the new one is skipped.
-    Returns ``(keyed, added, skipped_full)``."""
-    need = 3 if cfg.tie_break == "diluter" else 1
-    if not pools:
-        return keyed, 0, 0
-    t = {k: getattr(keyed, k).clone() for k in ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active",
-                                                "role", "hits", "hit_age", "domain", "test_gen", "accepted")}
-    ncols = naive_columns(keyed.columns) if cfg.tie_break == "diluter" else None
-    tabu = {p: set(keyed.tabu[p][keyed.tabu[p] >= 0].tolist()) for p in set(pools)}
+def add_covers(keyed: KeyedGenes, ledger: CoverLedger, cover: CoverConfig, proposals: list[Proposal],
+               test_gen: int = 0, min_idle: int = 1):
+    """Add a covering gene for each proposal: key = its code, ``key_alpha = 1``, no other term (so
+    ``c = +1`` at that state and ``-1`` everywhere else), its action, weight ``cover.w_cover``, born
+    mature and active, to be tested by generation ``test_gen``. A code that already has a live gene in
+    its pool (or comes twice), or whose ``(code, action)`` is tabu, is skipped. When the block is full,
+    the gene idle longest (at least ``min_idle`` steps since it last acted or was born) gives up its
+    slot; else the new one is skipped. Returns ``(keyed, ledger, added, skipped_full)``."""
+    if not proposals:
+        return keyed, ledger, 0, 0
+    g_t = {k: getattr(keyed, k).clone() for k in ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active")}
+    l_t = {k: getattr(ledger, k).clone() for k in ("hits", "hit_age", "domain", "test_gen", "accepted")}
+    tabu = {p: set(ledger.tabu[p][ledger.tabu[p] >= 0].tolist()) for p in {x.pool for x in proposals}}
     added = full = 0
-    for i, (p, code, a) in enumerate(zip(pools, codes, best)):
-        alive, role, key = t["alive"][p], t["role"][p], t["key"][p]
-        if bool((alive & (role == ROLE_COVER) & (key == code)).any()) or cover_tag(code, a) in tabu[p]:
+    for x in proposals:
+        p = x.pool
+        alive, key = g_t["alive"][p], g_t["key"][p]
+        if bool((alive & (key == x.code)).any()) or cover_tag(x.code, x.action) in tabu[p]:
             continue
         free = torch.nonzero(~alive).flatten()
-        if len(free) < need and cfg.evict_idle:
-            idle = torch.where(alive & (role == ROLE_COVER), t["age"][p] - t["hit_age"][p], torch.full_like(key, -1))
+        if not len(free):  # evict the gene idle longest
+            idle = torch.where(alive, g_t["age"][p] - l_t["hit_age"][p], torch.full_like(key, -1))
             g = int(idle.argmax())
             if int(idle[g]) >= min_idle:
                 gone = alive & (key == key[g])
-                t["alive"][p] &= ~gone
-                t["active"][p] &= ~gone
-                t["key"][p] = torch.where(gone, -1, key)
-                free = torch.nonzero(~t["alive"][p]).flatten()
-        if len(free) < need:
+                g_t["alive"][p] &= ~gone
+                g_t["active"][p] &= ~gone
+                g_t["key"][p] = torch.where(gone, -1, key)
+                free = torch.nonzero(~g_t["alive"][p]).flatten()
+        if not len(free):
             full += 1
             continue
-        slots = free[:need].tolist()
-        acts = [a] + [b for b in range(3) if b != a][: need - 1]
-        for j, (g, act) in enumerate(zip(slots, acts)):
-            t["key"][p, g] = code
-            t["key_alpha"][p, g] = 1.0
-            t["alpha"][p, g] = 0.0
-            if j:
-                t["alpha"][p, g, ncols] = 1.0 / 3.0
-            t["action"][p, g] = act
-            t["weight"][p, g] = cfg.w_cover if j == 0 else cfg.w_diluter
-            t["age"][p, g] = 0
-            t["alive"][p, g] = True
-            t["active"][p, g] = True
-            t["role"][p, g] = ROLE_COVER if j == 0 else ROLE_DILUTER
-            t["hits"][p, g] = 0
-            t["hit_age"][p, g] = 0
-            t["domain"][p, g] = -1 if domains is None else int(domains[i])
-            t["test_gen"][p, g] = test_gen
-            t["accepted"][p, g] = False
+        g = int(free[0])
+        for k, v in (("key", x.code), ("key_alpha", 1.0), ("alpha", 0.0), ("action", x.action), ("weight", cover.w_cover),
+                     ("age", 0), ("alive", True), ("active", True)):
+            g_t[k][p, g] = v
+        for k, v in (("hits", 0), ("hit_age", 0), ("domain", x.domain), ("test_gen", test_gen), ("accepted", False)):
+            l_t[k][p, g] = v
         added += 1
-    return replace(keyed, **t), added, full
+    return replace(keyed, **g_t), replace(ledger, **l_t), added, full
 
 
-def accept_covers(keyed: KeyedGenes, generation: int, lengths: dict, best_len: torch.Tensor):
-    """The test of :attr:`LearnConfig.cover_accept` = ``"length"`` after the learning episode of
-    ``generation``: ``lengths {(pool, domain): |p|}`` (the cap for a failure) of the domains that ran,
-    ``best_len [P, D] float64`` the best accepted length per pool and domain (``inf`` at first). The
-    untested covering genes of each such domain (``test_gen <= generation``, not accepted) are accepted
-    if its length is no more than its best (which then becomes that length), else they die with their
-    diluters and their ``(key, action)`` goes into the tabu ring. Returns ``(keyed, best_len,
-    accepted [P], rejected [P], passed)``: counts of covering genes, and ``passed {(pool, domain): bool}``
-    (False where untested genes were rejected)."""
+def accept_covers(keyed: KeyedGenes, ledger: CoverLedger, generation: int, lengths: dict, best_len: torch.Tensor):
+    """The length test after the learning episode of ``generation``: ``lengths {(pool, domain): |p|}``
+    (the cap for a failure) of the domains that ran, ``best_len [P, D] float64`` the best accepted length
+    per pool and domain (``inf`` at first). The untested covering genes of each such domain
+    (``test_gen <= generation``, not accepted) are accepted if its length is no more than its best (which
+    then becomes that length), else they die and their ``(key, action)`` goes into the tabu ring.
+    Returns ``(keyed, ledger, best_len, accepted [P], rejected [P], passed)``: counts of genes, and
+    ``passed {(pool, domain): bool}`` (False where untested genes were rejected)."""
     P, K = keyed.key.shape
     best_len = best_len.clone()
-    cover = keyed.alive & (keyed.role == ROLE_COVER)
-    untested = cover & ~keyed.accepted & (keyed.test_gen <= generation)
+    untested = keyed.alive & ~ledger.accepted & (ledger.test_gen <= generation)
     acc = torch.zeros(P, K, dtype=torch.bool, device=keyed.key.device)
     rej = torch.zeros_like(acc)
     passed = {}
     for (p, d), n in lengths.items():
-        mine = untested[p] & (keyed.domain[p] == d)
+        mine = untested[p] & (ledger.domain[p] == d)
         passed[(p, d)] = float(n) <= float(best_len[p, d])
         if passed[(p, d)]:
             acc[p] |= mine
             best_len[p, d] = float(n)
         else:
             rej[p] |= mine
-    tabu, tabu_n = keyed.tabu.clone(), keyed.tabu_n.clone()
+    tabu, tabu_n = ledger.tabu.clone(), ledger.tabu_n.clone()
     for p in range(P):
         for g in torch.nonzero(rej[p]).flatten().tolist():
             tabu[p, int(tabu_n[p]) % K] = cover_tag(int(keyed.key[p, g]), int(keyed.action[p, g]))
             tabu_n[p] += 1
-    out = replace(keyed, accepted=keyed.accepted | acc, tabu=tabu, tabu_n=tabu_n)
-    out, _ = keyed_death(out, float("-inf"), rej)
-    return out, best_len, acc.sum(-1), rej.sum(-1), passed
+    alive = keyed.alive & ~rej
+    keyed = replace(keyed, alive=alive, active=keyed.active & alive, key=torch.where(rej, -1, keyed.key),
+                    key_alpha=torch.where(rej, 0.0, keyed.key_alpha), alpha=torch.where(rej[..., None], 0.0, keyed.alpha))
+    ledger = replace(ledger, accepted=(ledger.accepted | acc) & alive, tabu=tabu, tabu_n=tabu_n,
+                     hits=torch.where(rej, 0, ledger.hits))
+    return keyed, ledger, best_len, acc.sum(-1), rej.sum(-1), passed
+
+
+def frozen_zone(keyed: KeyedGenes, ledger: CoverLedger) -> torch.Tensor:
+    """``[P, K] bool`` the keyed genes that act in the evaluated (frozen) pool: the live ones that passed
+    their test. (In learning episodes every live keyed gene acts.)"""
+    return keyed.alive & ledger.accepted
+
+
+def is_proposable(keyed: KeyedGenes, ledger: CoverLedger, p: int, code: int, action: int) -> bool:
+    """Whether :func:`add_covers` would take ``(code, action)`` in pool ``p``: no live gene with that key
+    and not tabu."""
+    if bool((keyed.alive[p] & (keyed.key[p] == code)).any()):
+        return False
+    return not bool((ledger.tabu[p] == cover_tag(code, action)).any())
 
 
 def hindsight_chain(offsets: torch.Tensor, goal, memory: torch.Tensor, dist: torch.Tensor, fingerprint: int, pos, head: int,
-                    action: int, n: int, scheme: str) -> list[tuple[int, int]]:
+                    action: int, n: int) -> list[tuple[int, int]]:
     """The covering proposals that continue one: from state ``(pos, head)`` take ``action``, then follow
     the greedy path of the field ``dist [H, W, 4]`` (the settle-time field of a classical or retrospective
     pool, on the robot's memory ``memory [H, W]`` with unknown as free) for up to ``n - 1`` states.
-    Returns ``[(code, best action), ...]`` for those states (see :attr:`LearnConfig.cover_chain`).
-    ``offsets [K, 2]`` the vision stencil, ``goal`` the goal cell, ``fingerprint`` the robot's origin
+    Returns ``[(code, best action), ...]`` for those states (see :attr:`CoverConfig.chain`).
+    ``offsets [V, 2]`` the vision stencil, ``goal`` the goal cell, ``fingerprint`` the robot's origin
     fingerprint (:func:`torchnav.policy.keys.origin_fingerprint`).
 
     Only what the robot knows is used: a forward into a known obstacle or off the grid stays put, one
     into an unknown cell is taken as the field takes it (free), and the chain stops at a state whose
     view is not fully known (its code could not be named), at the goal, or where it would repeat."""
-    from types import SimpleNamespace
-
-    from torchnav.policy.keys import state_codes
-
     H, W = memory.shape
     goal = tuple(int(x) for x in goal)
     r, c, h = int(pos[0]), int(pos[1]), int(head)
-    dr, dc = (-1, 0, 1, 0), (0, 1, 0, -1)
 
-    def succ(r, c, h):
-        fr, fc = r + dr[h], c + dc[h]
-        ok = 0 <= fr < H and 0 <= fc < W and int(memory[fr, fc]) != 1
-        return [(fr, fc, h) if ok else (r, c, h), (r, c, (h + 3) % 4), (r, c, (h + 1) % 4)]
+    def passable(fr, fc):  # what the robot knows: unknown counts as free
+        return 0 <= fr < H and 0 <= fc < W and int(memory[fr, fc]) != 1
 
     def known_view(r, c):
-        pos_t = torch.tensor([[r, c]])
-        cells = pos_t[:, None, :] + offsets[None].to(pos_t.device)
-        rr, cc = cells[..., 0], cells[..., 1]
-        on = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
-        m = memory[rr.clamp(0, H - 1), cc.clamp(0, W - 1)]
+        cells = torch.tensor([r, c]) + offsets.cpu()
+        on = (cells[:, 0] >= 0) & (cells[:, 0] < H) & (cells[:, 1] >= 0) & (cells[:, 1] < W)
+        m = memory[cells[:, 0].clamp(0, H - 1), cells[:, 1].clamp(0, W - 1)]
         return bool(((m != 0) | ~on).all())
 
     out, seen = [], {(r, c, h)}
     fp = torch.tensor([fingerprint], dtype=torch.int64)
     for _ in range(n - 1):
-        r, c, h = succ(r, c, h)[action]
+        r, c, h = successors_at(r, c, h, passable)[action]
         if (r, c) == goal or (r, c, h) in seen or not known_view(r, c):
             break
         seen.add((r, c, h))
-        nxt = succ(r, c, h)
-        vals = [int(dist[a, b, d]) for a, b, d in nxt]
+        vals = [int(dist[a, b, d]) for a, b, d in successors_at(r, c, h, passable)]
         action = vals.index(min(vals))  # ties: forward, left, right
-        st = SimpleNamespace(pos=torch.tensor([[r, c]]), heading=torch.tensor([h]), memory=memory[None])
-        code = int(state_codes(SimpleNamespace(offsets=offsets), st, fp, scheme)[0])
-        out.append((code, action))
-    return out
-
-
-def is_proposable(keyed: KeyedGenes, p: int, code: int, action: int) -> bool:
-    """Whether :func:`add_covers` would take ``(code, action)`` in pool ``p``: no live covering gene with
-    that key and not tabu."""
-    if bool((keyed.alive[p] & (keyed.role[p] == ROLE_COVER) & (keyed.key[p] == code)).any()):
-        return False
-    return not bool((keyed.tabu[p] == cover_tag(code, action)).any())
-
-
-def keyed_death(keyed: KeyedGenes, w_min: float, kill: torch.Tensor | None = None) -> tuple[KeyedGenes, torch.Tensor]:
-    """Covering genes with ``weight <= w_min`` (or flagged in ``kill [P, K] bool``) die, and with them
-    every diluter whose key has no live covering gene left in its pool (slots freed: key -1, alpha 0).
-    Returns ``(keyed, [P] int64 covering genes that died)``."""
-    cover = keyed.alive & (keyed.role == ROLE_COVER)
-    low = cover & (keyed.weight <= w_min)
-    if kill is not None:
-        low = low | (cover & kill)
-    n = low.sum(-1)
-    if not bool(low.any()):
-        return keyed, n
-    cover = cover & ~low
-    dead = low.clone()
-    dil = keyed.alive & (keyed.role == ROLE_DILUTER)
-    for p in range(keyed.key.shape[0]):
-        if bool(dil[p].any()):
-            orphan = dil[p] & ~torch.isin(keyed.key[p], keyed.key[p][cover[p]])
-            dead[p] |= orphan
-    alive = keyed.alive & ~dead
-    return replace(keyed, alive=alive, active=keyed.active & alive, key=torch.where(dead, -1, keyed.key),
-                   hits=torch.where(dead, 0, keyed.hits), accepted=keyed.accepted & alive,
-                   key_alpha=torch.where(dead, 0.0, keyed.key_alpha),
-                   alpha=torch.where(dead[..., None], 0.0, keyed.alpha)), n
-
-
-def keyed_zone(keyed: KeyedGenes, probation: bool, accept: str = "none") -> torch.Tensor:
-    """``[P, K] bool`` the keyed genes that act in the evaluated (frozen) pool: with ``accept =
-    "length"`` the accepted covering genes; else every live one, or with ``probation`` only the covering
-    genes that have acted in a learning episode (``hits > 0``); and the diluters of those (see
-    :attr:`LearnConfig.cover_probation`, :attr:`LearnConfig.cover_accept`)."""
-    if accept == "length":
-        cover = keyed.alive & (keyed.role == ROLE_COVER) & keyed.accepted
-    elif not probation:
-        return keyed.alive.clone()
-    else:
-        cover = keyed.alive & (keyed.role == ROLE_COVER) & (keyed.hits > 0)
-    dil = keyed.alive & (keyed.role == ROLE_DILUTER)
-    out = cover.clone()
-    for p in range(keyed.key.shape[0]):
-        if bool(dil[p].any()):
-            out[p] |= dil[p] & torch.isin(keyed.key[p], keyed.key[p][cover[p]])
+        code = codes_at(offsets, memory[None], torch.tensor([[r, c]]), torch.tensor([h]), fp)
+        out.append((int(code[0]), action))
     return out
 
 
 def seed_margin_alpha(alpha: torch.Tensor, names: list[str], margin: float) -> torch.Tensor:
     """``alpha [P, G, n]`` with ``margin`` added on every ``naive[...]`` column of the 3 seed slots
-    (0..2), see :attr:`LearnConfig.tie_break`."""
-    from torchnav.world.env import ACTIONS
-
+    (0..2), see :attr:`CoverConfig.seed_margin`."""
     out = alpha.clone()
     idx = [names.index(f"naive[{a}]") for a in ACTIONS]
     for g in range(3):
         for i in idx:
             out[:, g, i] += margin
     return out
+
+
+__all__ = ["CoverLedger", "Proposal", "accept_covers", "add_covers", "cover_tag", "frozen_zone", "hindsight_chain",
+           "is_proposable", "seed_margin_alpha"]

@@ -20,6 +20,7 @@ from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict, r
 
 CHECKPOINT = "checkpoint.pt"
 CKPT_FORMAT = "torchnav-checkpoint"
+CKPT_VERSION = 2  # 2: the covering learner's ledger beside the pool (torchnav 0.2)
 POOL_FILE = "pool.pt"
 
 

@@ -76,9 +76,7 @@ class GenePool:
         return out
 
 
-ROLE_COVER, ROLE_DILUTER = 0, 1
-KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active", "role", "hits", "hit_age",
-                 "domain", "test_gen", "accepted", "tabu", "tabu_n")
+KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active")
 
 
 @dataclass(frozen=True)
@@ -95,16 +93,10 @@ class KeyedGenes:
     than the gene (a pool of 1,000 of them: 40 MB per pool, plus the vision factor and every checkpoint).
 
     Attributes (``[P, K]`` unless stated): ``key`` int64 (``-1`` = empty slot), ``key_alpha`` float32,
-    ``alpha [P, K, ns]`` float32 over ``columns``, ``action`` int64, ``weight``, ``age`` int64,
-    ``alive``, ``active`` bool, ``role`` int64 (:data:`ROLE_COVER` or :data:`ROLE_DILUTER`),
-    ``hits`` int64 (steps of learning episodes on which the gene voted for the action taken), ``hit_age``
-    int64 (its ``age`` when it last did, 0 if never), ``domain`` int64 (the training domain whose robot
-    made it), ``test_gen`` int64 (the generation whose learning episode tests it), ``accepted`` bool
-    (it passed that test, :attr:`~torchnav.learn.config.LearnConfig.cover_accept`), ``tabu`` int64 (a ring of
-    rejected ``(key, action)`` tags, -1 empty) and ``tabu_n [P]`` int64 (tags written so far);
-    ``columns`` the ``ns`` predicate names; ``scheme`` the key scheme (:data:`torchnav.policy.keys.SCHEMES`).
-    ``active`` is the zone of the *evaluated* (frozen) pool; learning episodes let every live keyed gene
-    act (see :attr:`torchnav.learn.config.LearnConfig.cover_probation`).
+    ``alpha [P, K, ns]`` float32 over ``columns``, ``action`` int64, ``weight`` float32, ``age`` int64,
+    ``alive``, ``active`` bool; ``columns`` the ``ns`` predicate names. ``active`` is the zone of the
+    *evaluated* (frozen) pool. What the covering learner keeps about each slot (tests, tabu) is its own
+    record, :class:`torchnav.learn.covering.CoverLedger`.
     """
 
     key: torch.Tensor
@@ -115,16 +107,7 @@ class KeyedGenes:
     age: torch.Tensor
     alive: torch.Tensor
     active: torch.Tensor
-    role: torch.Tensor
-    hits: torch.Tensor
-    hit_age: torch.Tensor
-    domain: torch.Tensor
-    test_gen: torch.Tensor
-    accepted: torch.Tensor
-    tabu: torch.Tensor
-    tabu_n: torch.Tensor
     columns: tuple
-    scheme: str = "origin+view"
 
     @property
     def K(self) -> int:
@@ -139,10 +122,10 @@ class KeyedGenes:
 
     def state_dict(self) -> dict:
         out = {k: getattr(self, k).detach().cpu().clone() for k in KEYED_TENSORS}
-        return out | {"columns": list(self.columns), "scheme": self.scheme}
+        return out | {"columns": list(self.columns)}
 
 
-def empty_keyed(P: int, K: int, columns, scheme: str = "origin+view", device="cpu") -> KeyedGenes:
+def empty_keyed(P: int, K: int, columns, device="cpu") -> KeyedGenes:
     """``P`` pools of ``K`` empty keyed slots over the predicate names ``columns``."""
     z = dict(device=device)
     return KeyedGenes(
@@ -150,21 +133,20 @@ def empty_keyed(P: int, K: int, columns, scheme: str = "origin+view", device="cp
         alpha=torch.zeros(P, K, len(columns), **z), action=torch.zeros(P, K, dtype=torch.int64, **z),
         weight=torch.zeros(P, K, **z), age=torch.zeros(P, K, dtype=torch.int64, **z),
         alive=torch.zeros(P, K, dtype=torch.bool, **z), active=torch.zeros(P, K, dtype=torch.bool, **z),
-        role=torch.zeros(P, K, dtype=torch.int64, **z), hits=torch.zeros(P, K, dtype=torch.int64, **z),
-        hit_age=torch.zeros(P, K, dtype=torch.int64, **z), domain=torch.full((P, K), -1, dtype=torch.int64, **z),
-        test_gen=torch.zeros(P, K, dtype=torch.int64, **z), accepted=torch.zeros(P, K, dtype=torch.bool, **z),
-        tabu=torch.full((P, K), -1, dtype=torch.int64, **z), tabu_n=torch.zeros(P, dtype=torch.int64, **z), columns=tuple(columns), scheme=scheme,
+        columns=tuple(columns),
     )
 
 
 def keyed_from_state_dict(sd: dict, source: str = "pool") -> KeyedGenes:
-    missing = [k for k in KEYED_TENSORS + ("columns", "scheme") if k not in sd]
+    """Rebuild a keyed block from :meth:`KeyedGenes.state_dict` output (entries it does not know, such as
+    the learner's bookkeeping in files of torchnav 0.1, are ignored)."""
+    missing = [k for k in KEYED_TENSORS + ("columns",) if k not in sd]
     if missing:
         raise ConfigError(f"keyed.{missing[0]}", "missing from the saved pool", source=source)
-    kg = KeyedGenes(**{k: sd[k] for k in KEYED_TENSORS}, columns=tuple(sd["columns"]), scheme=str(sd["scheme"]))
+    kg = KeyedGenes(**{k: sd[k] for k in KEYED_TENSORS}, columns=tuple(sd["columns"]))
     P, K = kg.key.shape
     for k in KEYED_TENSORS:
-        want = (P, K, len(kg.columns)) if k == "alpha" else (P,) if k == "tabu_n" else (P, K)
+        want = (P, K, len(kg.columns)) if k == "alpha" else (P, K)
         if tuple(getattr(kg, k).shape) != want:
             raise ConfigError(f"keyed.{k}", f"expected shape {want}, got {tuple(getattr(kg, k).shape)}", source=source)
     if bool((kg.alive & (kg.key < 0)).any()):
@@ -433,17 +415,16 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
         lines.append(f"IF {cond} THEN {ACTIONS[int(pool.action[p, g])]}   (w = {float(pool.weight[p, g]):.2f}, age {age:,}, {zone})")
     if pool.keyed is not None:
         kg = pool.keyed
-        cov = kg.alive[p] & (kg.role[p] == ROLE_COVER)
-        dil = kg.alive[p] & (kg.role[p] == ROLE_DILUTER)
+        cov = kg.alive[p]
         if bool(cov.any()):
             acts = ", ".join(f"{ACTIONS[a]} {int(((kg.action[p] == a) & cov).sum())}" for a in range(3))
             lines.append(f"+ {int(cov.sum())} keyed covering genes ({acts}; w {float(kg.weight[p][cov].min()):.2f}"
-                         f"..{float(kg.weight[p][cov].max()):.2f}) and {int(dil.sum())} diluters")
+                         f"..{float(kg.weight[p][cov].max()):.2f})")
     return "\n".join(lines)
 
 
 __all__ = [
-    "GenePool", "KeyedGenes", "ROLE_COVER", "ROLE_DILUTER", "atomic_save", "check_pool", "check_spec", "describe",
+    "GenePool", "KeyedGenes", "atomic_save", "check_pool", "check_spec", "describe",
     "empty_keyed", "empty_pool", "joint", "keyed_from_state_dict", "load_pool", "naive_alpha", "naive_pool",
     "pool_from_state_dict", "read_torch_file", "sample_alpha", "save_pool", "seed_naive", "set_pool_slice",
     "transfer_pool",

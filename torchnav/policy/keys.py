@@ -15,7 +15,7 @@ The code of a robot at state ``(row, col, heading)`` is a hash of
   occupied). The memory of those cells never changes, so the fingerprint is constant for the episode,
   and a floor whose first view differs from every training floor never fires a training key;
 * the state ``(row, col, heading)``;
-* with ``scheme="origin+view"`` (the default), also the memory of the vision stencil around the current
+* the memory of the vision stencil around the current
   cell. Those cells were seen from this very cell, so on a given floor this part depends only on the
   state, not on the path; it makes a key fire only where the robot's surroundings also match.
 
@@ -27,8 +27,6 @@ to other map sizes unchanged.
 from __future__ import annotations
 
 import torch
-
-SCHEMES = ("origin", "origin+view")
 
 _GOLD = -7046029254386353131  # 0x9E3779B97F4A7C15 as int64
 _M1 = -4658895280553007687  # 0xBF58476D1CE4E5B9
@@ -58,10 +56,14 @@ def _coefficients(K: int, device) -> torch.Tensor:
 
 
 def stencil_occupied(world, memory: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
-    """``[B, K] bool`` the memory of the vision stencil around ``pos [B, 2]`` (``True`` = occupied or
+    """``[B, V] bool`` the memory of the vision stencil around ``pos [B, 2]`` (``True`` = occupied or
     off-grid; a cell never seen counts as free, which cannot happen for the current cell's stencil)."""
+    return _stencil_occupied(world.offsets, memory, pos)
+
+
+def _stencil_occupied(offsets: torch.Tensor, memory: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
     B, H, W = memory.shape
-    cells = pos[:, None, :] + world.offsets[None, :, :].to(pos.device)
+    cells = pos[:, None, :] + offsets[None, :, :].to(pos.device)
     r, c = cells[..., 0], cells[..., 1]
     valid = (r >= 0) & (r < H) & (c >= 0) & (c < W)
     b = torch.arange(B, device=memory.device)[:, None]
@@ -71,7 +73,11 @@ def stencil_occupied(world, memory: torch.Tensor, pos: torch.Tensor) -> torch.Te
 
 def view_hash(world, memory: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
     """``[B] int64`` a hash of :func:`stencil_occupied`."""
-    occ = stencil_occupied(world, memory, pos).to(torch.int64)
+    return _view_hash(world.offsets, memory, pos)
+
+
+def _view_hash(offsets: torch.Tensor, memory: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+    occ = _stencil_occupied(offsets, memory, pos).to(torch.int64)
     return mix64((occ * _coefficients(occ.shape[1], occ.device)).sum(1))
 
 
@@ -102,21 +108,25 @@ def origin_fingerprint(world, state) -> torch.Tensor:
     return mix64(mix64(mix64(v) ^ s) ^ g)
 
 
-def state_codes(world, state, fingerprint: torch.Tensor, scheme: str = "origin+view",
-                views: torch.Tensor | None = None) -> torch.Tensor:
+def state_codes(world, state, fingerprint: torch.Tensor, views: torch.Tensor | None = None) -> torch.Tensor:
     """``[B] int64`` codes ``>= 0`` of the robots' current states (see the module docstring).
     ``views [B, H, W]`` (optional, :func:`view_hash_map`) replaces the hash of the memory around each
     robot by a lookup (the same values at a robot's own cell)."""
-    if scheme not in SCHEMES:
-        raise ValueError(f"key scheme must be one of {SCHEMES}, got {scheme!r}")
-    x = fingerprint.to(state.pos.device) ^ mix64(_pack(state.pos[:, 0], state.pos[:, 1], state.heading))
-    if scheme == "origin+view":
-        if views is not None:
-            v = views[torch.arange(state.pos.shape[0], device=views.device), state.pos[:, 0], state.pos[:, 1]]
-        else:
-            v = view_hash(world, state.memory, state.pos)
-        x = x ^ mix64(v + 1)
+    return codes_at(world.offsets, state.memory, state.pos, state.heading, fingerprint, views)
+
+
+def codes_at(offsets: torch.Tensor, memory: torch.Tensor, pos: torch.Tensor, heading: torch.Tensor,
+             fingerprint: torch.Tensor, views: torch.Tensor | None = None) -> torch.Tensor:
+    """``[B] int64`` the codes of states ``(pos [B, 2], heading [B])`` for robots with memory ``memory
+    [B, H, W]`` and origin fingerprints ``fingerprint [B]``; ``offsets [V, 2]`` the vision stencil.
+    :func:`state_codes` for any states, not only a batch's current ones (the learner's hindsight chains)."""
+    x = fingerprint.to(pos.device) ^ mix64(_pack(pos[:, 0], pos[:, 1], heading))
+    if views is not None:
+        v = views[torch.arange(pos.shape[0], device=views.device), pos[:, 0], pos[:, 1]]
+    else:
+        v = _view_hash(offsets, memory, pos)
+    x = x ^ mix64(v + 1)
     return mix64(x) & _MASK63
 
 
-__all__ = ["SCHEMES", "mix64", "origin_fingerprint", "state_codes", "stencil_occupied", "view_hash", "view_hash_map"]
+__all__ = ["codes_at", "mix64", "origin_fingerprint", "state_codes", "stencil_occupied", "view_hash", "view_hash_map"]

@@ -8,7 +8,7 @@ of maps and returns their costs.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 
@@ -57,22 +57,20 @@ class Rollout:
         self._views = self.views  # keys.view_hash_map, built on first use unless given
         return self.state
 
-    def codes(self, scheme: str | None = None) -> torch.Tensor:
-        """``[B] int64`` the state codes of the current states (scheme: the pool's keyed block's); cached
-        per state."""
+    def codes(self) -> torch.Tensor:
+        """``[B] int64`` the state codes of the current states (:func:`torchnav.policy.keys.state_codes`);
+        cached per state."""
         from torchnav.policy.keys import state_codes
 
-        if scheme is None:
-            scheme = self.pool.keyed.scheme if self.pool.keyed is not None else "origin+view"
         hit = getattr(self, "_codes", None)
-        if hit is not None and hit[0] is self.state and hit[1] == scheme:
-            return hit[2]
-        if scheme == "origin+view" and self._views is None:
+        if hit is not None and hit[0] is self.state:
+            return hit[1]
+        if self._views is None:
             from torchnav.policy.keys import view_hash_map
 
             self._views = view_hash_map(self.world)
-        out = state_codes(self.world, self.state, self.fingerprint, scheme, self._views)
-        self._codes = (self.state, scheme, out)
+        out = state_codes(self.world, self.state, self.fingerprint, self._views)
+        self._codes = (self.state, out)
         return out
 
     def observation(self):
@@ -80,9 +78,12 @@ class Rollout:
 
         return make_observation(self.world, self.state, self.lower, self.upper)
 
-    def decide(self):
-        """``(obs, c [P, R, G], actions [B], info)`` for the current state."""
-        obs = self.observation()
+    def decide(self, obs=None):
+        """``(obs, c [P, R, G], actions [B], info)`` for the current state under the current pool.
+        ``obs`` (optional): the current observation, when the caller already has it (a learner that
+        changed the pool within a step decides again without observing again)."""
+        if obs is None:
+            obs = self.observation()
         p = self.pool
         codes = self.codes() if p.keyed is not None else None
         if self.dense:
@@ -92,6 +93,17 @@ class Rollout:
         weight, action, _, active = joint(p)
         actions, info = fuse(self.fusion, c, weight, action, active)
         return obs, c, actions.reshape(-1), info
+
+    def set_pool(self, pool: GenePool) -> None:
+        """Go on with ``pool``: new weights, ages, zones, deaths or keyed block (a learner's update between
+        two decisions). The dense genes' condition cache keeps the ``alpha`` of the episode's start: the
+        only change a learning episode makes to it is a death (alpha zeroed), and dead genes do not vote."""
+        self.pool = pool
+
+    def stop(self, robots: torch.Tensor) -> State:
+        """End the episodes of ``robots [B] bool`` here, as failures (they are done, not at the goal)."""
+        self.state = replace(self.state, done=self.state.done | robots.to(self.state.done.device))
+        return self.state
 
     def advance(self, actions: torch.Tensor) -> State:
         """Step the world and every cache with ``actions [B]``."""

@@ -230,6 +230,14 @@ _DR = (-1, 0, 1, 0)
 _DC = (0, 1, 0, -1)
 
 
+def successors_at(r: int, c: int, h: int, passable) -> list[tuple[int, int, int]]:
+    """The states ``(row, col, heading)`` that forward, left and right lead to from the state ``(r, c, h)``
+    (plain ints: one robot, in Python), where ``passable(row, col)`` says whether the robot may enter a
+    cell (False off the grid). A forward into a cell it may not enter stays put."""
+    fr, fc = r + _DR[h], c + _DC[h]
+    return [(fr, fc, h) if passable(fr, fc) else (r, c, h), (r, c, (h + 3) % 4), (r, c, (h + 1) % 4)]
+
+
 @functools.lru_cache(maxsize=None)
 def _dirs(device):
     """``([4], [4]) int64`` row and column step of each heading on ``device`` (built once per device)."""
@@ -340,6 +348,6 @@ class Env:
 
 
 __all__ = [
-    "ACTIONS", "Env", "EnvConfig", "FORWARD", "LEFT", "RIGHT", "Seen", "State", "World",
+    "ACTIONS", "Env", "EnvConfig", "successors_at", "FORWARD", "LEFT", "RIGHT", "Seen", "State", "World",
     "episode_cost", "make_world", "observe", "pad_domains", "reset", "resolve_device", "step", "vision_offsets",
 ]
