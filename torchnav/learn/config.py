@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from torchnav.errors import ConfigError
+from torchnav.policy.predicates import PRESETS, predicate_set
 from torchnav.world.env import EnvConfig
 from torchnav.world.sets import DomainsConfig
 
@@ -306,15 +307,11 @@ class TrainConfig:
         names = [p.name for p in self.pools]
         if len(set(names)) != len(names):
             raise ConfigError("pools.name", f"pool names must be unique, got {names}")
-        from torchnav.policy.predicates import PRESETS
-
         if self.predicates not in PRESETS:
             raise ConfigError("predicates", f"must be one of {sorted(PRESETS)}, got {self.predicates!r}")
 
     def predicate_set(self, shape: tuple[int, int]):
         """The run's predicate set (preset ``predicates``, radius ``env.radius``) for ``shape = (H, W)``."""
-        from torchnav.policy.predicates import predicate_set
-
         return predicate_set(self.predicates, *shape, radius=self.env.radius)
 
 
