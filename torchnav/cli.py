@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -33,8 +34,11 @@ def _add_world_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="office generator seed (default 0)")
     p.add_argument("--vision", choices=["paper", "disk"], default=None, help="vision rule (default paper)")
     p.add_argument("--radius", type=float, default=None, help="vision radius r (default 5)")
-    p.add_argument("--cap-factor", type=float, default=None, help="step cap = factor * |p*|, >= 1 (default 10)")
-    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N (default cpu)")
+    p.add_argument("--cap-factor", type=float, default=None,
+                   help="step cap = factor * |p*|, >= 1 (default 10); a robot not at the goal by then fails, and a "
+                        "failure counts as C = cap / |p*|, about the factor: tables show it as 'failed' and the "
+                        "summary says how many failed")
+    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N (default cpu; not meta)")
 
 
 def _world(args, name: str):
@@ -83,6 +87,83 @@ def _bar(total: int, desc: str, unit: str):
     return bar
 
 
+def _check_device(device: str, field: str = "--device") -> None:
+    """Refuse a device this machine lacks (``resolve_device``) or one that holds no data (``meta``)."""
+    from torchnav.errors import ConfigError
+    from torchnav.world.env import resolve_device
+
+    if resolve_device(device, field).type not in ("cpu", "cuda", "mps", "xpu"):
+        raise ConfigError(field, f"{device!r} holds no data, nothing can run on it (expected cpu, cuda or cuda:N)")
+
+
+def _check_out(path, field: str, folder: bool) -> Path:
+    """Refuse an output path that cannot be written, before any work is done: a folder (``folder``) that
+    exists as a file, a file name that is a folder, or a path under a file (``/dev/null/x``) or under a
+    folder this user cannot write."""
+    from torchnav.errors import ConfigError
+
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        raise ConfigError(field, f"{path} exists and is not a folder (expected a folder to write into)")
+    if not folder and path.is_dir():
+        raise ConfigError(field, f"{path} is a folder (expected a file name)")
+    above = path if folder else path.parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise ConfigError(field, f"cannot write {path}: {above} is not a folder")
+    if not os.access(above, os.W_OK):
+        raise ConfigError(field, f"cannot write {path}: {above} is not writable")
+    return path
+
+
+def _width(text: str) -> int:
+    """Display width on a terminal: East Asian wide and fullwidth characters take two columns."""
+    import unicodedata
+
+    return sum(2 if unicodedata.east_asian_width(ch) in "WF" else 1 for ch in text)
+
+
+def _pad(text: str, width: int) -> str:
+    """``text`` left-aligned in ``width`` display columns (:func:`_width`)."""
+    return text + " " * max(0, width - _width(text))
+
+
+# --------------------------------------------------------------------------------------------------
+# the result tables
+# --------------------------------------------------------------------------------------------------
+def _format_table(results: list[dict], summary: dict, cap_factor: float, title: str | None = None,
+                  naive: list[dict] | None = None) -> str:
+    """The per-domain table and summary of ``naive`` and ``eval``, padded by display width (wide
+    characters in map names). A failed domain shows ``failed`` in its C column, not its cost, and a
+    summary with failures says how many and what they count as (the numbers are the metric's:
+    ``torchnav.world.metrics``, a failure costs its cap)."""
+    from torchnav.world.metrics import summarize, summary_line
+
+    w = max([len("domain")] + [_width(r["name"]) for r in results])
+    cost = lambda r, n: f"{r['cost']:>{n}.3f}" if r["success"] else f"{'failed':>{n}}"  # noqa: E731
+    lines = [title] if title else []
+    lines.append(f"{_pad('domain', w)}  {'|p*|':>6}  {'|p|':>6}  {'C':>6}  success" + ("  naive C" if naive else ""))
+    for i, r in enumerate(results):
+        extra = f"  {cost(naive[i], 7)}" if naive else ""
+        lines.append(f"{_pad(r['name'], w)}  {r['pstar']:>6}  {r['length']:>6}  {cost(r, 6)}  "
+                     f"{'yes' if r['success'] else 'NO ':<7}{extra}")
+    for prefix, rows, s in (("", results, summary), ("naive: ", naive, summarize(naive) if naive else None)):
+        if rows:
+            lines.append(prefix + summary_line(s, len(rows)) + _failures(rows, cap_factor))
+    return "\n".join(lines)
+
+
+def _failures(results: list[dict], cap_factor: float) -> str:
+    """What a summary line adds when robots failed: how many, and that each counts as its step cap."""
+    failed = sum(not r["success"] for r in results)
+    if not failed:
+        return ""
+    what = "NO ROBOT ARRIVED" if failed == len(results) else f"FAILED on {failed} of {len(results)} domains"
+    return (f"  -- {what}: a failure counts as C = cap / |p*| ~ {cap_factor:g} (the cap factor), "
+            "so this mean C is no path cost")
+
+
 # --------------------------------------------------------------------------------------------------
 # naive, maps, render
 # --------------------------------------------------------------------------------------------------
@@ -103,7 +184,7 @@ def _naive_results(chunks, total, config, device, desc="naive"):
 
 
 def cmd_naive(args) -> int:
-    from torchnav.world.metrics import format_table, summarize
+    from torchnav.world.metrics import summarize
 
     config = _env_config(args)
     total, chunks = _domain_chunks(args)
@@ -127,18 +208,15 @@ def cmd_naive(args) -> int:
     if args.json:
         print(json.dumps({"domains": results, "summary": summary}, indent=2))
     else:
-        print(format_table(results, summary, title=title))
+        print(_format_table(results, summary, config.cap_factor, title=title))
     return 0
 
 
 def cmd_maps(args) -> int:
-    from torchnav.errors import ConfigError
     from torchnav.world.maps import write_movingai
     from torchnav.world.office import office
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--out", f"{out} exists and is not a folder (expected a folder to write the maps into)")
+    out = _check_out(args.out, "--out", folder=True)
     n = _check_n(args)
     out.mkdir(parents=True, exist_ok=True)
     seed = _world(args, "seed")
@@ -157,6 +235,7 @@ def cmd_render(args) -> int:
     from torchnav.world.env import make_world
     from torchnav.world.planning import naive_rollout, shortest_path
 
+    _check_out(args.out, "--out", folder=False)
     domains = _domains(args)
     if not 0 <= args.index < len(domains):
         raise ConfigError("--index", f"must be in 0..{len(domains) - 1}, got {args.index}")
@@ -212,34 +291,68 @@ def _run_pset(run):
     return run.cfg.predicate_set(shape), train, held
 
 
+def _refuse_max_over_keyed(pool, fusion: str, own: str = "vote") -> None:
+    """``--fusion max`` over keyed covering genes learned under vote: refused, with the reason.
+
+    Under pi_2 a weight only counts inside its action's camp, so a covering gene's vote 1 beats the naive
+    seeds' vote (below 1, ``seed_margin``) whatever the weights. Under pi_1 the largest ``w * c`` wins,
+    and the seeds' weights grow with every episode's credit while a covering gene's stays near
+    ``w_cover``: the seed of pi_0's action outweighs every covering gene and the pool acts as pi_0."""
+    from torchnav.errors import ConfigError
+
+    kg = pool.keyed
+    if fusion != "max" or own == "max" or kg is None or not bool(kg.alive.any()):
+        return
+    seeds = float(pool.weight[:, :3].max())
+    cover = float(kg.weight[kg.alive].max())
+    raise ConfigError("--fusion", f"max (pi_1) over this pool's keyed covering genes, learned under vote, would act "
+                      f"exactly as pi_0: the largest w * c wins, and the naive seeds' weights (up to {seeds:.2f}) "
+                      f"times their vote outweigh every covering gene (w <= {cover:.2f}, c = 1 at its key); "
+                      f"evaluate it with its own rule ({own})")
+
+
+def _naive_target(preset, domains=(), radius=WORLD_DEFAULTS["radius"], device="cpu"):
+    """``(pool, predicate set)`` of the built-in ``naive`` pool (the 3 naive genes) over ``domains``
+    (none: the default office shape)."""
+    from torchnav.policy.genes import naive_pool
+    from torchnav.policy.predicates import predicate_set
+    from torchnav.world.sets import common_shape
+
+    shape = common_shape(domains) if domains else (100, 100)
+    pset = predicate_set(preset or "paper", *shape, radius=radius)
+    return naive_pool(pset, device=device), pset
+
+
 def cmd_eval(args) -> int:
     """Evaluate a fixed pool (a pool file, ``naive``, a run folder or a checkpoint) next to pi_0."""
     from torchnav.errors import ConfigError
     from torchnav.policy.rollout import evaluate_pools
 
     target = Path(args.pool)
+    if args.pool != "naive" and args.predicates is not None:
+        raise ConfigError("--predicates", "only for the built-in 'naive' pool (a pool file or a run carries its own "
+                          "predicate set)")
     if args.pool != "naive" and _is_run(target):
         return _eval_run(args, target)
+    what = "'naive'" if args.pool == "naive" else f"{target} (a pool file)"
     if args.heldout:
         raise ConfigError("--heldout", "needs a run folder (its held-out domains); for a pool file or 'naive' "
                           "give the maps (files, or --n / --seed)")
+    if args.best:
+        raise ConfigError("--best", f"needs a training run folder (its best frozen pools), not {what}")
     fusion = args.fusion or "vote"
     domains = _domains(args)
     config = _env_config(args)
     if args.pool == "naive":
-        from torchnav.policy.genes import naive_pool
-        from torchnav.policy.predicates import predicate_set
-        from torchnav.world.sets import common_shape
-
-        pset = predicate_set(args.predicates, *common_shape(domains), radius=config.radius)
-        pool = naive_pool(pset, device=args.device)
+        pool, pset = _naive_target(args.predicates, domains, config.radius, args.device)
     else:
         pool, pset = _pool_file(target, args.device)
+    _refuse_max_over_keyed(pool, fusion)
     res = evaluate_pools(pset, pool, domains, config, fusion, args.device)
     naive = None if args.pool == "naive" else _naive_results([domains], len(domains), config, args.device)
     P = pool.shape[0]
     pools = [{"name": f"{args.pool}[{p}]" if P > 1 else args.pool, "fusion": fusion, **res[p]} for p in range(P)]
-    _print_pools(args, pools, naive, lambda pl: f"pool {pl['name']}, fusion {fusion}")
+    _print_pools(args, pools, naive, config.cap_factor, lambda pl: f"pool {pl['name']}, fusion {fusion}")
     return 0
 
 
@@ -249,6 +362,7 @@ def _eval_run(args, target: Path) -> int:
 
     _refuse_world_args_for_run(args)
     run = load_run(target, best=args.best)
+    _refuse_max_over_keyed(run.pool, args.fusion, run.cfg.learn.fusion)
     pset, train, held = _run_pset(run)
     if args.maps:
         from torchnav.world.maps import load_many
@@ -269,13 +383,13 @@ def _eval_run(args, target: Path) -> int:
         pools.append({"name": spec.name, "potential": spec.potential, "M0": spec.M0, "dM": spec.dM,
                       "fusion": fusion, "kind": run.kind, "best": run.best is not None, "generation": gen, **r})
     what = "generation" if run.kind == "train" else "rounds"
-    _print_pools(args, pools, naive, lambda pl: f"pool {pl['name']} ({pl['potential']}), "
+    _print_pools(args, pools, naive, run.cfg.env.cap_factor, lambda pl: f"pool {pl['name']} ({pl['potential']}), "
                  f"{'best frozen pool, after ' if pl['best'] else ''}{what} {pl['generation']}")
     return 0
 
 
-def _print_pools(args, pools, naive, title) -> None:
-    from torchnav.world.metrics import format_table, summarize
+def _print_pools(args, pools, naive, cap_factor, title) -> None:
+    from torchnav.world.metrics import summarize
 
     if args.json:
         out = {"pools": pools}
@@ -286,19 +400,22 @@ def _print_pools(args, pools, naive, title) -> None:
         print(json.dumps(out, indent=2))
         return
     for pl in pools:
-        print(format_table(pl["domains"], pl["summary"], title=title(pl), naive=naive))
+        print(_format_table(pl["domains"], pl["summary"], cap_factor, title=title(pl), naive=naive))
         if "deviation_rate" in pl:
             print(f"deviating from pi_0: {100 * pl['deviation_rate']:.1f}% of the steps")
         print()
 
 
 def cmd_genes(args) -> int:
-    """Print a run's (or pool file's) learned genes as readable rules, strongest first."""
+    """Print a run's (or pool file's, or the built-in naive pool's) genes as readable rules, strongest first."""
     from torchnav.errors import ConfigError
     from torchnav.policy.genes import describe
 
     target = Path(args.run)
-    if _is_run(target):
+    if args.run == "naive":
+        pool, pset = _naive_target("paper")
+        names, head = ["naive"], "naive: the built-in pool of the 3 naive genes (pi_0)"
+    elif _is_run(target):
         from torchnav.learn.runs import load_run
 
         run = load_run(target)
@@ -326,20 +443,86 @@ def cmd_genes(args) -> int:
 # --------------------------------------------------------------------------------------------------
 # train, tune, figures
 # --------------------------------------------------------------------------------------------------
-def _run_config(args):
-    """``(config, run name)`` of ``train``/``tune``: the TOML file, ``--set`` and ``--device``
-    overrides, and ``--name`` (default: the config's name; a plain folder name inside ``--runs``)."""
+def _builtin_configs() -> dict[str, Path]:
+    """The run files shipped inside the package (``torchnav/configs/NAME.toml``), by name."""
+    return {f.stem: f for f in sorted((Path(__file__).resolve().parent / "configs").glob("*.toml"))}
+
+
+def _config_file(arg: str | None, default: str) -> Path:
+    """The run file ``--config`` names: none, the built-in ``default``; a built-in name (``paper``,
+    ``quick``, ...), the packaged file; anything else, a path."""
+    from torchnav.errors import ConfigError
+
+    builtin = _builtin_configs()
+    if arg is None or arg in builtin:
+        return builtin[arg or default]
+    path = Path(arg)
+    if path.suffix != ".toml" and "/" not in arg and os.sep not in arg and not path.exists():
+        raise ConfigError("--config", f"unknown config {arg!r} (expected a TOML file or a built-in name: "
+                          f"{', '.join(builtin)})")
+    return path
+
+
+def _check_run_file(path: Path) -> None:
+    """Refuse what ``load_config`` would not say in one line: a folder, a binary file, and a file that
+    sets nothing (it would silently run the defaults). A TOML syntax error is left to ``load_config``,
+    which names the line."""
+    import tomllib
+
+    from torchnav.errors import ConfigError
+
+    if path.is_dir():
+        raise ConfigError("--config", f"{path} is a folder (expected a TOML run file)")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ConfigError("--config", f"no such file: {path}") from None
+    except OSError as e:
+        raise ConfigError("--config", f"cannot read {path}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError("--config", f"{path} is not a text file (byte {e.start} is not UTF-8; expected a TOML "
+                          "run file)") from None
+    try:
+        empty = not tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return
+    if empty:
+        raise ConfigError("--config", f"{path} sets nothing (a run file must set at least one key, e.g. "
+                          "name = \"mine\"; or use a built-in one, e.g. --config quick)")
+
+
+def _run_config(args, default: str):
+    """``(config, run name, run folder)`` of ``train``/``tune``: the TOML file (``default``, a built-in
+    name, without ``--config``), ``--set`` and ``--device`` overrides, ``--name`` (default: the
+    config's name; a plain folder name inside ``--runs``). Refuses a run folder that cannot be written."""
     from dataclasses import replace
 
     from torchnav.learn.config import load_config
-    from torchnav.learn.runs import check_run_name
+    from torchnav.learn.runs import check_run_dir, check_run_name
 
+    path = _config_file(args.config, default)
+    _check_run_file(path)
     overrides = list(args.set or [])
     if args.device:
         overrides.append(f'device="{args.device}"')
-    cfg = load_config(args.config, overrides)
+    cfg = load_config(path, overrides)
+    _check_device(cfg.device, "--device" if args.device else "device")
     name = check_run_name(args.name if args.name is not None else cfg.name, "--name" if args.name is not None else "name")
-    return replace(cfg, name=name), name
+    run_dir = _check_out(Path(args.runs) / name, "--runs", folder=True)
+    check_run_dir(run_dir, args.resume, args.overwrite)
+    return replace(cfg, name=name), name, run_dir
+
+
+def _interrupted(args, run_dir: Path) -> int:
+    """Ctrl-C in ``train``/``tune``: say what was kept and the exact command that continues."""
+    import shlex
+
+    argv = [a for a in args.argv if a != "--overwrite"]
+    kept = run_dir.is_dir() and any(run_dir.iterdir())
+    cmd = shlex.join(["torchnav", *argv, *([] if "--resume" in argv or not kept else ["--resume"])])
+    what = "every finished generation is in its checkpoint" if args.command == "train" else "every finished round is in its checkpoint"
+    print(f"torchnav: interrupted; {what if kept else 'nothing was finished yet'}; continue with: {cmd}", file=sys.stderr)
+    return 130
 
 
 def _costs_line(pools: dict) -> str:
@@ -354,12 +537,10 @@ def _costs_line(pools: dict) -> str:
 
 
 def cmd_train(args) -> int:
-    from torchnav.learn.runs import check_run_dir, prepare_run_dir
+    from torchnav.learn.runs import prepare_run_dir
     from torchnav.learn.train import Trainer
 
-    cfg, name = _run_config(args)
-    run_dir = Path(args.runs) / name
-    check_run_dir(run_dir, args.resume, args.overwrite)
+    cfg, name, run_dir = _run_config(args, "paper")
     # the trainer validates the config and loads the maps; it writes nothing before its first generation
     tr = Trainer.resume(run_dir, cfg) if args.resume and (run_dir / "checkpoint.pt").exists() else Trainer(cfg, run_dir)
     prepare_run_dir(run_dir, args.resume, args.overwrite)
@@ -376,7 +557,11 @@ def cmd_train(args) -> int:
             print(f"generation {m['generation']:3d}  C {line}  deviations {devs}" + (f"  keys {keys}" if keys else "")
                   + f"  ({m['robot_steps_per_s']:.0f} robot-steps/s)", flush=True)
 
-    tr.train(callback=report)
+    try:
+        tr.train(callback=report)
+    except KeyboardInterrupt:
+        bar.close()
+        return _interrupted(args, run_dir)
     bar.close()
     print(f"run {name}: {tr.generation} generations, checkpoint and TensorBoard events in {run_dir}/")
     return 0
@@ -384,14 +569,15 @@ def cmd_train(args) -> int:
 
 def cmd_tune(args) -> int:
     from torchnav.learn.gradient import Tuner
-    from torchnav.learn.runs import check_run_dir, prepare_run_dir
+    from torchnav.learn.runs import TUNE_CHECKPOINT, prepare_run_dir
 
-    cfg, name = _run_config(args)
-    run_dir = Path(args.runs) / name
-    check_run_dir(run_dir, False, args.overwrite, can_resume=False)
-    tuner = Tuner(cfg, run_dir)  # validates the config and loads the maps; writes nothing before run()
-    prepare_run_dir(run_dir, False, args.overwrite, can_resume=False)
+    cfg, name, run_dir = _run_config(args, "tune")
+    # the tuner validates the config and loads the maps; it writes nothing before run()
+    resume = args.resume and (run_dir / TUNE_CHECKPOINT).exists()
+    tuner = Tuner.resume(run_dir, cfg) if resume else Tuner(cfg, run_dir)
+    prepare_run_dir(run_dir, args.resume, args.overwrite)
     bar = _bar(cfg.tune.rounds + 1, f"tune {name}", "round")
+    bar.update(tuner.round)
 
     def report(m):
         parts = []
@@ -403,7 +589,11 @@ def cmd_tune(args) -> int:
         if bar.disable:
             print(f"round {m['round']:2d}  " + "  ".join(parts) + f"  ({m['seconds']:.1f} s)", flush=True)
 
-    tuner.run(callback=report)
+    try:
+        tuner.run(callback=report)
+    except KeyboardInterrupt:
+        bar.close()
+        return _interrupted(args, run_dir)
     bar.close()
     print(f"run {name}: best pools in {run_dir / 'pool.pt'} (torchnav eval {run_dir}), "
           f"TensorBoard events and history.json in {run_dir}/")
@@ -411,13 +601,22 @@ def cmd_tune(args) -> int:
 
 
 def cmd_figures(args) -> int:
+    from torchnav.errors import ConfigError
     from torchnav.learn.runs import load_run
     from torchnav.report.figures import draw_run_figures
     from torchnav.world.sets import load_sets
 
     run = load_run(args.run)
+    if run.kind != "train":
+        raise ConfigError("run", f"{args.run} is a tuning run (torchnav tune): the figures need a training run's "
+                          f"per-generation history (torchnav train); evaluate it with torchnav eval {args.run}")
+    if args.pool is not None and args.pool not in run.pool_names:
+        raise ConfigError("--pool", f"no pool {args.pool!r} (expected one of {run.pool_names})")
+    if not run.history:
+        raise ConfigError("run", f"{args.run} has no finished generation yet (nothing to draw)")
+    out = _check_out(args.out, "--out", folder=True)
     train, _, shape = load_sets(run.cfg.train_domains, run.cfg.heldout_domains)
-    for f in draw_run_figures(run.history, train[0], run.cfg.env, shape, args.out, pool=args.pool):
+    for f in draw_run_figures(run.history, train[0], run.cfg.env, shape, out, pool=args.pool):
         print(f"wrote {f}")
     return 0
 
@@ -425,8 +624,28 @@ def cmd_figures(args) -> int:
 # --------------------------------------------------------------------------------------------------
 # the parser
 # --------------------------------------------------------------------------------------------------
+class _Version(argparse.Action):
+    """``--version``: the installed distribution's version (read only when asked: start-up stays fast)."""
+
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            v = version("torchnav")
+        except PackageNotFoundError:
+            import torchnav
+
+            v = f"{torchnav.__version__} (not installed: run from a source tree)"
+        parser.exit(message=f"torchnav {v}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="torchnav", description="Evolving LCS navigation policies in partially observable grids.")
+    ap.add_argument("--version", action=_Version, help="print torchnav's version (from the package metadata) and exit")
+    names = list(_builtin_configs())
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("naive", help="evaluate the naive freespace planner pi_0")
@@ -458,24 +677,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("pool", help="a pool file, 'naive' (the 3 naive genes), a run folder (train or tune) or a checkpoint.pt")
     _add_maps(p)
     _add_world_args(p)
+    p.add_argument("--predicates", default=None,
+                   help="predicate preset for the built-in 'naive' pool (default paper; refused for a pool file or a run)")
     p.add_argument("--fusion", choices=["max", "vote"], default=None,
-                   help="fusion rule (default: vote for pool files, the run's own rule for runs)")
-    p.add_argument("--predicates", default="paper", help="predicate preset for the built-in 'naive' pool")
+                   help="fusion rule (default: vote for pool files, the run's own rule for runs); max is refused for "
+                        "pools with keyed covering genes learned under vote (they would act exactly as pi_0)")
     p.add_argument("--heldout", action="store_true", help="for a run: evaluate on its held-out domains")
     p.add_argument("--best", action="store_true",
-                   help="for a training run: its best frozen pools (lowest frozen training cost at an evaluation) instead of the last")
+                   help="for a training run: its best frozen pools (lowest frozen training cost at an evaluation) "
+                        "instead of the last (refused for a pool file or 'naive')")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("genes", help="print a run's (or pool file's) genes as readable rules")
-    p.add_argument("run", help="a run folder (train or tune), a checkpoint.pt or a pool file")
+    p.add_argument("run", help="a run folder (train or tune), a checkpoint.pt, a pool file or 'naive' (the 3 naive genes)")
     p.add_argument("--pool", default=None, help="only this pool of the run (default: every pool)")
     p.add_argument("--top", type=int, default=10, help="genes per pool, heaviest first (default 10)")
     p.add_argument("--terms", type=int, default=4, help="terms printed per condition (default 4)")
     p.set_defaults(func=cmd_genes)
 
     p = sub.add_parser("train", help="train gene pools (TensorBoard events and checkpoints in runs/NAME/)")
-    p.add_argument("--config", required=True, help="TOML run file, e.g. configs/paper.toml")
+    p.add_argument("--config", default=None, metavar="NAME|FILE",
+                   help=f"a built-in run file by name ({', '.join(names)}; default paper, the paper's experiment) "
+                        "or the path of a TOML run file")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable), e.g. learn.beta=2")
     p.add_argument("--name", default=None, help="run name, a folder inside --runs (default: the config's name)")
     p.add_argument("--runs", default="runs", help="folder of runs (default runs/)")
@@ -485,10 +709,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("tune", help="tune alpha by gradient on the true-map regret (DAgger); pools in runs/NAME/pool.pt")
-    p.add_argument("--config", required=True, help="TOML run file (its [tune] table), e.g. configs/tune.toml")
+    p.add_argument("--config", default=None, metavar="NAME|FILE",
+                   help=f"a built-in run file by name (default tune; also {', '.join(n for n in names if n != 'tune')}) "
+                        "or the path of a TOML run file (its [tune] table)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable), e.g. tune.lr=0.1")
     p.add_argument("--name", default=None, help="run name, a folder inside --runs (default: the config's name)")
     p.add_argument("--runs", default="runs", help="folder of runs (default runs/)")
+    p.add_argument("--resume", action="store_true", help="continue an existing run after its last finished round")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run")
     p.add_argument("--device", default=None, help="torch device (overrides the config)")
     p.set_defaults(func=cmd_tune)
@@ -512,7 +739,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
     if argv and argv[0] in sub.choices:
         args = sub.choices[argv[0]].parse_intermixed_args(argv[1:])
-        args.command = argv[0]
+        args.command, args.argv = argv[0], argv
         return args
     return ap.parse_args(argv)  # help, version, or an unknown command: argparse's own message
 
@@ -522,6 +749,8 @@ def main(argv=None) -> int:
     from torchnav.errors import TorchnavError
 
     try:
+        if getattr(args, "device", None) is not None and args.command not in ("train", "tune"):
+            _check_device(args.device)  # train and tune check the config's device, which --device overrides
         return args.func(args)
     except TorchnavError as e:
         print(f"torchnav: error: {e}", file=sys.stderr)

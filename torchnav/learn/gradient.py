@@ -282,12 +282,16 @@ class Tuner:
 
     Every pool of the run file gets its own tuning pool (its own random extra genes); the potential of
     a pool spec does not matter here (the target is always the true-map regret). ``Tuner(cfg,
-    run_dir).run()`` writes ``runs/<name>/pool.pt`` (the round with the lowest training cost, all
+    run_dir).run()`` writes ``runs/<name>/pool.pt`` (the round with the lowest training cost so far, all
     pools), ``history.json`` and TensorBoard events (``tune/loss/<pool>``, ``tune/cost/<pool>``,
     ``tune/heldout/<pool>``, ``tune/success/<pool>``, ``tune/deviation_rate/<pool>``,
     ``tune/hard_regret/<pool>`` (mean regret of the actions taken: the hard policy's excess actions per
     step, which the relaxed ``tune/loss`` only approximates), ``tune/samples/<pool>``, text
     ``genes/<pool>`` (the pool each round evaluates)). History entries carry the same numbers.
+
+    After every round the three files and ``tune-checkpoint.pt`` (:data:`~torchnav.learn.runs.TUNE_CHECKPOINT`:
+    the round, the tuned and best pools, the collected samples, the history) are written atomically;
+    ``Tuner.resume(run_dir)`` continues to exactly the result of an uninterrupted run.
     """
 
     def __init__(self, cfg, run_dir=None):
@@ -309,7 +313,60 @@ class Tuner:
         self.heldout_world = (make_world(pool_major(self.heldout_domains, self.P), cfg.env, self.device, shape=self.shape)
                               if self.heldout_domains else None)
         self.history: list[dict] = []
+        self.round = 0  # the next round to run
+        self.data: Samples | None = None  # everything collected so far
+        self.best, self.best_cost = self.pool, [float("inf")] * self.P
 
+    # ---------------------------------------------------------------------------------- checkpoints
+    def state_dict(self) -> dict:
+        from torchnav.learn.config import to_dict
+        from torchnav.learn.runs import TUNE_FORMAT
+
+        d = self.data
+        data = None if d is None else {"b": d.b, "regret": d.regret, "columns": d.columns, "taken": d.taken}
+        return {"format": TUNE_FORMAT, "version": 1, "round": self.round, "pool": self.pool.state_dict(),
+                "best_pool": self.best.state_dict(), "best_cost": list(self.best_cost), "data": data,
+                "history": self.history, "config": to_dict(self.cfg), "rng": self.generator.get_state()}
+
+    def save_checkpoint(self) -> Path:
+        """Write ``run_dir/tune-checkpoint.pt`` atomically (temp file + rename)."""
+        from torchnav.learn.runs import TUNE_CHECKPOINT
+        from torchnav.policy.genes import atomic_save
+
+        return atomic_save(self.state_dict(), self.run_dir / TUNE_CHECKPOINT)
+
+    @classmethod
+    def resume(cls, run_dir, cfg=None) -> "Tuner":
+        """Continue the run in ``run_dir`` from its ``tune-checkpoint.pt``. ``cfg`` (if given) must
+        equal the saved config except ``tune.rounds``."""
+        from torchnav.learn.config import from_dict
+        from torchnav.learn.runs import check_resumable, load_tune_checkpoint
+        from torchnav.policy.genes import pool_from_state_dict
+
+        run_dir = Path(run_dir)
+        ck = load_tune_checkpoint(run_dir)
+        saved = from_dict(ck["config"], source=str(run_dir))
+        cfg = saved if cfg is None else check_resumable(cfg, saved, run_dir, ("tune", "rounds"))
+        tuner = cls(cfg, run_dir)
+        load = lambda key: pool_from_state_dict(ck[key], source=str(run_dir)).to(tuner.device)  # noqa: E731
+        tuner.pool, tuner.best, tuner.best_cost = load("pool"), load("best_pool"), list(ck["best_cost"])
+        tuner.generator.set_state(ck["rng"])
+        tuner.round, tuner.history = int(ck["round"]), list(ck["history"])
+        d = ck["data"]
+        tuner.data = None if d is None else Samples(d["b"], d["regret"], d["columns"], d["taken"])
+        return tuner
+
+    def _save(self) -> None:
+        """``pool.pt`` (the best round so far), ``history.json`` and the checkpoint, each atomically."""
+        from torchnav.policy.genes import save_pool
+
+        save_pool(self.best, self.run_dir / "pool.pt")
+        tmp = self.run_dir / "history.json.tmp"
+        tmp.write_text(json.dumps(self.history, indent=2))
+        tmp.replace(self.run_dir / "history.json")
+        self.save_checkpoint()
+
+    # ------------------------------------------------------------------------------------- tuning
     def _costs(self, world, state, D):
         from torchnav.world.metrics import domain_results, summarize
 
@@ -317,9 +374,10 @@ class Tuner:
         return [summarize(res[p * D : (p + 1) * D]) for p in range(self.P)]
 
     def run(self, callback=None) -> list[dict]:
-        """Rounds ``0 .. rounds``: round ``r`` evaluates the pool tuned ``r`` times (round 0 = the initial
-        pool) and, except after the last, tunes it again on everything collected."""
-        from torchnav.policy.genes import describe, save_pool
+        """Rounds ``self.round .. rounds`` (0 for a new tuner): round ``r`` evaluates the pool tuned ``r``
+        times (round 0 = the initial pool) and, except after the last, tunes it again on everything
+        collected. With a run folder every round ends with :meth:`_save`, before ``callback``."""
+        from torchnav.policy.genes import describe
         from torchnav.policy.rollout import rollout_pool
 
         tc, D = self.tc, len(self.train_domains)
@@ -330,13 +388,13 @@ class Tuner:
 
             from torchnav.learn.config import to_dict
 
-            writer = SummaryWriter(log_dir=str(self.run_dir))
+            # on resume, events at or after the resumed round are dropped (a crash between logging and saving)
+            writer = SummaryWriter(log_dir=str(self.run_dir), purge_step=self.round or None)
             (self.run_dir / "config.json").write_text(json.dumps(to_dict(self.cfg), indent=2))
         tunable = self.pool.alive.clone()
         if not tc.tune_seeds:
             tunable[:, :3] = False
-        data, best, best_cost = None, self.pool, [float("inf")] * self.P
-        for r in range(tc.rounds + 1):
+        for r in range(self.round, tc.rounds + 1):
             t0 = time.perf_counter()
             samples, state, dev = collect(self.world, self.pset, self.pool, tc.families, self.cfg.learn.fusion)
             train = self._costs(self.world, state, D)
@@ -348,20 +406,20 @@ class Tuner:
             hard = samples.hard_regret()
             evaluated = self.pool  # the pool this round's numbers describe
             for p in range(self.P):
-                if train[p]["mean_cost"] < best_cost[p]:
-                    best_cost[p] = train[p]["mean_cost"]
-                    best = replace(best, alpha=_set_pool(best.alpha, p, evaluated.alpha))
-            data = samples if data is None else data.extend(samples, tc.max_samples)
+                if train[p]["mean_cost"] < self.best_cost[p]:
+                    self.best_cost[p] = train[p]["mean_cost"]
+                    self.best = replace(self.best, alpha=_set_pool(self.best.alpha, p, evaluated.alpha))
+            self.data = samples if self.data is None else self.data.extend(samples, tc.max_samples)
             losses = None
             if r < tc.rounds:
-                self.pool, losses = tune_alpha(self.pool, data, tc.steps, tc.lr, tc.tau, tunable)
+                self.pool, losses = tune_alpha(self.pool, self.data, tc.steps, tc.lr, tc.tau, tunable)
             m = {"round": r, "seconds": time.perf_counter() - t0, "robot_steps": sum(steps), "pools": {}}
             for p, name in enumerate(names):
                 m["pools"][name] = {
                     **train[p],
                     "deviation_rate": int(dev[p]) / max(1, steps[p]),
                     "hard_regret": hard[p],
-                    "samples": int(data.b[p].shape[0]),
+                    "samples": int(self.data.b[p].shape[0]),
                     "loss_start": float(losses[0, p]) if losses is not None else None,
                     "loss_end": float(losses[-1, p]) if losses is not None else None,
                 }
@@ -380,14 +438,14 @@ class Tuner:
                         writer.add_scalar(f"tune/heldout/{name}", held[p]["mean_cost"], r)
                     writer.add_text(f"genes/{name}", "    " + describe(evaluated, self.pset.names, k=12, p=p).replace("\n", "\n    "), r)
             self.history.append(m)
+            self.round = r + 1
+            if writer is not None:
+                writer.flush()
+                self._save()
             if callback is not None:
                 callback(m)
-        self.best = best
-        if self.run_dir is not None:
-            save_pool(best, self.run_dir / "pool.pt")  # atomic
-            tmp = self.run_dir / "history.json.tmp"
-            tmp.write_text(json.dumps(self.history, indent=2))
-            tmp.replace(self.run_dir / "history.json")
+        if writer is not None:
+            self._save()  # also when there was no round left to run
             writer.close()
         return self.history
 

@@ -3,7 +3,8 @@ reading any of them back for evaluation.
 
 A training run holds ``checkpoint.pt`` (the whole training state, :data:`CHECKPOINT`), TensorBoard
 events and ``config.json``; a tuning run holds ``pool.pt`` (the best round's pools, :data:`POOL_FILE`),
-``history.json``, ``config.json`` and events. :func:`load_run` reads either (or a ``checkpoint.pt`` /
+``history.json``, ``config.json``, events and ``tune-checkpoint.pt`` (the tuner's state after its last
+finished round, :data:`TUNE_CHECKPOINT`). :func:`load_run` reads either (or a ``checkpoint.pt`` /
 pool file given directly) into one :class:`Run` record.
 """
 
@@ -21,6 +22,8 @@ from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict, r
 CHECKPOINT = "checkpoint.pt"
 CKPT_FORMAT = "torchnav-checkpoint"
 POOL_FILE = "pool.pt"
+TUNE_CHECKPOINT = "tune-checkpoint.pt"
+TUNE_FORMAT = "torchnav-tune-checkpoint"
 
 
 def check_run_name(name: str, field: str = "--name") -> str:
@@ -39,12 +42,35 @@ def load_checkpoint(path) -> dict:
     return read_torch_file(path, "checkpoint", CKPT_FORMAT)
 
 
-def check_run_dir(run_dir, resume: bool, overwrite: bool, can_resume: bool = True) -> Path:
+def load_tune_checkpoint(run_dir) -> dict:
+    """Read and check a tuning run's ``tune-checkpoint.pt``; a missing, truncated or foreign file raises
+    ConfigError naming it."""
+    return read_torch_file(Path(run_dir) / TUNE_CHECKPOINT, "tune checkpoint", TUNE_FORMAT)
+
+
+def check_resumable(cfg: TrainConfig, saved: TrainConfig, run_dir, free: tuple[str, ...]) -> TrainConfig:
+    """``cfg`` if it equals the checkpoint's config ``saved`` except the field ``free`` (a key path such
+    as ``("tune", "rounds")``, which may be raised to run longer); else ConfigError naming the first
+    field that differs."""
+    from torchnav.learn.config import to_dict
+
+    a, b = to_dict(cfg), to_dict(saved)
+    for d in (a, b):
+        inner = d
+        for key in free[:-1]:
+            inner = inner[key]
+        inner.pop(free[-1])
+    if a != b:
+        diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+        raise ConfigError(diff[0], f"differs from the checkpoint's config in {run_dir} (resume needs the same config)")
+    return cfg
+
+
+def check_run_dir(run_dir, resume: bool, overwrite: bool) -> Path:
     """Raise ConfigError unless :func:`prepare_run_dir` would succeed; touches nothing.
 
     An existing, non-empty run needs ``resume`` or ``overwrite``; the two together are refused;
-    ``resume`` needs an existing run. ``can_resume=False`` (``torchnav tune``) leaves the ``--resume``
-    hint out of the message.
+    ``resume`` needs an existing run.
     """
     run_dir = Path(run_dir)
     if resume and overwrite:
@@ -53,17 +79,16 @@ def check_run_dir(run_dir, resume: bool, overwrite: bool, can_resume: bool = Tru
         raise ConfigError("--name", f"{run_dir} exists and is not a folder")
     exists = run_dir.exists() and any(run_dir.iterdir())
     if exists and not (resume or overwrite):
-        hint = "use --resume to continue or --overwrite to replace it" if can_resume else "use --overwrite to replace it"
-        raise ConfigError("--name", f"run {run_dir} already exists ({hint})")
+        raise ConfigError("--name", f"run {run_dir} already exists (use --resume to continue or --overwrite to replace it)")
     if resume and not exists:
         raise ConfigError("--resume", f"no run at {run_dir} to resume")
     return run_dir
 
 
-def prepare_run_dir(run_dir, resume: bool, overwrite: bool, can_resume: bool = True) -> Path:
+def prepare_run_dir(run_dir, resume: bool, overwrite: bool) -> Path:
     """Make ``run_dir`` ready for a run (see :func:`check_run_dir` for what is refused): an existing
     run is kept with ``resume`` and cleared with ``overwrite``; a new one is created."""
-    run_dir = check_run_dir(run_dir, resume, overwrite, can_resume)
+    run_dir = check_run_dir(run_dir, resume, overwrite)
     if run_dir.exists() and any(run_dir.iterdir()) and overwrite:
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
