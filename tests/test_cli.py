@@ -97,11 +97,11 @@ def test_eval_naive_matches_naive():
 
 def test_train_then_eval_a_run(tmp_path):
     runs = tmp_path / "runs"
-    args = ["train", "--config", "configs/quick.toml", "--runs", str(runs), "--name", "t",
+    args = ["train", "--config", "quick", "--runs", str(runs), "--name", "t",  # the built-in run file, by name
             "--set", "generations=1", "--set", "train_domains.n=2", "--set", "heldout_domains.n=1",
             "--set", "train_domains.height=40", "--set", "train_domains.width=40",
             "--set", "heldout_domains.height=40", "--set", "heldout_domains.width=40"]
-    run(*args)
+    run(*args, cwd=tmp_path)  # from outside the clone
     assert (runs / "t" / "checkpoint.pt").exists()
     again = run(*args, ok=False)
     assert again.returncode == 2 and "already exists" in again.stderr and "Traceback" not in again.stderr
@@ -116,15 +116,24 @@ def test_train_then_eval_a_run(tmp_path):
     run("figures", str(runs / "t"), "--out", str(figs))
     for name in ("fig1_convergence", "fig2_domain_naive", "fig3_single_domain_cost", "fig4_mean_std"):
         assert (figs / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    file = tmp_path / "file"
+    file.write_text("")
+    for bad, needle in ((["figures", str(runs / "t"), "--out", str(file)], "not a folder"),
+                        (["eval", str(runs / "t"), "--predicates", "ego"], "--predicates"),
+                        (["train", "--config", "quick", "--runs", str(file), "--name", "z"], "--runs")):
+        assert_one_line_error(run(*bad, ok=False), needle)
 
 
 def test_tune_then_eval_the_pool(tmp_path):
     runs = tmp_path / "runs"
-    args = ["tune", "--config", "configs/tune.toml", "--runs", str(runs), "--name", "g",
+    args = ["tune", "--runs", str(runs), "--name", "g",  # without --config: the built-in tune.toml
             "--set", "tune.rounds=1", "--set", "tune.steps=5", "--set", "train_domains.n=2", "--set", "heldout_domains.n=1"]
     args += [x for t in ("train_domains", "heldout_domains") for k in ("height", "width") for x in ("--set", f"{t}.{k}=40")]
-    out = run(*args).stdout
+    out = run(*args, cwd=tmp_path).stdout
     assert "round  0  tuned C" in out and "round  1" in out
+    figs = run("figures", str(runs / "g"), "--out", str(tmp_path / "figs"), ok=False)
+    assert_one_line_error(figs, "tuning run")
+    assert not (tmp_path / "figs").exists()  # refused before anything was created
     assert run(*args, ok=False).returncode == 2
     pool = runs / "g" / "pool.pt"
     from torchnav.world.maps import write_movingai
@@ -136,6 +145,8 @@ def test_tune_then_eval_the_pool(tmp_path):
         write_movingai(d, maps / f"{d.name}.map")
     res = json.loads(run("eval", str(pool), str(maps), "--json").stdout)
     assert len(res["domains"]) == 2 and res["summary"]["success_rate"] == 1.0
+    for bad in ("--best", "--predicates=ego"):
+        assert_one_line_error(run("eval", str(pool), str(maps), bad, ok=False), bad.split("=")[0])
     bad = run("tune", "--config", "configs/tune.toml", "--set", "tune.tau=0", "--runs", str(runs), ok=False)
     assert bad.returncode == 2 and "tune.tau" in bad.stderr and "Traceback" not in bad.stderr
 
@@ -159,10 +170,23 @@ def test_tune_then_eval_the_pool(tmp_path):
         (["eval", "no-such-pool.pt"], "no such pool file"),
         (["train", "--config", "nope.toml"], "no such file"),
         (["train", "--config", "configs/quick.toml", "--set", "learn.capacity=2"], "learn.capacity"),
+        (["train", "--set", "learn.capacity=2"], "configs/paper.toml: learn.capacity"),  # the default: paper
+        (["tune", "--set", "tune.lr=0"], "configs/tune.toml: tune.lr"),
+        (["train", "--config", "nosuch"], "built-in name: paper-as-written, paper, quick, single-as-written, single, tune"),
+        (["train", "--config", "configs"], "is a folder"),
+        (["maps", "--out", "/dev/null/x"], "/dev/null is not a folder"),
+        (["render", "--n", "1", "--out", "/dev/null/x.png"], "/dev/null is not a folder"),
+        (["naive", "--n", "1", "--device", "meta"], "'meta' holds no data"),
+        (["eval", "naive", "--n", "1", "--device", "meta"], "'meta' holds no data"),
+        (["train", "--config", "quick", "--device", "meta"], "'meta' holds no data"),
+        (["eval", "naive", "--n", "1", "--best"], "--best: needs a training run"),
     ],
 )
 def test_bad_input_exits_2_with_a_message(args, needle, tmp_path):
-    p = run(*args, ok=False, cwd=REPO)
+    assert_one_line_error(run(*args, ok=False, cwd=REPO), needle)
+
+
+def assert_one_line_error(p, needle):
     assert p.returncode == 2, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert needle in p.stderr and "Traceback" not in p.stderr
@@ -234,7 +258,7 @@ def test_eval_of_runs_shows_naive_and_genes_prints_rules(tmp_path):
     run("tune", "--config", "configs/tune.toml", "--runs", str(runs), "--name", "g", "--set", "tune.rounds=1",
         "--set", "tune.steps=2", *small)
     again = run("tune", "--config", "configs/tune.toml", "--runs", str(runs), "--name", "g", *small, ok=False)
-    assert again.returncode == 2 and "--overwrite" in again.stderr and "--resume" not in again.stderr
+    assert again.returncode == 2 and "--overwrite" in again.stderr and "--resume" in again.stderr
     for name in ("t", "g"):
         out = json.loads(run("eval", str(runs / name), "--heldout", "--json").stdout)
         assert len(out["naive"]["domains"]) == 1 and len(out["pools"][0]["domains"]) == 1
@@ -288,3 +312,119 @@ def test_progress_fits_the_terminal_and_gives_an_eta(columns, tmp_path):
     assert "%%" not in plain
     lines_with_bar = [line for line in plain.split("\n") if "train p" in line]
     assert len(lines_with_bar) <= 2, "the bar is redrawn in place, not printed once per generation"
+
+
+def test_run_files_that_are_binary_or_empty_are_refused(tmp_path):
+    (tmp_path / "bin.toml").write_bytes(b"\x7fELF\x02\x01\x01\x00\xff\xfe" + bytes(50))
+    (tmp_path / "empty.toml").write_text("# only a comment\n")
+    assert_one_line_error(run("train", "--config", str(tmp_path / "bin.toml"), ok=False), "is not a text file")
+    assert_one_line_error(run("tune", "--config", str(tmp_path / "empty.toml"), ok=False), "sets nothing")
+
+
+def test_failures_never_look_like_a_cost():
+    """At cap factor 1 no naive robot arrives: the metric's numbers stay (C = cap / |p*| = 1), but the
+    table says 'failed' and the summary says that no robot arrived."""
+    table = run("naive", "--n", "2", "--cap-factor", "1").stdout
+    rows = [line for line in table.splitlines() if line.startswith("office-")]
+    assert len(rows) == 2 and all("failed" in r and "1.000" not in r for r in rows)
+    assert "success 0%" in table and "NO ROBOT ARRIVED" in table and "no path cost" in table
+    out = json.loads(run("naive", "--n", "2", "--cap-factor", "1", "--json").stdout)
+    assert out["summary"]["mean_cost"] == 1.0 and out["summary"]["success_rate"] == 0.0
+
+
+def test_tables_align_wide_names(tmp_path):
+    (tmp_path / "办公室.txt").write_text("S...#\n.##.#\n....G\n")
+    (tmp_path / "b.txt").write_text("S....\n.##..\n....G\n")
+    from torchnav.cli import _width
+
+    for args in (["naive", str(tmp_path)], ["eval", "naive", str(tmp_path)]):
+        head, *rows = [x.rstrip() for x in run(*args).stdout.splitlines() if x.startswith(("domain", "b ", "办公室"))]
+        assert len(rows) == 2 and {_width(r) for r in rows} == {_width(head) - 4}, rows  # 'success' vs 'yes' 
+
+
+def test_genes_naive_and_version():
+    out = run("genes", "naive").stdout
+    assert out.count("IF 1.00 naive[") == 3 and "THEN left" in out
+    from importlib.metadata import version
+
+    p = run("--version")
+    assert p.stdout.strip() == f"torchnav {version('torchnav')}"
+
+
+def test_fusion_max_over_covering_genes_is_refused():
+    """Under max the heaviest w * c wins; the seeds' weights grow with credit while a covering gene's
+    stays near w_cover, so the pool would act as pi_0: refused, with the reason."""
+    from dataclasses import replace
+
+    import torch
+
+    from torchnav.cli import _refuse_max_over_keyed
+    from torchnav.errors import ConfigError
+    from torchnav.policy.genes import empty_keyed, naive_pool
+    from torchnav.policy.predicates import predicate_set
+
+    pool = naive_pool(predicate_set("paper", 10, 10))
+    pool = replace(pool, weight=torch.tensor([[26.9, 2.5, 2.0]]))
+    kg = empty_keyed(1, 4, [])
+    kg = replace(kg, alive=torch.tensor([[True, False, False, False]]), weight=torch.tensor([[1.5, 0.0, 0.0, 0.0]]))
+    keyed = replace(pool, keyed=kg)
+    with pytest.raises(ConfigError, match="act exactly as pi_0.*26.90.*1.50"):
+        _refuse_max_over_keyed(keyed, "max")
+    _refuse_max_over_keyed(keyed, "vote")
+    _refuse_max_over_keyed(pool, "max")  # no covering genes: max is the paper's pi_1
+
+
+def _tiny(*extra):
+    small = [x for t in ("train_domains", "heldout_domains") for k in ("height", "width") for x in ("--set", f"{t}.{k}=30")]
+    return [*small, "--set", "train_domains.n=1", "--set", "heldout_domains.n=1", *extra]
+
+
+def test_interrupted_tune_resumes_to_the_same_result(tmp_path, monkeypatch):
+    """Ctrl-C after round 0 keeps it (checkpointed before the progress callback); the message gives the
+    command, and resuming gives the history and pools of an uninterrupted run."""
+    import torch
+
+    from torchnav.learn import gradient
+    from torchnav.learn.runs import load_tune_checkpoint
+
+    args = ["tune", "--runs", str(tmp_path), *_tiny("--set", "tune.rounds=1", "--set", "tune.steps=3")]
+    run(*args, "--name", "a")
+    save = gradient.Tuner.save_checkpoint
+
+    def interrupt_after_round_0(self):
+        save(self)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(gradient.Tuner, "save_checkpoint", interrupt_after_round_0)
+    p = run(*args, "--name", "b", "--overwrite", ok=False)
+    assert p.returncode == 130 and "every finished round is in its checkpoint" in p.stderr
+    cmd = p.stderr.split("continue with: ")[1].split()
+    assert cmd[:2] == ["torchnav", "tune"] and cmd[-1] == "--resume" and "--overwrite" not in cmd
+    monkeypatch.setattr(gradient.Tuner, "save_checkpoint", save)
+    run(*cmd[1:])
+    strip = lambda h: [{k: v for k, v in m.items() if k != "seconds"} for m in h]  # noqa: E731
+    a, b = (json.loads((tmp_path / n / "history.json").read_text()) for n in "ab")
+    assert strip(a) == strip(b) and [m["round"] for m in b] == [0, 1]
+    ca, cb = (load_tune_checkpoint(tmp_path / n) for n in "ab")
+    for key in ("pool", "best_pool"):
+        assert all(torch.equal(ca[key][f], cb[key][f]) for f in ("alpha", "weight", "action", "alive", "active"))
+
+
+def test_interrupted_train_says_how_to_resume(tmp_path, monkeypatch):
+    """Ctrl-C before the first checkpoint: the same command again; after one: the command with --resume
+    (and without --overwrite, which --resume refuses)."""
+    from torchnav.learn import train
+
+    def interrupt(self, callback=None):
+        if self.run_dir.name == "later":
+            (self.run_dir / "checkpoint.pt").write_bytes(b"")  # as if a generation had been checkpointed
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train.Trainer, "train", interrupt)
+    args = ["train", "--config", "quick", "--runs", str(tmp_path), *_tiny()]
+    p = run(*args, "--name", "first", ok=False)
+    assert p.returncode == 130 and "nothing was finished yet" in p.stderr and "--resume" not in p.stderr
+    assert p.stderr.split("continue with: ")[1].split()[:4] == ["torchnav", "train", "--config", "quick"]
+    p = run(*args, "--name", "later", "--overwrite", ok=False)
+    assert "every finished generation is in its checkpoint" in p.stderr and p.stderr.rstrip().endswith("--name later --resume")
+    assert "--overwrite" not in p.stderr

@@ -639,7 +639,8 @@ class _Version(argparse.Action):
             import torchnav
 
             v = f"{torchnav.__version__} (not installed: run from a source tree)"
-        parser.exit(message=f"torchnav {v}\n")
+        print(f"torchnav {v}")
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
