@@ -47,14 +47,16 @@ def test_notebook_runs_and_shows_its_figures(name, tmp_path):
     if small is None:
         overrides = ["generations=1", "train_domains.n=2", "heldout_domains.n=1", "eval_every=1", "paths_every=1"]
         overrides += [f"{t}.{k}=40" for t in ("train_domains", "heldout_domains") for k in ("height", "width")]
-        small = (f"CONFIG = 'configs/quick.toml'\nOVERRIDES = {json.dumps(overrides)}\nRUNS = {str(tmp_path / 'runs')!r}\n"
+        small = (f"CONFIG = 'quick'\nOVERRIDES = {json.dumps(overrides)}\nRUNS = 'runs'\n"
                  "RUN_NAME = 'nb'\nTUNE_ROUNDS = 1\nCOVER_GENERATIONS = 2")
     params[0].source = small
     for c in nb.cells:
         if c.cell_type == "code":
             assert not c.outputs, f"{name}: outputs must be stripped in git"
-    assert any("figure" in c.metadata.get("tags", []) for c in nb.cells) or name == "02_policy.ipynb"
+    assert any("figure" in c.metadata.get("tags", []) for c in nb.cells)
     cwd = tmp_path / "elsewhere"  # not the notebooks folder: paths must not depend on the working directory
     cwd.mkdir()
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(cwd)}}).execute()
     assert figure_cells_without_png(nb) == [], f"{name}: figure cells without an image"
+    if name == "03_training.ipynb":  # runs go into runs/ of the working directory, never into the clone
+        assert sorted(x.name for x in (cwd / "runs").iterdir()) == ["nb", "nb-tune"]
