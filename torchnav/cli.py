@@ -2,8 +2,10 @@
 ``tune``, ``figures``.
 
 Map arguments are files or folders, or, without them, the built-in office set (``--n``, ``--seed``).
-Options may come before or after positional arguments. Bad input exits with status 2 and one line
-naming the file, line or option, never a traceback. Long work shows a progress bar (tqdm) on a
+``--config`` takes a run file shipped in the package by name (``paper``, the default of ``train``;
+``tune``, the default of ``tune``; ...) or a path. Options may come before or after positional
+arguments. Bad input exits with status 2 and one line naming the file, line or option, never a
+traceback; Ctrl-C in ``train`` or ``tune`` prints the command that continues the run. Long work shows a progress bar (tqdm) on a
 terminal and one line per generation or round otherwise.
 """
 

@@ -256,3 +256,28 @@ def test_tune_config_errors_name_the_key_and_file(tmp_path):
     with pytest.raises(ConfigError, match="learn.fusion"):
         Tuner(replace(_tiny_cfg(), learn=LearnConfig(fusion="max")))
     assert load_config("configs/tune.toml").tune.families == FAMS
+
+
+def test_tuner_resumes_to_the_result_of_an_uninterrupted_run(tmp_path):
+    """Interrupted after round 0 (its checkpoint is written before the callback) and resumed, a run
+    equals an uninterrupted one: history (but timings), tuned pool, best pool. A changed config is refused."""
+    from torchnav.learn.runs import load_tune_checkpoint
+
+    cfg = _tiny_cfg(steps=3, rounds=1)
+    straight = Tuner(cfg, tmp_path / "a").run()
+
+    def interrupt(m):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        Tuner(cfg, tmp_path / "b").run(callback=interrupt)
+    tuner = Tuner.resume(tmp_path / "b", cfg)
+    assert tuner.round == 1 and len(tuner.history) == 1
+    resumed = tuner.run()
+    strip = lambda h: [{k: v for k, v in m.items() if k != "seconds"} for m in h]  # noqa: E731
+    assert strip(resumed) == strip(straight)
+    a, b = load_tune_checkpoint(tmp_path / "a"), load_tune_checkpoint(tmp_path / "b")
+    for key in ("pool", "best_pool"):
+        assert torch.equal(a[key]["alpha"], b[key]["alpha"])
+    with pytest.raises(ConfigError, match="tune: differs from the checkpoint"):
+        Tuner.resume(tmp_path / "b", replace(cfg, tune=replace(cfg.tune, rounds=2)))

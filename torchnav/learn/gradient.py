@@ -338,7 +338,8 @@ class Tuner:
     @classmethod
     def resume(cls, run_dir, cfg=None) -> "Tuner":
         """Continue the run in ``run_dir`` from its ``tune-checkpoint.pt``. ``cfg`` (if given) must
-        equal the saved config except ``tune.rounds``."""
+        equal the saved config (``tune.rounds`` too: the last round is not tuned, so a finished run
+        cannot be extended to the result of a longer one)."""
         from torchnav.learn.config import from_dict
         from torchnav.learn.runs import check_resumable, load_tune_checkpoint
         from torchnav.policy.genes import pool_from_state_dict
@@ -346,7 +347,7 @@ class Tuner:
         run_dir = Path(run_dir)
         ck = load_tune_checkpoint(run_dir)
         saved = from_dict(ck["config"], source=str(run_dir))
-        cfg = saved if cfg is None else check_resumable(cfg, saved, run_dir, ("tune", "rounds"))
+        cfg = saved if cfg is None else check_resumable(cfg, saved, run_dir)
         tuner = cls(cfg, run_dir)
         load = lambda key: pool_from_state_dict(ck[key], source=str(run_dir)).to(tuner.device)  # noqa: E731
         tuner.pool, tuner.best, tuner.best_cost = load("pool"), load("best_pool"), list(ck["best_cost"])

@@ -48,18 +48,15 @@ def load_tune_checkpoint(run_dir) -> dict:
     return read_torch_file(Path(run_dir) / TUNE_CHECKPOINT, "tune checkpoint", TUNE_FORMAT)
 
 
-def check_resumable(cfg: TrainConfig, saved: TrainConfig, run_dir, free: tuple[str, ...]) -> TrainConfig:
-    """``cfg`` if it equals the checkpoint's config ``saved`` except the field ``free`` (a key path such
-    as ``("tune", "rounds")``, which may be raised to run longer); else ConfigError naming the first
+def check_resumable(cfg: TrainConfig, saved: TrainConfig, run_dir, free: tuple[str, ...] = ()) -> TrainConfig:
+    """``cfg`` if it equals the checkpoint's config ``saved``, except the top-level fields ``free`` (e.g.
+    ``generations``, which a training run may raise to run longer); else ConfigError naming the first
     field that differs."""
     from torchnav.learn.config import to_dict
 
     a, b = to_dict(cfg), to_dict(saved)
-    for d in (a, b):
-        inner = d
-        for key in free[:-1]:
-            inner = inner[key]
-        inner.pop(free[-1])
+    for key in free:
+        a.pop(key), b.pop(key)
     if a != b:
         diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
         raise ConfigError(diff[0], f"differs from the checkpoint's config in {run_dir} (resume needs the same config)")
