@@ -465,34 +465,6 @@ def _config_file(arg: str | None, default: str) -> Path:
     return path
 
 
-def _check_run_file(path: Path) -> None:
-    """Refuse what ``load_config`` would not say in one line: a folder, a binary file, and a file that
-    sets nothing (it would silently run the defaults). A TOML syntax error is left to ``load_config``,
-    which names the line."""
-    import tomllib
-
-    from torchnav.errors import ConfigError
-
-    if path.is_dir():
-        raise ConfigError("--config", f"{path} is a folder (expected a TOML run file)")
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise ConfigError("--config", f"no such file: {path}") from None
-    except OSError as e:
-        raise ConfigError("--config", f"cannot read {path}: {e.strerror}") from None
-    except UnicodeDecodeError as e:
-        raise ConfigError("--config", f"{path} is not a text file (byte {e.start} is not UTF-8; expected a TOML "
-                          "run file)") from None
-    try:
-        empty = not tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
-        return
-    if empty:
-        raise ConfigError("--config", f"{path} sets nothing (a run file must set at least one key, e.g. "
-                          "name = \"mine\"; or use a built-in one, e.g. --config quick)")
-
-
 def _run_config(args, default: str):
     """``(config, run name, run folder)`` of ``train``/``tune``: the TOML file (``default``, a built-in
     name, without ``--config``), ``--set`` and ``--device`` overrides, ``--name`` (default: the
@@ -503,7 +475,6 @@ def _run_config(args, default: str):
     from torchnav.learn.runs import check_run_dir, check_run_name
 
     path = _config_file(args.config, default)
-    _check_run_file(path)
     overrides = list(args.set or [])
     if args.device:
         overrides.append(f'device="{args.device}"')

@@ -420,14 +420,32 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return out
 
 
-def load_config(path, overrides: list[str] = ()) -> TrainConfig:
-    """Read a TOML run file, apply ``--set`` overrides, validate."""
+def read_run_file(path) -> dict:
+    """The table a TOML run file holds. A missing file, a folder, a binary file, a TOML syntax error
+    (with its line) and a file that sets nothing (it would silently run the defaults) raise
+    :class:`ConfigError` naming the file."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError("--config", f"{path} is a folder (expected a TOML run file)")
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise ConfigError("--config", f"no such file: {path}") from None
+    except OSError as e:
+        raise ConfigError("--config", f"cannot read {path}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError("--config", f"{path} is not a text file (byte {e.start} is not UTF-8; expected a TOML run file)") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError("toml", str(e), str(path)) from None
-    data = apply_overrides(data, list(overrides))
+    if not data:
+        raise ConfigError("--config", f"{path} sets nothing (a run file must set at least one key, e.g. "
+                          "name = \"mine\"; or use a built-in one, e.g. --config quick)")
+    return data
+
+
+def load_config(path, overrides: list[str] = ()) -> TrainConfig:
+    """Read a TOML run file (:func:`read_run_file`), apply ``--set`` overrides, validate."""
+    data = apply_overrides(read_run_file(path), list(overrides))
     return from_dict(data, source=str(path))

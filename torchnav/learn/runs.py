@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from torchnav.errors import ConfigError
-from torchnav.learn.config import TrainConfig, from_dict
+from torchnav.learn.config import TrainConfig, from_dict, to_dict
 from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict, read_torch_file
 
 CHECKPOINT = "checkpoint.pt"
@@ -53,8 +53,6 @@ def check_resumable(cfg: TrainConfig, saved: TrainConfig, run_dir, free: tuple[s
     """``cfg`` if it equals the checkpoint's config ``saved``, except the top-level fields ``free`` (e.g.
     ``generations``, which a training run may raise to run longer); else ConfigError naming the first
     field that differs."""
-    from torchnav.learn.config import to_dict
-
     a, b = to_dict(cfg), to_dict(saved)
     for key in free:
         a.pop(key), b.pop(key)

@@ -21,7 +21,7 @@ from torchnav.learn.config import TrainConfig, from_dict, to_dict
 from torchnav.learn.covering import CoverLedger, accept_covers, add_covers, frozen_zone, seed_margin_alpha
 from torchnav.learn.episode import EpisodeResult, EpisodeStats, learning_episode
 from torchnav.learn.genetic import evolve
-from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, CKPT_VERSION, load_checkpoint
+from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, CKPT_VERSION, check_resumable, load_checkpoint
 from torchnav.policy.genes import GenePool, atomic_save, empty_keyed, empty_pool, pool_from_state_dict, seed_naive, set_pool_slice
 from torchnav.policy.keys import view_hash_map
 from torchnav.policy.predicates import keyed_columns
@@ -126,14 +126,7 @@ class Trainer:
             raise ConfigError("checkpoint.version", f"is {ck.get('version')!r}; this torchnav resumes version {CKPT_VERSION} "
                               "(the run was made by an older torchnav: train it again)", source)
         saved = from_dict(ck["config"], source=source)
-        if cfg is not None:
-            a, b = to_dict(cfg), to_dict(saved)
-            a.pop("generations"), b.pop("generations")
-            if a != b:
-                diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
-                raise ConfigError(diff[0], f"differs from the checkpoint's config in {run_dir} (resume needs the same config)")
-        else:
-            cfg = saved
+        cfg = saved if cfg is None else check_resumable(cfg, saved, run_dir, free=("generations",))
         tr = cls(cfg, run_dir if run_dir.is_dir() else run_dir.parent, log=log, progress=progress)
         pool = pool_from_state_dict(ck["pool"], source=source)
         tr.pset.check_spec(pool.spec, source=source)
