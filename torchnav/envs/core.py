@@ -17,7 +17,7 @@ import torch
 from torchnav.errors import ConfigError
 from torchnav.policy.predicates import Egocentric, Observation
 from torchnav.world.env import EnvConfig, State, World, make_world, observe, step
-from torchnav.world.kernels import DC, DR
+from torchnav.world.headings import DC_NP, DR_NP, left_of, right_of
 from torchnav.world.planning import MemoryField
 
 REWARDS = ("cost", "supervised")
@@ -141,8 +141,8 @@ class NavBatch:
         s = self.state
         ahead, free = forward_cell(self.world, s.pos, s.heading)
         fwd = torch.where(free[:, None], ahead, s.pos)
-        rho = torch.stack([self._rho(fwd, s.heading), self._rho(s.pos, (s.heading + 3) % 4),
-                           self._rho(s.pos, (s.heading + 1) % 4)], 1)
+        rho = torch.stack([self._rho(fwd, s.heading), self._rho(s.pos, left_of(s.heading)),
+                           self._rho(s.pos, right_of(s.heading))], 1)
         return rho.argmin(1)  # first minimum: forward, left, right
 
     # ---------------------------------------------------------------------------------- observations
@@ -163,8 +163,8 @@ class NavBatch:
         window = self.ego(obs).to(torch.int8).view(self.num, k, k)
         d = (self.world.goal - s.pos).cpu().numpy()
         h = s.heading.cpu().numpy()
-        ahead = d[:, 0] * DR[h] + d[:, 1] * DC[h]
-        right = d[:, 0] * DR[(h + 1) % 4] + d[:, 1] * DC[(h + 1) % 4]
+        ahead = d[:, 0] * DR_NP[h] + d[:, 1] * DC_NP[h]
+        right = d[:, 0] * DR_NP[right_of(h)] + d[:, 1] * DC_NP[right_of(h)]
         out = {
             "window": window.cpu().numpy(),
             "heading": h.astype(np.int64),

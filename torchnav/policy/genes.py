@@ -14,7 +14,7 @@ from pathlib import Path
 
 import torch
 
-from torchnav.world.env import ACTIONS
+from torchnav.world.headings import ACTIONS
 from torchnav.errors import ConfigError
 
 POOL_FORMAT = "torchnav-genepool"

@@ -17,8 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-DR = np.array([-1, 0, 1, 0], dtype=np.int64)
-DC = np.array([0, 1, 0, -1], dtype=np.int64)
+from torchnav.world.headings import DC_NP, DR_NP
 
 _OPTS = dict(cache=True, nogil=True)
 
@@ -40,8 +39,8 @@ def deadend_one(mem, r, c, h, goal_r, goal_c, radius, max_cells, stamp, mark, qu
       ``max_cells``): 0.
     """
     H, W = mem.shape
-    ar = r + DR[h]
-    ac = c + DC[h]
+    ar = r + DR_NP[h]
+    ac = c + DC_NP[h]
     if ar < 0 or ar >= H or ac < 0 or ac >= W:
         return np.float32(1.0)
     if ar == goal_r and ac == goal_c:
@@ -67,8 +66,8 @@ def deadend_one(mem, r, c, h, goal_r, goal_c, radius, max_cells, stamp, mark, qu
         vr = v // W
         vc = v % W
         for k in range(4):
-            ur = vr + DR[k]
-            uc = vc + DC[k]
+            ur = vr + DR_NP[k]
+            uc = vc + DC_NP[k]
             if ur < 0 or ur >= H or uc < 0 or uc >= W:
                 continue
             u = ur * W + uc

@@ -61,6 +61,7 @@ from torch import nn
 
 from torchnav.policy import predicate_kernels
 from torchnav.errors import ConfigError
+from torchnav.world.headings import ACTIONS, DC, DR, HEADINGS, heading_steps, left_of, right_of
 
 __all__ = [
     "DeadEnd",
@@ -70,7 +71,6 @@ __all__ = [
     "Family",
     "Goal",
     "Heading",
-    "HEADING_NAMES",
     "Naive",
     "Observation",
     "Obstacles",
@@ -83,10 +83,6 @@ __all__ = [
     "predicate_set",
 ]
 
-HEADING_NAMES = ("north", "east", "south", "west")
-ACTION_NAMES = ("forward", "left", "right")
-_DR = (-1, 0, 1, 0)
-_DC = (0, 1, 0, -1)
 DEADEND_SERIAL_MAX = 256  # batches up to this size search dead ends on one thread (see world.planning.SERIAL_MAX)
 
 
@@ -348,8 +344,8 @@ class Heading(Family):
 
     def __init__(self):
         super().__init__()
-        self.names = [f"heading[{d}]" for d in HEADING_NAMES]
-        table = torch.tensor([[_DR[h] * _DR[j] + _DC[h] * _DC[j] for j in range(4)] for h in range(4)],
+        self.names = [f"heading[{d}]" for d in HEADINGS]
+        table = torch.tensor([[DR[h] * DR[j] + DC[h] * DC[j] for j in range(4)] for h in range(4)],
                              dtype=torch.float32)
         self.register_buffer("table", table, persistent=False)
 
@@ -392,7 +388,7 @@ class Naive(Family):
 
     def __init__(self):
         super().__init__()
-        self.names = [f"naive[{a}]" for a in ACTION_NAMES]
+        self.names = [f"naive[{a}]" for a in ACTIONS]
 
     def forward(self, obs: Observation) -> torch.Tensor:
         """``[B, 3] float32``."""
@@ -404,8 +400,8 @@ def _ahead(obs: Observation):
     """Cell ahead ``(ar, ac) [B]`` (unclamped) and its in-grid mask ``[B] bool``."""
     H, W = obs.memory.shape[1:]
     dev = obs.heading.device
-    dr = torch.tensor(_DR, device=dev)[obs.heading]
-    dc = torch.tensor(_DC, device=dev)[obs.heading]
+    DR_T, DC_T = heading_steps(dev)
+    dr, dc = DR_T[obs.heading], DC_T[obs.heading]
     ar = obs.pos[:, 0] + dr
     ac = obs.pos[:, 1] + dc
     inb = (ar >= 0) & (ar < H) & (ac >= 0) & (ac < W)
@@ -573,10 +569,9 @@ class Obstacles(Family):
         dev = obs.memory.device
         if self.kmax == 0:
             return torch.full((B, 3), -1.0, device=dev)
-        dr = torch.tensor(_DR, device=dev)
-        dc = torch.tensor(_DC, device=dev)
+        dr, dc = heading_steps(dev)
         h = obs.heading
-        dirs = torch.stack([h, (h + 3) % 4, (h + 1) % 4], dim=1)  # [B, 3]
+        dirs = torch.stack([h, left_of(h), right_of(h)], dim=1)  # [B, 3]
         ks = self.ks.to(dev)
         r = obs.pos[:, 0, None, None] + dr[dirs][:, :, None] * ks  # [B, 3, k]
         c = obs.pos[:, 1, None, None] + dc[dirs][:, :, None] * ks
@@ -612,8 +607,8 @@ class Egocentric(Family):
         o = torch.tensor(offs, dtype=torch.int64)  # [K, 2]
         world = []
         for h in range(4):
-            f = torch.tensor([_DR[h], _DC[h]])
-            q = torch.tensor([_DR[(h + 1) % 4], _DC[(h + 1) % 4]])
+            f = torch.tensor([DR[h], DC[h]])
+            q = torch.tensor([DR[right_of(h)], DC[right_of(h)]])
             world.append(-o[:, 0:1] * f + o[:, 1:2] * q)
         self.register_buffer("world_offsets", torch.stack(world), persistent=False)  # [4, K, 2]
 

@@ -2,6 +2,7 @@
 
 Bottom layer of torchnav (it imports nothing of the package but :mod:`torchnav.errors`):
 
+* :mod:`~torchnav.world.headings` the heading/action table (steps, names, turn rule) every layer uses
 * :mod:`~torchnav.world.domain`   one navigation problem (true grid, start, goal, heading)
 * :mod:`~torchnav.world.maps`     Moving AI ``.map``/``.scen``, ASCII and ROS YAML + PGM files
 * :mod:`~torchnav.world.office`   the seeded office-floor generator (the default domains)

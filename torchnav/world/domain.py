@@ -11,9 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from torchnav.errors import MapFormatError
+from torchnav.world.headings import HEADINGS, SOUTH
 
-HEADINGS = ("north", "east", "south", "west")
-SOUTH = 2
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,6 @@ Every tensor lives on ``world.device``. Shapes use the package glossary (``B, H,
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -19,11 +18,10 @@ import numpy as np
 import torch
 
 from torchnav.world import kernels
+from torchnav.world.headings import ACTIONS, FORWARD, LEFT, RIGHT, heading_steps, turn
 from torchnav.world.domain import Domain
 from torchnav.errors import ConfigError, MapFormatError
 
-FORWARD, LEFT, RIGHT = 0, 1, 2
-ACTIONS = ("forward", "left", "right")
 VISIONS = ("paper", "disk")
 
 
@@ -226,16 +224,6 @@ def make_world(domains: Sequence[Domain], config: EnvConfig = EnvConfig(), devic
     )
 
 
-_DR = (-1, 0, 1, 0)
-_DC = (0, 1, 0, -1)
-
-
-@functools.lru_cache(maxsize=None)
-def _dirs(device):
-    """``([4], [4]) int64`` row and column step of each heading on ``device`` (built once per device)."""
-    return torch.tensor(_DR, device=device), torch.tensor(_DC, device=device)
-
-
 def observe(world: World, memory: torch.Tensor, pos: torch.Tensor) -> tuple[torch.Tensor, Seen]:
     """Impose the vision from ``pos [B, 2]`` on ``memory [B, H, W] int8``; returns ``(new memory, Seen)``."""
     B, H, W = memory.shape
@@ -276,7 +264,7 @@ def forward_cell(world: World, pos: torch.Tensor, heading: torch.Tensor) -> tupl
     """The cell ahead of each robot and whether a forward can enter it (on the grid and free on the
     true map): ``(cell [B, 2] int64, free [B] bool)`` for ``pos [B, 2]``, ``heading [B]``."""
     B, H, W = world.occupied.shape
-    dr, dc = _dirs(pos.device)
+    dr, dc = heading_steps(pos.device)
     tr = pos[:, 0] + dr[heading]
     tc = pos[:, 1] + dc[heading]
     inb = (tr >= 0) & (tr < H) & (tc >= 0) & (tc < W)
@@ -300,8 +288,7 @@ def step(world: World, state: State, actions: torch.Tensor) -> tuple[State, Seen
     ahead, free = forward_cell(world, state.pos, h)
     move = active & (a == FORWARD) & free
     pos = torch.where(move[:, None], ahead, state.pos)
-    turn = torch.where(a == LEFT, 3, torch.where(a == RIGHT, 1, 0))
-    heading = torch.where(active, (h + turn) % 4, h)
+    heading = torch.where(active, turn(h, a), h)
     steps = state.steps + active.to(torch.int64)
     memory, seen = observe(world, state.memory, pos)
     at_goal = (pos == world.goal).all(dim=1)

@@ -5,9 +5,9 @@ incremental repair of a distance field when cells change. Every kernel works on 
 torch tensor's ``.numpy()`` shares its memory) and has a batched ``prange`` twin.
 
 State space: ``(r, c, h)`` with headings ``0 = N, 1 = E, 2 = S, 3 = W``. From ``(r, c, h)`` the
-actions lead to: forward ``(r + DR[h], c + DC[h], h)`` if that cell is free (else the state itself),
-left ``(r, c, (h + 3) % 4)``, right ``(r, c, (h + 1) % 4)``. Distances count actions to reach *any*
-state on the goal cell; states on occupied cells have distance ``INF``.
+actions lead to (:mod:`torchnav.world.headings`): forward ``(r + DR[h], c + DC[h], h)`` if that cell is
+free (else the state itself), left ``(r, c, (h + 3) % 4)``, right ``(r, c, (h + 1) % 4)``. Distances count
+actions to reach *any* state on the goal cell; states on occupied cells have distance ``INF``.
 
 Arrays: ``occ [H, W] uint8`` (nonzero = occupied), ``dist [H, W, 4] int32``.
 """
@@ -19,9 +19,9 @@ import heapq
 import numpy as np
 from numba import njit, prange
 
+from torchnav.world.headings import DC_NP, DR_NP, left_of_jit, right_of_jit
+
 INF = np.int32(1 << 30)
-DR = np.array([-1, 0, 1, 0], dtype=np.int64)
-DC = np.array([0, 1, 0, -1], dtype=np.int64)
 
 _OPTS = dict(cache=True, nogil=True)
 
@@ -51,13 +51,13 @@ def bfs_into(occ, goal_r, goal_c, dist, queue):
         c = cell - r * W
         d = dist[r, c, h] + 1
         # predecessors by a turn: (h+1) turned left gives h, (h+3) turned right gives h
-        for hp in ((h + 1) % 4, (h + 3) % 4):
+        for hp in (right_of_jit(h), left_of_jit(h)):
             if dist[r, c, hp] > d:
                 dist[r, c, hp] = d
                 queue[tail] = (r * W + c) * 4 + hp
                 tail += 1
-        pr = r - DR[h]
-        pc = c - DC[h]
+        pr = r - DR_NP[h]
+        pc = c - DC_NP[h]
         if 0 <= pr < H and 0 <= pc < W and occ[pr, pc] == 0 and dist[pr, pc, h] > d:
             dist[pr, pc, h] = d
             queue[tail] = (pr * W + pc) * 4 + h
@@ -77,18 +77,18 @@ def bfs_batch(occ, goals, dist):
 def naive_action(occ, dist, r, c, h):
     """First action of a shortest plan from ``(r, c, h)``; ties go forward, then left, then right."""
     H, W = occ.shape
-    fr = r + DR[h]
-    fc = c + DC[h]
+    fr = r + DR_NP[h]
+    fc = c + DC_NP[h]
     if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
         best = dist[fr, fc, h]
     else:
         best = dist[r, c, h]  # a blocked forward leaves the state unchanged
     a = 0
-    dl = dist[r, c, (h + 3) % 4]
+    dl = dist[r, c, left_of_jit(h)]
     if dl < best:
         best = dl
         a = 1
-    if dist[r, c, (h + 1) % 4] < best:
+    if dist[r, c, right_of_jit(h)] < best:
         a = 2
     return a
 
@@ -97,12 +97,12 @@ def naive_action(occ, dist, r, c, h):
 def _has_support(occ, dist, mark, r, c, h, W, H):
     """True when some unmarked successor of (r, c, h) has distance exactly one less."""
     want = dist[r, c, h] - 1
-    fr = r + DR[h]
-    fc = c + DC[h]
+    fr = r + DR_NP[h]
+    fc = c + DC_NP[h]
     if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
         if mark[(fr * W + fc) * 4 + h] == 0 and dist[fr, fc, h] == want:
             return True
-    for hs in ((h + 3) % 4, (h + 1) % 4):
+    for hs in (left_of_jit(h), right_of_jit(h)):
         if mark[(r * W + c) * 4 + hs] == 0 and dist[r, c, hs] == want:
             return True
     return False
@@ -172,15 +172,15 @@ def _settle(occ, dist, mark, inv, n_inv, tent, fifo_s, fifo_d):
             continue
         mark[s] = 2
         d = val + 1
-        for hp in ((h + 1) % 4, (h + 3) % 4):
+        for hp in (right_of_jit(h), left_of_jit(h)):
             sp = (r * W + c) * 4 + hp
             if mark[sp] == 1 and dist[r, c, hp] > d:
                 dist[r, c, hp] = d
                 fifo_s[f_tail] = sp
                 fifo_d[f_tail] = d
                 f_tail += 1
-        pr = r - DR[h]
-        pc = c - DC[h]
+        pr = r - DR_NP[h]
+        pc = c - DC_NP[h]
         if 0 <= pr < H and 0 <= pc < W and occ[pr, pc] == 0:
             sp = (pr * W + pc) * 4 + h
             if mark[sp] == 1 and dist[pr, pc, h] > d:
@@ -223,14 +223,14 @@ def repair_blocked(occ, dist, cells, n_cells, mark, inv, tent, fifo_s, fifo_d):
         dv1 = dist[r, c, h] + 1
         # predecessors of v by a turn live in the same cell: if the cell is blocked they are marked
         if occ[r, c] == 0:
-            for hp in ((h + 1) % 4, (h + 3) % 4):
+            for hp in (right_of_jit(h), left_of_jit(h)):
                 sp = (r * W + c) * 4 + hp
                 if mark[sp] == 0 and dist[r, c, hp] == dv1 and not _has_support(occ, dist, mark, r, c, hp, W, H):
                     mark[sp] = 1
                     inv[n_inv] = sp
                     n_inv += 1
-        pr = r - DR[h]
-        pc = c - DC[h]
+        pr = r - DR_NP[h]
+        pc = c - DC_NP[h]
         if 0 <= pr < H and 0 <= pc < W and occ[pr, pc] == 0:
             sp = (pr * W + pc) * 4 + h
             if mark[sp] == 0 and dist[pr, pc, h] == dv1 and not _has_support(occ, dist, mark, pr, pc, h, W, H):
@@ -252,11 +252,11 @@ def repair_blocked(occ, dist, cells, n_cells, mark, inv, tent, fifo_s, fifo_d):
         if occ[r, c]:
             continue
         best = INF
-        fr = r + DR[h]
-        fc = c + DC[h]
+        fr = r + DR_NP[h]
+        fc = c + DC_NP[h]
         if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0 and mark[(fr * W + fc) * 4 + h] == 0:
             best = min(best, dist[fr, fc, h] + 1)
-        for hs in ((h + 3) % 4, (h + 1) % 4):
+        for hs in (left_of_jit(h), right_of_jit(h)):
             if mark[(r * W + c) * 4 + hs] == 0:
                 best = min(best, dist[r, c, hs] + 1)
         dist[r, c, h] = min(best, INF)
@@ -298,11 +298,11 @@ def repair_freed(occ, dist, cells, n_cells, mark, ring):
         c = cell - r * W
         # pull: best value from the successors (needed for freed states, harmless for others)
         best = dist[r, c, h]
-        fr = r + DR[h]
-        fc = c + DC[h]
+        fr = r + DR_NP[h]
+        fc = c + DC_NP[h]
         if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
             best = min(best, dist[fr, fc, h] + 1)
-        for hs in ((h + 3) % 4, (h + 1) % 4):
+        for hs in (left_of_jit(h), right_of_jit(h)):
             best = min(best, dist[r, c, hs] + 1)
         if best < dist[r, c, h]:
             dist[r, c, h] = best
@@ -312,7 +312,7 @@ def repair_freed(occ, dist, cells, n_cells, mark, ring):
             continue
         d = d + 1
         # push: predecessors that improve through this state
-        for hp in ((h + 1) % 4, (h + 3) % 4):
+        for hp in (right_of_jit(h), left_of_jit(h)):
             if dist[r, c, hp] > d:
                 dist[r, c, hp] = d
                 n_changed += 1
@@ -321,8 +321,8 @@ def repair_freed(occ, dist, cells, n_cells, mark, ring):
                     mark[sp] = 1
                     ring[(head + size) % n] = sp
                     size += 1
-        pr = r - DR[h]
-        pc = c - DC[h]
+        pr = r - DR_NP[h]
+        pc = c - DC_NP[h]
         if 0 <= pr < H and 0 <= pc < W and occ[pr, pc] == 0 and dist[pr, pc, h] > d:
             dist[pr, pc, h] = d
             n_changed += 1
@@ -434,8 +434,8 @@ def label_regions(occ):
                 r = cell // W
                 c = cell % W
                 for h in range(4):
-                    rr = r + DR[h]
-                    cc = c + DC[h]
+                    rr = r + DR_NP[h]
+                    cc = c + DC_NP[h]
                     if 0 <= rr < H and 0 <= cc < W and occ[rr, cc] == 0 and labels[rr, cc] < 0:
                         labels[rr, cc] = n
                         stack[top] = rr * W + cc
@@ -449,14 +449,14 @@ def apply_action(occ, r, c, h, a):
     """The transition: ``(r, c, h)`` after action ``a`` on ``occ [H, W]`` (a blocked forward stays put)."""
     H, W = occ.shape
     if a == 0:
-        fr = r + DR[h]
-        fc = c + DC[h]
+        fr = r + DR_NP[h]
+        fc = c + DC_NP[h]
         if 0 <= fr < H and 0 <= fc < W and occ[fr, fc] == 0:
             return fr, fc, h
         return r, c, h
     if a == 1:
-        return r, c, (h + 3) % 4
-    return r, c, (h + 1) % 4
+        return r, c, left_of_jit(h)
+    return r, c, right_of_jit(h)
 
 
 @njit(**_OPTS)
@@ -597,11 +597,11 @@ def cautious_field(mem, goal_r, goal_c, unknown_cost, dist):
         if d > dist[r, c, h]:
             continue
         nd = d + 1.0
-        for h2 in ((h + 1) % 4, (h + 3) % 4):  # (r, c, h2) turns into (r, c, h)
+        for h2 in (right_of_jit(h), left_of_jit(h)):  # (r, c, h2) turns into (r, c, h)
             if nd < dist[r, c, h2]:
                 dist[r, c, h2] = nd
                 heapq.heappush(heap, (nd, r, c, h2))
-        pr, pc = r - DR[h], c - DC[h]  # (pr, pc, h) moves forward into (r, c)
+        pr, pc = r - DR_NP[h], c - DC_NP[h]  # (pr, pc, h) moves forward into (r, c)
         if 0 <= pr < H and 0 <= pc < W and mem[pr, pc] != 1:
             w = unknown_cost if (mem[r, c] == 0 and not (r == goal_r and c == goal_c)) else 1.0
             nd = d + w
@@ -618,14 +618,14 @@ def cautious_action(mem, dist, r, c, h, goal_r, goal_c, unknown_cost):
     H, W = mem.shape
     best = np.inf
     a = 0
-    tr, tc = r + DR[h], c + DC[h]
+    tr, tc = r + DR_NP[h], c + DC_NP[h]
     if 0 <= tr < H and 0 <= tc < W and mem[tr, tc] != 1:
         unknown = mem[tr, tc] == 0 and not (tr == goal_r and tc == goal_c)
         best = (unknown_cost if unknown else 1.0) + dist[tr, tc, h]
-    left = 1.0 + dist[r, c, (h + 3) % 4]
+    left = 1.0 + dist[r, c, left_of_jit(h)]
     if left < best:
         best, a = left, 1
-    right = 1.0 + dist[r, c, (h + 1) % 4]
+    right = 1.0 + dist[r, c, right_of_jit(h)]
     if right < best:
         a = 2
     return a

@@ -20,10 +20,9 @@ import torch
 
 from torchnav.world import kernels
 from torchnav.world.env import Seen, State, World
+from torchnav.world.headings import heading_steps, left_of, right_of
 
 INF = int(kernels.INF)
-_DR_T = torch.from_numpy(kernels.DR)  # [4] row step of each heading (CPU, where the fields live)
-_DC_T = torch.from_numpy(kernels.DC)
 
 
 # A numba thread launch costs about 0.35 ms on this project's 2-core machine, more than the repairs of
@@ -162,8 +161,8 @@ class MemoryField:
         B = pos.shape[0]
         H, W = self.occ.shape[1:]
         b = torch.arange(B)
-        dr = _DR_T[h]
-        dc = _DC_T[h]
+        DR, DC = heading_steps(h.device)  # the fields live on the CPU
+        dr, dc = DR[h], DC[h]
         fr, fc = pos[:, 0] + dr, pos[:, 1] + dc
         inb = (fr >= 0) & (fr < H) & (fc >= 0) & (fc < W)
         frc, fcc = fr.clamp(0, H - 1), fc.clamp(0, W - 1)
@@ -172,8 +171,8 @@ class MemoryField:
         d = self.dist_t
         here = d[b, pos[:, 0], pos[:, 1]]  # [B, 4]
         fwd = torch.where(free, d[b, frc, fcc, h], here[b, h])
-        left = here[b, (h + 3) % 4]
-        right = here[b, (h + 1) % 4]
+        left = here[b, left_of(h)]
+        right = here[b, right_of(h)]
         cand = torch.stack([fwd, left, right], dim=1)
         return cand.argmin(dim=1).to(torch.int64).to(state.pos.device)  # first minimum: F, L, R
 
