@@ -134,7 +134,7 @@ def test_counterfactual_credit_by_hand():
 
 
 def test_regret_and_the_counterfactual_pay_on_the_trap_map():
-    from torchnav.learn.gradient import next_states
+    from torchnav.world.env import next_states
     from torchnav.learn.credit import field_at
 
     world = make_world([parse_ascii(TRAP)])

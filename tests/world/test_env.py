@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from conftest import random_domain
 from torchnav.world.domain import make_domain
-from torchnav.world.env import Env, EnvConfig, episode_cost, make_world, reset, step, vision_offsets
+from torchnav.world.env import Env, EnvConfig, episode_cost, make_world, next_states, reset, step, vision_offsets
 from torchnav.errors import ConfigError, MapFormatError
 
 F, L, R = 0, 1, 2
@@ -28,6 +28,27 @@ def test_vision_stencil_sizes():
     assert len(vision_offsets(1, "paper")) == 5
     offs = {tuple(x) for x in vision_offsets(5, "paper").tolist()}
     assert (2, 1) in offs and (2, 2) not in offs and (0, 3) not in offs
+
+
+def test_next_states_by_hand():
+    #   . # .
+    #   . . .     goal (1, 2); four robots on one map, each state worked out by hand
+    d = _dom([".#.", "..."], (1, 0), (1, 2))
+    world = make_world([d] * 4)
+    pos = torch.tensor([[0, 0], [0, 0], [1, 1], [1, 0]])
+    heading = torch.tensor([1, 0, 0, 3])  # east into the wall, north off the grid, north into the wall, west off
+    p3, h3 = next_states(world, pos, heading)
+    assert p3.shape == (4, 3, 2) and h3.shape == (4, 3)
+    # forward is blocked for all four: every successor stays on its cell
+    assert (p3 == pos[:, None, :]).all()
+    # forward keeps the heading, left is (h + 3) % 4, right (h + 1) % 4
+    assert h3.tolist() == [[1, 0, 2], [0, 3, 1], [0, 3, 1], [3, 2, 0]]
+    # free forwards: (1, 0) east -> (1, 1); (0, 0) south -> (1, 0); (1, 1) east -> (1, 2), the goal
+    p3, h3 = next_states(make_world([d] * 3), torch.tensor([[1, 0], [0, 0], [1, 1]]),
+                         torch.tensor([1, 2, 1]))
+    assert p3[:, 0].tolist() == [[1, 1], [1, 0], [1, 2]]
+    assert p3[:, 1].tolist() == p3[:, 2].tolist() == [[1, 0], [0, 0], [1, 1]]  # turns do not move
+    assert h3.tolist() == [[1, 0, 2], [2, 1, 3], [1, 0, 2]]
 
 
 def test_scripted_moves_on_a_hand_drawn_map():

@@ -32,6 +32,7 @@ from torchnav.errors import ConfigError
 from torchnav.learn.config import TuneConfig
 from torchnav.policy.fusion import A
 from torchnav.policy.genes import GenePool, empty_pool, sample_alpha, seed_naive
+from torchnav.world.env import next_states
 
 NO_VOTE = -1.0  # the soft score of an action nobody votes for: below every real vote (c > 0)
 
@@ -78,18 +79,6 @@ def pool_conditions(alpha: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 # --------------------------------------------------------------------------------------------------
 # the targets
 # --------------------------------------------------------------------------------------------------
-def next_states(world, pos: torch.Tensor, heading: torch.Tensor):
-    """The state after each action from ``(pos [B, 2], heading [B])`` on the true map:
-    ``(pos [B, 3, 2], heading [B, 3])`` for forward, left, right (a blocked forward stays)."""
-    from torchnav.world.env import forward_cell
-
-    ahead, free = forward_cell(world, pos, heading)
-    fwd = torch.where(free[:, None], ahead, pos)
-    p3 = torch.stack([fwd, pos, pos], 1)
-    h3 = torch.stack([heading, (heading + 3) % 4, (heading + 1) % 4], 1)
-    return p3, h3
-
-
 def action_regret(world, pos: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
     """``[B, 3] float32`` the true-map regret of forward, left, right at ``(pos [B, 2], heading [B])``:
     ``rho(s'_a) - min_a' rho(s'_a')``, with ``rho`` the state distance to the goal (docs/model.md, section 2). The best

@@ -101,7 +101,7 @@ def learning_episode(world: World, pset, pool: GenePool, cfg: TrainConfig, gener
     :func:`~torchnav.policy.keys.view_hash_map`, which a caller running many episodes on one world
     computes once.
     """
-    from torchnav.learn.gradient import next_states
+    from torchnav.world.env import next_states
 
     lc = cfg.learn
     P, G, _ = pool.shape

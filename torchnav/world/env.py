@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from torchnav.world import kernels
-from torchnav.world.headings import ACTIONS, FORWARD, LEFT, RIGHT, heading_steps, turn
+from torchnav.world.headings import ACTIONS, FORWARD, LEFT, RIGHT, heading_steps, left_of, right_of, turn
 from torchnav.world.domain import Domain
 from torchnav.errors import ConfigError, MapFormatError
 
@@ -272,6 +272,16 @@ def forward_cell(world: World, pos: torch.Tensor, heading: torch.Tensor) -> tupl
     return torch.stack([tr, tc], dim=1), free
 
 
+def next_states(world: World, pos: torch.Tensor, heading: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The state after each action from ``(pos [B, 2], heading [B])`` on the true map:
+    ``(pos [B, 3, 2], heading [B, 3])`` for forward, left, right (a blocked forward stays)."""
+    ahead, free = forward_cell(world, pos, heading)
+    fwd = torch.where(free[:, None], ahead, pos)
+    p3 = torch.stack([fwd, pos, pos], 1)
+    h3 = torch.stack([heading, left_of(heading), right_of(heading)], 1)
+    return p3, h3
+
+
 def step(world: World, state: State, actions: torch.Tensor) -> tuple[State, Seen]:
     """Apply ``actions [B] int64`` (0 forward, 1 left, 2 right) to every robot that is not done.
 
@@ -328,5 +338,5 @@ class Env:
 
 __all__ = [
     "ACTIONS", "Env", "EnvConfig", "FORWARD", "LEFT", "RIGHT", "Seen", "State", "World",
-    "episode_cost", "make_world", "observe", "pad_domains", "reset", "resolve_device", "step", "vision_offsets",
+    "episode_cost", "make_world", "next_states", "observe", "pad_domains", "reset", "resolve_device", "step", "vision_offsets",
 ]
