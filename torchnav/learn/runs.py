@@ -15,8 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from torchnav.errors import ConfigError
+from torchnav.files import read_torch_file
 from torchnav.learn.config import TrainConfig, from_dict
-from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict, read_torch_file
+from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict
 
 CHECKPOINT = "checkpoint.pt"
 CKPT_FORMAT = "torchnav-checkpoint"

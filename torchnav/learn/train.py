@@ -16,6 +16,7 @@ from pathlib import Path
 import torch
 
 from torchnav.errors import ConfigError
+from torchnav.files import atomic_save
 from torchnav.learn.config import TrainConfig, from_dict, to_dict
 from torchnav.learn.covering import (
     accept_covers, add_covers, hindsight_chain, is_proposable, keyed_death, keyed_zone, seed_margin_alpha,
@@ -27,7 +28,7 @@ from torchnav.learn.credit import (
 from torchnav.learn.genetic import apply_death, evolve, select_zones
 from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, load_checkpoint
 from torchnav.policy.genes import (
-    ROLE_DILUTER, GenePool, atomic_save, empty_keyed, empty_pool, joint, pool_from_state_dict, seed_naive, set_pool_slice,
+    ROLE_DILUTER, GenePool, empty_keyed, empty_pool, joint, pool_from_state_dict, seed_naive, set_pool_slice,
 )
 from torchnav.policy.rollout import Rollout, evaluate_pools, pool_major
 from torchnav.world.env import World, make_world, resolve_device

@@ -7,8 +7,6 @@ used ones), so the genetic operators reuse slots and never reallocate in the hot
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -16,6 +14,7 @@ import torch
 
 from torchnav.world.headings import ACTIONS
 from torchnav.errors import ConfigError
+from torchnav.files import atomic_save, read_torch_file
 
 POOL_FORMAT = "torchnav-genepool"
 
@@ -318,48 +317,9 @@ def check_spec(pool: GenePool, pset, source: str = "pool") -> None:
             )
 
 
-def atomic_save(obj, path) -> Path:
-    """``torch.save`` to a temporary file in the same folder, then rename: a crash never leaves half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 def save_pool(pool: GenePool, path) -> Path:
     """Write a pool file (atomically)."""
     return atomic_save({"format": POOL_FORMAT, "version": 1, "pool": pool.state_dict()}, path)
-
-
-def read_torch_file(path, what: str, fmt) -> dict:
-    """Read a torchnav file written by :func:`atomic_save` and check its ``format`` tag (``fmt``: one
-    tag, or a tuple of accepted tags).
-
-    Anything else (a missing file, a folder, a text file, a picture, a truncated or foreign torch
-    file) raises ConfigError with one line naming ``path`` and what was expected (``what``).
-    """
-    path = Path(path)
-    if not path.exists():
-        raise ConfigError(what, f"no such {what} file: {path}")
-    if not path.is_file():
-        raise ConfigError(what, f"{path} is not a file (expected a torchnav {what} file)")
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception:  # truncated, not a torch file at all, or a pickle with foreign objects
-        raise ConfigError(what, f"cannot read {path}: not a torchnav {what} file (truncated, or another format)") from None
-    if not isinstance(obj, dict) or obj.get("format") not in ((fmt,) if isinstance(fmt, str) else tuple(fmt)):
-        raise ConfigError(what, f"{path} is not a torchnav {what} file")
-    return obj
 
 
 def load_pool(path, pset=None, device="cpu") -> GenePool:
@@ -443,8 +403,8 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
 
 
 __all__ = [
-    "GenePool", "KeyedGenes", "ROLE_COVER", "ROLE_DILUTER", "atomic_save", "check_pool", "check_spec", "describe",
+    "GenePool", "KeyedGenes", "ROLE_COVER", "ROLE_DILUTER", "check_pool", "check_spec", "describe",
     "empty_keyed", "empty_pool", "joint", "keyed_from_state_dict", "load_pool", "naive_alpha", "naive_pool",
-    "pool_from_state_dict", "read_torch_file", "sample_alpha", "save_pool", "seed_naive", "set_pool_slice",
+    "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "set_pool_slice",
     "transfer_pool",
 ]

@@ -17,6 +17,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from torchnav.files import atomic_write_json
+
 
 class RunLogger:
     """A :class:`torch.utils.tensorboard.SummaryWriter` with the run's tag layout.
@@ -47,7 +49,7 @@ class RunLogger:
         self.writer.add_text("config", table, 0)
         hp = {k: (v if isinstance(v, (int, float, str, bool)) else json.dumps(v)) for k, v in flat.items()}
         self.writer.add_hparams(hp, {"hparam/final_mean_cost": 0.0}, run_name="hparams")
-        (self.run_dir / "config.json").write_text(json.dumps(d, indent=2))
+        atomic_write_json(d, self.run_dir / "config.json")
 
     def log_generation(self, m: dict, pool, names, pool_names, domain_names) -> None:
         from torchnav.policy.genes import describe

@@ -1,0 +1,77 @@
+"""torchnav's file helpers: atomic writes and checked reads (layer 0, beside :mod:`torchnav.errors`).
+
+Every file torchnav writes goes through :func:`atomic_save` (torch objects: pools, checkpoints) or
+:func:`atomic_write_text` / :func:`atomic_write_json` (map files, run configs): the bytes go to a
+temporary file in the target's folder, which is then renamed over the target, so a crash never leaves
+half a file. :func:`read_torch_file` reads a torch file back and turns every way it can fail into one
+:class:`~torchnav.errors.ConfigError` line naming the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Callable
+
+import torch
+
+from torchnav.errors import ConfigError
+
+
+def _atomic_write(path, write: Callable, mode: str) -> Path:
+    """Call ``write(f)`` on a temporary file (opened with ``mode``) in ``path``'s folder, then rename it to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def atomic_save(obj, path) -> Path:
+    """``torch.save`` to a temporary file in the same folder, then rename: a crash never leaves half a file."""
+    return _atomic_write(path, lambda f: torch.save(obj, f), "wb")
+
+
+def atomic_write_text(text: str, path) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically, as :func:`atomic_save` does."""
+    return _atomic_write(path, lambda f: f.write(text), "w")
+
+
+def atomic_write_json(obj, path, indent: int = 2) -> Path:
+    """Write ``json.dumps(obj, indent=indent)`` to ``path`` atomically."""
+    return atomic_write_text(json.dumps(obj, indent=indent), path)
+
+
+def read_torch_file(path, what: str, fmt) -> dict:
+    """Read a torchnav file written by :func:`atomic_save` and check its ``format`` tag (``fmt``: one
+    tag, or a tuple of accepted tags).
+
+    Anything else (a missing file, a folder, a text file, a picture, a truncated or foreign torch
+    file) raises ConfigError with one line naming ``path`` and what was expected (``what``).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(what, f"no such {what} file: {path}")
+    if not path.is_file():
+        raise ConfigError(what, f"{path} is not a file (expected a torchnav {what} file)")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # truncated, not a torch file at all, or a pickle with foreign objects
+        raise ConfigError(what, f"cannot read {path}: not a torchnav {what} file (truncated, or another format)") from None
+    if not isinstance(obj, dict) or obj.get("format") not in ((fmt,) if isinstance(fmt, str) else tuple(fmt)):
+        raise ConfigError(what, f"{path} is not a torchnav {what} file")
+    return obj
+
+
+__all__ = ["atomic_save", "atomic_write_json", "atomic_write_text", "read_torch_file"]
