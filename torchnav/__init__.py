@@ -65,7 +65,7 @@ def _configure_threads() -> None:
         os.environ["NUMBA_THREADING_LAYER"] = "workqueue"
         if "numba" in sys.modules:  # imported already: the layer is chosen at the first parallel launch
             sys.modules["numba"].config.THREADING_LAYER = "workqueue"
-    import torch
+    import torch  # local: the environment settings above must come before torch is first imported
 
     want = os.environ.get("TORCHNAV_TORCH_THREADS", "1").strip().lower()
     if want == "keep":

@@ -28,7 +28,7 @@ def evaluate_policy(policy, domains: list, options: dict, device="cpu") -> dict:
 
     ``options`` are :class:`NavVectorEnv` keyword options (vision, radius, cap_factor, window, ...).
     """
-    from torchnav.envs.vector import NavVectorEnv
+    from torchnav.envs.vector import NavVectorEnv  # local: torchnav.envs needs gymnasium, an optional extra
 
     D = len(domains)
     env = NavVectorEnv(num_envs=D, domains=domains, device=device, **options)

@@ -10,6 +10,7 @@ training domains; a population is evaluated as one batch of ``popsize x D`` robo
 
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 
 import torch
@@ -61,7 +62,7 @@ def train_evo(domains: list, env_config, seconds: float, seed: int = 0, popsize:
               stdev: float = 0.3, families=FAMILIES, device="cpu", generations: int | None = None):
     """Run EvoTorch's ``GeneticAlgorithm`` for about ``seconds`` (or exactly ``generations``); returns
     ``(pool, pset, robot steps, generations)`` with the best pool found (one pool, ``P = 1``)."""
-    from evotorch import Problem
+    from evotorch import Problem  # local: an optional extra ([baselines])
     from evotorch.algorithms import GeneticAlgorithm
     from evotorch.operators import GaussianMutation, SimulatedBinaryCrossOver
 
@@ -79,8 +80,6 @@ def train_evo(domains: list, env_config, seconds: float, seed: int = 0, popsize:
         state, _ = rollout_pool(world, pset, space.pools(x.detach().cpu()).to(world.device))
         budget.robot_steps += int(state.steps.sum())
         return episode_cost(world, state).view(N, D).mean(1).float().cpu()
-
-    import logging
 
     log = logging.getLogger("evotorch")
     level = log.level

@@ -42,7 +42,7 @@ class WindowNet(nn.Module):
 
 def _collect(net, domains, options, beta: float, rng: np.random.Generator, device):
     """One DAgger rollout on every domain; returns ``(window, goal, naive, expert)`` arrays and steps."""
-    from torchnav.envs.vector import NavVectorEnv
+    from torchnav.envs.vector import NavVectorEnv  # local: torchnav.envs needs gymnasium, an optional extra
 
     D = len(domains)
     env = NavVectorEnv(num_envs=D, domains=domains, device=device, **options)

@@ -12,6 +12,7 @@ same-step autoreset mode) to it, still stepping all robots as one batch.
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from torchnav.baselines.common import Budget
 
@@ -19,6 +20,7 @@ KEYS = ("window", "naive")
 
 
 def _sb3_vec_env_class():
+    # local: gymnasium and stable-baselines3 are optional extras ([baselines])
     from gymnasium import spaces
     from gymnasium.vector import AutoresetMode
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv
@@ -91,7 +93,7 @@ def train_ppo(domains: list, options: dict, seconds: float, seed: int = 0, num_e
     greedy policy (``deterministic=True``) loops: a stateless deterministic policy that turns back and
     forth at some memory window never leaves it (measured: every robot at the cap).
     """
-    from stable_baselines3 import PPO
+    from stable_baselines3 import PPO  # local: an optional extra ([baselines])
     from stable_baselines3.common.callbacks import BaseCallback
 
     budget = Budget(seconds)
@@ -104,8 +106,6 @@ def train_ppo(domains: list, options: dict, seconds: float, seed: int = 0, num_e
     model = PPO("MultiInputPolicy", env, n_steps=n_steps, batch_size=batch_size, learning_rate=learning_rate,
                 seed=seed, device="cpu", verbose=0, gamma=gamma)
     model.learn(total_timesteps=10**12 if timesteps is None else timesteps, callback=Stop())
-
-    import torch
 
     gen = torch.Generator().manual_seed(seed)
 

@@ -9,14 +9,14 @@ negative remaining cost. Hyperrectangle conditions, linear predictions (XCSF's d
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 
 from torchnav.baselines.common import Budget
 
 
 def available() -> bool:
-    import importlib.util
-
     return importlib.util.find_spec("xcsf") is not None
 
 
@@ -29,9 +29,9 @@ def features(obs) -> np.ndarray:
 def train_xcsf(domains: list, options: dict, seconds: float, seed: int = 0, pop_size: int = 2000, device="cpu"):
     """Explore trials on random training domains for about ``seconds``; returns ``(policy, robot steps,
     trials)`` with ``policy`` XCSF's greedy decision on each robot."""
-    import xcsf
+    import xcsf  # local: optional and GPL, imported only where installed
 
-    from torchnav.envs.nav import NavEnv
+    from torchnav.envs.nav import NavEnv  # local: torchnav.envs needs gymnasium, an optional extra
 
     budget = Budget(seconds)
     env = NavEnv(domains=domains, device=device, **options)

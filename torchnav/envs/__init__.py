@@ -16,7 +16,7 @@ IDS = ("torchnav/Office-v0", "torchnav/Map-v0")
 
 def register() -> None:
     """Register :data:`IDS` with gymnasium (idempotent)."""
-    import gymnasium as gym
+    import gymnasium as gym  # local: gymnasium is an optional extra ([gym])
 
     entries = {"torchnav/Office-v0": ("torchnav.envs.nav:NavEnv", "torchnav.envs.vector:NavVectorEnv"),
                "torchnav/Map-v0": ("torchnav.envs.nav:map_env", "torchnav.envs.vector:map_vector_env")}

@@ -16,7 +16,7 @@ import torch
 
 from torchnav.errors import ConfigError
 from torchnav.policy.predicates import Egocentric, Observation
-from torchnav.world.env import EnvConfig, State, World, make_world, observe, step
+from torchnav.world.env import EnvConfig, State, World, forward_cell, make_world, observe, reset, step
 from torchnav.world.headings import DC_NP, DR_NP, left_of, right_of
 from torchnav.world.planning import MemoryField
 
@@ -74,8 +74,6 @@ class NavBatch:
     # ------------------------------------------------------------------------------------------ reset
     def reset_all(self, domain: torch.Tensor) -> None:
         """Start every robot's episode, robot ``b`` in domain ``domain[b]`` (``[B] int64``)."""
-        from torchnav.world.env import reset
-
         self.domain = domain.to(torch.int64).cpu().clone()
         self.world = self._gather(self.domain)
         self.state, _ = reset(self.world)
@@ -136,8 +134,6 @@ class NavBatch:
         """``[B] int64`` the true-map expert's action: the action whose successor state is nearest the
         goal on the true map (ties forward, left, right). Privileged: it reads the true map, as the
         supervised potential does; imitation learning uses it as the teacher."""
-        from torchnav.world.env import forward_cell
-
         s = self.state
         ahead, free = forward_cell(self.world, s.pos, s.heading)
         fwd = torch.where(free[:, None], ahead, s.pos)

@@ -37,6 +37,8 @@ Rendering
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Sequence
 
 import gymnasium as gym
@@ -46,7 +48,10 @@ from gymnasium import spaces
 
 from torchnav.envs.core import NavBatch
 from torchnav.errors import ConfigError
+from torchnav.report.render import domain_figure, figure_rgb
 from torchnav.world.env import EnvConfig
+from torchnav.world.maps import load_many
+from torchnav.world.office import office
 
 
 def load_domains(domains=None, maps=None, recursive: bool = False, n: int = 20, seed: int = 0, height: int = 100,
@@ -56,10 +61,7 @@ def load_domains(domains=None, maps=None, recursive: bool = False, n: int = 20, 
     if domains is not None:
         return list(domains)
     if maps is not None:
-        from torchnav.world.maps import load_many
-
         return load_many([maps] if isinstance(maps, (str,)) else list(maps), recursive=recursive)
-    from torchnav.world.office import office
 
     if n < 1:
         raise ConfigError("n", f"must be >= 1, got {n}")
@@ -92,9 +94,6 @@ def make_batch(num: int, domains=None, maps=None, recursive=False, n=20, seed=0,
 
 def has_display() -> bool:
     """Whether a window can open here (an X or Wayland display, or a desktop OS)."""
-    import os
-    import sys
-
     return sys.platform in ("darwin", "win32") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
@@ -165,8 +164,6 @@ class NavEnv(gym.Env):
         return obs, float(r[0]), bool(term[0]), bool(trunc[0]), self._info(obs)
 
     def _figure(self):
-        from torchnav.report.render import domain_figure
-
         d = self.core.domains[int(self.core.domain[0])]
         h, w = d.shape
         mem = self.core.state.memory[0, :h, :w].cpu().numpy()
@@ -180,16 +177,12 @@ class NavEnv(gym.Env):
             return None
         fig = self._figure()
         if self.render_mode == "rgb_array":
-            from torchnav.report.render import figure_rgb
-
             return figure_rgb(fig)
         return self._show(fig)
 
     def _show(self, fig):
-        import matplotlib
+        import matplotlib  # local: matplotlib is heavy, and only render_mode='human' needs pyplot
         import matplotlib.pyplot as plt
-
-        from torchnav.report.render import figure_rgb
 
         if matplotlib.get_backend().lower() in ("agg", "pdf", "svg", "ps", "cairo", "template"):
             raise gym.error.DependencyNotInstalled(
@@ -208,7 +201,7 @@ class NavEnv(gym.Env):
 
     def close(self):
         if self._window is not None:
-            import matplotlib.pyplot as plt
+            import matplotlib.pyplot as plt  # local: see _show
 
             plt.close(self._window[0])
             self._window = None

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import torch
 
+from torchnav.errors import ConfigError
+
 A = 3
 
 
@@ -55,8 +57,6 @@ FUSIONS = {"max": fuse_max, "vote": fuse_vote}
 
 def fuse(name: str, c, weight, action, active):
     """Dispatch by name: ``"max"`` (pi_1) or ``"vote"`` (pi_2). Returns ``(actions [P, R], info)``."""
-    from torchnav.errors import ConfigError
-
     if name not in FUSIONS:
         raise ConfigError("fusion", f"must be one of {sorted(FUSIONS)}, got {name!r}")
     return FUSIONS[name](c, weight, action, active)

@@ -15,6 +15,7 @@ import torch
 from torchnav.world.headings import ACTIONS
 from torchnav.errors import ConfigError
 from torchnav.files import atomic_save, read_torch_file
+from torchnav.policy.predicates import keyed_columns
 
 POOL_FORMAT = "torchnav-genepool"
 
@@ -348,8 +349,6 @@ def transfer_pool(pool: GenePool, names_from: list[str], pset_to) -> GenePool:
     alive = pool.alive & (alpha.abs().sum(-1) > 0)
     keyed = pool.keyed
     if keyed is not None:
-        from torchnav.policy.predicates import keyed_columns
-
         cols = keyed_columns(pset_to)
         if tuple(cols) != tuple(keyed.columns):
             at = {name: i for i, name in enumerate(keyed.columns)}

@@ -52,6 +52,7 @@ is on an accelerator. Every output is on ``obs.memory.device``.
 from __future__ import annotations
 
 import math
+import numba
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -505,8 +506,6 @@ class DeadEnd(Family):
         self._scratch_key = None
 
     def _get_scratch(self, H, W):
-        import numba
-
         n_chunks = 4 * numba.get_num_threads()
         key = (n_chunks, H, W)
         if self._scratch_key != key:

@@ -14,9 +14,13 @@ import torch
 
 from torchnav.policy.conditions import Conditions, dense_conditions
 from torchnav.policy.fusion import fuse
-from torchnav.policy.genes import GenePool, joint
-from torchnav.world.env import State, World, reset, step
+from torchnav.policy.genes import GenePool, joint, transfer_pool
+from torchnav.policy.keys import origin_fingerprint, state_codes, view_hash_map
+from torchnav.policy.predicates import make_observation, predicate_set
+from torchnav.world.env import EnvConfig, State, World, make_world, reset, step
+from torchnav.world.metrics import domain_results, summarize
 from torchnav.world.planning import MemoryField
+from torchnav.world.sets import common_shape
 
 
 @dataclass
@@ -51,8 +55,6 @@ class Rollout:
         self.lower = MemoryField(self.world, self.state, "free")
         self.upper = MemoryField(self.world, self.state, "occupied") if self.pset.needs_upper else None
         self.cond.reset(self.state.memory)
-        from torchnav.policy.keys import origin_fingerprint
-
         self.fingerprint = origin_fingerprint(self.world, self.state)
         self._views = self.views  # keys.view_hash_map, built on first use unless given
         return self.state
@@ -60,24 +62,18 @@ class Rollout:
     def codes(self, scheme: str | None = None) -> torch.Tensor:
         """``[B] int64`` the state codes of the current states (scheme: the pool's keyed block's); cached
         per state."""
-        from torchnav.policy.keys import state_codes
-
         if scheme is None:
             scheme = self.pool.keyed.scheme if self.pool.keyed is not None else "origin+view"
         hit = getattr(self, "_codes", None)
         if hit is not None and hit[0] is self.state and hit[1] == scheme:
             return hit[2]
         if scheme == "origin+view" and self._views is None:
-            from torchnav.policy.keys import view_hash_map
-
             self._views = view_hash_map(self.world)
         out = state_codes(self.world, self.state, self.fingerprint, scheme, self._views)
         self._codes = (self.state, scheme, out)
         return out
 
     def observation(self):
-        from torchnav.policy.predicates import make_observation
-
         return make_observation(self.world, self.state, self.lower, self.upper)
 
     def decide(self):
@@ -143,12 +139,6 @@ def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion:
     steps on which the pool's action differed from pi_0's, and each pool ``"deviation_rate"``, their
     share of all its steps.
     """
-    from torchnav.policy.genes import transfer_pool
-    from torchnav.policy.predicates import predicate_set
-    from torchnav.world.env import EnvConfig, make_world
-    from torchnav.world.metrics import domain_results, summarize
-    from torchnav.world.sets import common_shape
-
     P, D = pool.shape[0], len(domains)
     shape = common_shape(domains, at_least=(pset.H, pset.W))
     if shape != (pset.H, pset.W):

@@ -18,7 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from torchnav.report.render import draw_domain, new_figure
+from torchnav.errors import ConfigError
+from torchnav.report.render import draw_domain, new_figure, trim_path
+from torchnav.world.env import make_world
+from torchnav.world.planning import naive_rollout, shortest_path
 
 
 def _save_curves(series, ylabel: str, title: str, out, errors=None, frozen=None) -> Path:
@@ -107,11 +110,6 @@ def draw_run_figures(history, domain, env_config, shape, out_dir, pool: str | No
     ``history`` is the run's per-generation metrics (``Trainer.history``), ``domain`` its first
     training domain, ``env_config`` and ``shape`` the run's world settings and padded ``(H, W)``.
     """
-    from torchnav.errors import ConfigError
-    from torchnav.report.render import trim_path
-    from torchnav.world.env import make_world
-    from torchnav.world.planning import naive_rollout, shortest_path
-
     if not history:
         raise ConfigError("run", "the run has no finished generation")
     out_dir = Path(out_dir)

@@ -24,14 +24,14 @@ _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange")
 def new_figure(figsize=(6.0, 6.0)):
     """A :class:`matplotlib.figure.Figure` that belongs to no pyplot state or backend (it is freed when
     dropped, and saving it uses the file format's own canvas)."""
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # local: matplotlib is heavy, loaded only when something is drawn
 
     return Figure(figsize=figsize)
 
 
 def figure_rgb(fig) -> np.ndarray:
     """``[H, W, 3] uint8`` the pixels of ``fig`` (rendered by the Agg canvas)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # local: matplotlib is heavy (see new_figure)
 
     canvas = FigureCanvasAgg(fig)
     canvas.draw()

@@ -18,6 +18,8 @@ import json
 from pathlib import Path
 
 from torchnav.files import atomic_write_json
+from torchnav.policy.genes import describe
+from torchnav.report.render import draw_domain, figure_rgb, new_figure
 
 
 class RunLogger:
@@ -28,7 +30,7 @@ class RunLogger:
     """
 
     def __init__(self, run_dir, purge_step: int | None = None):
-        from torch.utils.tensorboard import SummaryWriter
+        from torch.utils.tensorboard import SummaryWriter  # local: tensorboard is heavy, loaded only for a run that logs
 
         self.run_dir = Path(run_dir)
         self.writer = SummaryWriter(log_dir=str(self.run_dir), purge_step=purge_step)
@@ -52,8 +54,6 @@ class RunLogger:
         atomic_write_json(d, self.run_dir / "config.json")
 
     def log_generation(self, m: dict, pool, names, pool_names, domain_names) -> None:
-        from torchnav.policy.genes import describe
-
         g = m["generation"]
         w = self.writer
         w.add_scalar("perf/robot_steps_per_s", m["robot_steps_per_s"], g)
@@ -91,8 +91,6 @@ class RunLogger:
     def log_paths(self, domains, results: dict, g: int) -> None:
         """A PNG per pool of its paths on ``domains``: ``results`` maps a pool name to an evaluation
         with trajectories (:func:`torchnav.policy.rollout.evaluate_pools` with ``record=True``)."""
-        from torchnav.report.render import draw_domain, figure_rgb, new_figure
-
         for name, r in results.items():
             fig = new_figure(figsize=(4 * len(domains), 4))
             axes = fig.subplots(1, len(domains), squeeze=False)[0]

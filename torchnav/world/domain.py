@@ -12,6 +12,7 @@ import numpy as np
 
 from torchnav.errors import MapFormatError
 from torchnav.world.headings import HEADINGS, SOUTH
+from torchnav.world import kernels
 
 
 
@@ -70,13 +71,11 @@ def make_domain(occupied, start, goal, name="domain", start_heading=SOUTH, sourc
 
 def reachable_from(occupied: np.ndarray, cell: tuple[int, int]) -> np.ndarray:
     """``[H, W] bool`` mask of the free cells 4-connected to ``cell`` (state-space reachability is the same)."""
-    from torchnav.world.kernels import INF, bfs_into
-
     occ = np.ascontiguousarray(occupied, dtype=np.uint8)
     H, W = occ.shape
     dist = np.empty((H, W, 4), dtype=np.int32)
-    bfs_into(occ, int(cell[0]), int(cell[1]), dist, np.empty(H * W * 4, dtype=np.int32))
-    return dist[:, :, 0] < INF
+    kernels.bfs_into(occ, int(cell[0]), int(cell[1]), dist, np.empty(H * W * 4, dtype=np.int32))
+    return dist[:, :, 0] < kernels.INF
 
 
 def validate(d: Domain) -> None:
@@ -128,6 +127,4 @@ def default_placement(occupied: np.ndarray) -> tuple[tuple[int, int], tuple[int,
 
 def label_regions(occupied: np.ndarray) -> np.ndarray:
     """``[H, W] int64`` labels of 4-connected free regions (``-1`` on obstacles), numbered by first cell."""
-    from torchnav.world.kernels import label_regions as _label
-
-    return _label(np.ascontiguousarray(occupied, dtype=np.uint8))
+    return kernels.label_regions(np.ascontiguousarray(occupied, dtype=np.uint8))

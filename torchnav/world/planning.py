@@ -14,12 +14,13 @@ The field lives on the CPU (numpy shares the torch tensor's memory); with a CUDA
 
 from __future__ import annotations
 
-
+import numba
 import numpy as np
 import torch
 
+from torchnav.errors import ConfigError
 from torchnav.world import kernels
-from torchnav.world.env import Seen, State, World
+from torchnav.world.env import Seen, State, World, reset, step
 from torchnav.world.headings import heading_steps, left_of, right_of
 
 INF = int(kernels.INF)
@@ -33,8 +34,6 @@ SERIAL_MAX = 128
 
 
 def _chunks(B: int) -> int:
-    import numba
-
     return max(1, min(B, 4 * numba.get_num_threads()))
 
 
@@ -189,8 +188,6 @@ def naive_rollout(world: World, record: bool = False, engine: str = "fused"):
     same actions (tested); the fused engine is several times faster, the step engine is the one the
     policies use.
     """
-    from torchnav.world.env import reset, step
-
     if engine == "fused":
         return _naive_fused(world, record)
     if engine != "step":
@@ -218,9 +215,6 @@ def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = Fal
     an evaluation tool, not a hot-loop one. Returns ``(state, trajectory [T + 1, B, 3] or None)`` like
     :func:`naive_rollout`.
     """
-    from torchnav.world.env import reset, step
-    from torchnav.errors import ConfigError
-
     if (isinstance(unknown_cost, bool) or not isinstance(unknown_cost, (int, float))
             or not 0 < unknown_cost < float("inf")):
         raise ConfigError("unknown_cost", f"must be a finite number > 0, got {unknown_cost!r}")
@@ -239,8 +233,6 @@ def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = Fal
 
 
 def _naive_fused(world: World, record: bool):
-    from torchnav.world.env import State
-
     occ = np.ascontiguousarray(world.occupied.cpu().numpy().astype(np.uint8))
     B, H, W = occ.shape
     cap = world.cap.cpu().numpy().astype(np.int64)

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from torchnav.errors import ConfigError
+from torchnav.world.maps import load_many
+from torchnav.world.office import office
 
 
 @dataclass(frozen=True)
@@ -43,13 +45,9 @@ class DomainsConfig:
     def load(self):
         """The list of :class:`~torchnav.world.domain.Domain` this describes."""
         if self.paths:
-            from torchnav.world.maps import load_many
-
             return load_many(list(self.paths))
         if self.n == 0:
             return []
-        from torchnav.world.office import office
-
         return office(n=self.n, seed=self.seed, height=self.height, width=self.width, start=self.start)
 
 
