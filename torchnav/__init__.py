@@ -11,7 +11,8 @@ Layers (each imports only the ones above it in this list; ``tests/test_layout.py
 * :mod:`torchnav.world`   domains, map files, office generator, batched simulator, planners, costs
 * :mod:`torchnav.policy`  predicates, gene pools, conditions, fusion, rollouts of a fixed pool
 * :mod:`torchnav.report`  drawings, TensorBoard logging, the paper's figures
-* :mod:`torchnav.envs`    gymnasium environments (the ``[gym]`` extra; registered on import)
+* :mod:`torchnav.envs`    gymnasium environments (the ``[gym]`` extra; ``import torchnav`` never imports
+  gymnasium, it registers the ids once gymnasium is imported)
 * :mod:`torchnav.learn`   run configs, credit, selection and genetic operators, trainer, tuner, runs
 * :mod:`torchnav.cli`     the ``torchnav`` command
 
@@ -53,6 +54,7 @@ on 2 cores: 6-33x slower steps). So importing torchnav:
 from __future__ import annotations
 
 import importlib
+import importlib.abc
 import importlib.util
 import os
 import sys
@@ -122,12 +124,35 @@ _PUBLIC = {
 __all__ = ["ConfigError", "MapFormatError", "TorchnavError", "__version__", *sorted(_PUBLIC)]
 
 
-def _register_gym() -> None:
-    """Register the gymnasium ids (``torchnav/Office-v0``, ``torchnav/Map-v0``) when gymnasium is installed."""
-    if importlib.util.find_spec("gymnasium") is not None:
-        from torchnav.envs import register
+class _RegisterAfterGymnasium(importlib.abc.MetaPathFinder):
+    """A one-shot import hook: right after gymnasium's own import, import :mod:`torchnav.envs`, which
+    registers torchnav's ids. So ``gymnasium.make("torchnav/Office-v0")`` works after ``import torchnav``
+    in either import order, and torchnav itself never imports gymnasium."""
 
-        register()
+    def find_spec(self, name, path=None, target=None):
+        if name != "gymnasium":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)  # the finders after this one
+        if spec is not None and spec.loader is not None:
+            exec_module = spec.loader.exec_module
+
+            def exec_then_register(module):
+                exec_module(module)
+                importlib.import_module("torchnav.envs")
+
+            spec.loader.exec_module = exec_then_register  # this spec's own loader object only
+        return spec
+
+
+def _register_gym() -> None:
+    """Register the gymnasium ids (``torchnav/Office-v0``, ``torchnav/Map-v0``) now if gymnasium is
+    imported already (as in ``gymnasium.make("torchnav:torchnav/Office-v0")``), else as soon as it is
+    imported; nothing where it is not installed."""
+    if "gymnasium" in sys.modules:
+        importlib.import_module("torchnav.envs")
+    elif importlib.util.find_spec("gymnasium") is not None:
+        sys.meta_path.insert(0, _RegisterAfterGymnasium())
 
 
 _register_gym()
