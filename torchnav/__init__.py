@@ -96,7 +96,7 @@ _PUBLIC = {
     "write_movingai": "torchnav.world.maps",
     "office": "torchnav.world.office", "OfficeParams": "torchnav.world.office",
     "DomainsConfig": "torchnav.world.sets", "load_sets": "torchnav.world.sets",
-    "EnvConfig": "torchnav.world.env", "Env": "torchnav.world.env", "make_world": "torchnav.world.env",
+    "EnvConfig": "torchnav.world.env", "make_world": "torchnav.world.env",
     "reset": "torchnav.world.env", "step": "torchnav.world.env", "episode_cost": "torchnav.world.env",
     "MemoryField": "torchnav.world.planning", "naive_rollout": "torchnav.world.planning",
     "cautious_rollout": "torchnav.world.planning", "shortest_path": "torchnav.world.planning",

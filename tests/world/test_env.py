@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from conftest import random_domain
 from torchnav.world.domain import make_domain
-from torchnav.world.env import Env, EnvConfig, episode_cost, make_world, next_states, reset, step, vision_offsets
+from torchnav.world.env import EnvConfig, episode_cost, make_world, next_states, reset, step, vision_offsets
 from torchnav.errors import ConfigError, MapFormatError
 
 F, L, R = 0, 1, 2
@@ -147,15 +147,6 @@ def test_padding_mixed_sizes():
     assert bool(world.occupied[0, 2].all()) and bool(world.occupied[0, :, 3].all())
     with pytest.raises(MapFormatError, match="larger than the batch size"):
         make_world([a, bdom], shape=(2, 3))
-
-
-def test_env_wrapper():
-    d = _dom(["...", "..."], (0, 1), (1, 1))
-    env = Env([d])
-    env.step([F])
-    assert env.done and bool(env.state.success[0])
-    env.reset()
-    assert not env.done
 
 
 @pytest.mark.parametrize(

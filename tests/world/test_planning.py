@@ -9,10 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import BIG, py_dist_array, random_domain
+from reference import state_distance, wavefront_distance
 from torchnav.world import kernels
 from torchnav.world.domain import make_domain
 from torchnav.world.env import EnvConfig, make_world, reset, step
-from torchnav.world.planning import MemoryField, naive_rollout, shortest_path, state_distance, wavefront_distance
+from torchnav.world.planning import MemoryField, naive_rollout, shortest_path
 
 
 def _grid(rows):

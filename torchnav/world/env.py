@@ -3,7 +3,7 @@
 Functional core: :func:`make_world` builds the static batch (true maps, goals, ``|p*|``, caps),
 :func:`reset` and :func:`step` map a :class:`State` to the next one without writing into their
 inputs, and each returns a :class:`Seen` record of what the robot's vision revealed (the planner's
-incremental distance repair consumes it). :class:`Env` is a small stateful wrapper for notebooks.
+incremental distance repair consumes it).
 
 Every tensor lives on ``world.device``. Shapes use the package glossary (``B, H, W, K``).
 """
@@ -313,30 +313,7 @@ def episode_cost(world: World, state: State) -> torch.Tensor:
     return length.double() / world.pstar.double()
 
 
-class Env:
-    """A stateful convenience wrapper: ``env = Env(domains); env.reset(); env.step(actions)``.
-
-    Holds ``world``, ``state`` and the last ``seen``; the functional API underneath is the reference.
-    """
-
-    def __init__(self, domains: Sequence[Domain], config: EnvConfig = EnvConfig(), device="cpu"):
-        self.world = make_world(domains, config, device)
-        self.state, self.seen = reset(self.world)
-
-    def reset(self) -> State:
-        self.state, self.seen = reset(self.world)
-        return self.state
-
-    def step(self, actions) -> State:
-        self.state, self.seen = step(self.world, self.state, torch.as_tensor(actions))
-        return self.state
-
-    @property
-    def done(self) -> bool:
-        return bool(self.state.done.all())
-
-
 __all__ = [
-    "ACTIONS", "Env", "EnvConfig", "FORWARD", "LEFT", "RIGHT", "Seen", "State", "World",
+    "ACTIONS", "EnvConfig", "FORWARD", "LEFT", "RIGHT", "Seen", "State", "World",
     "episode_cost", "make_world", "next_states", "observe", "pad_domains", "reset", "resolve_device", "step", "vision_offsets",
 ]

@@ -37,53 +37,6 @@ def _chunks(B: int) -> int:
     return max(1, min(B, 4 * numba.get_num_threads()))
 
 
-def state_distance(occupied: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-    """``[B, H, W, 4] int32`` exact state distance to the goal cell on ``occupied [B, H, W] bool``.
-
-    ``goal [B, 2] int64``. Unreachable states and obstacles hold :data:`INF`. Computed on the CPU by
-    the compiled queue BFS, returned on ``occupied.device``.
-    """
-    occ = np.ascontiguousarray(occupied.detach().cpu().numpy().astype(np.uint8))
-    B, H, W = occ.shape
-    dist = np.empty((B, H, W, 4), dtype=np.int32)
-    kernels.bfs_batch(occ, goal.detach().cpu().numpy().astype(np.int64), dist)
-    return torch.from_numpy(dist).to(occupied.device)
-
-
-def wavefront_distance(occupied: torch.Tensor, goal: torch.Tensor, max_iters: int | None = None) -> torch.Tensor:
-    """The same field as :func:`state_distance`, as a batched torch min-plus wavefront (any device).
-
-    ``occupied [B, H, W] bool``, ``goal [B, 2] int64`` -> ``[B, H, W, 4] int32``. Each iteration relaxes
-    every state through its three actions; it stops when nothing changes. An independent
-    implementation used by the tests, and a device-side option.
-    """
-    B, H, W = occupied.shape
-    dev = occupied.device
-    big = INF
-    d = torch.full((B, 4, H, W), big, dtype=torch.int64, device=dev)
-    b = torch.arange(B, device=dev)
-    d[b, :, goal[:, 0], goal[:, 1]] = 0
-    free = ~occupied[:, None, :, :]  # [B, 1, H, W]
-    pad = torch.full((B, H + 2, W + 2), big, dtype=torch.int64, device=dev)
-    for _ in range(max_iters or 4 * H * W + 4):
-        # successor values: forward neighbour (self when blocked), left (h + 3), right (h + 1)
-        fwd = []
-        for h, (dr, dc) in enumerate(((-1, 0), (0, 1), (1, 0), (0, -1))):
-            pad[:, 1:-1, 1:-1] = d[:, h]
-            pad[:, 1:-1, 1:-1] = torch.where(occupied, big, pad[:, 1:-1, 1:-1])
-            nb = pad[:, 1 + dr : 1 + dr + H, 1 + dc : 1 + dc + W]
-            fwd.append(nb.clone())
-        fwd = torch.stack(fwd, dim=1)
-        left = d.roll(-3, dims=1)  # left[:, h] = d[:, (h + 3) % 4]
-        right = d.roll(-1, dims=1)  # right[:, h] = d[:, (h + 1) % 4]
-        best = torch.minimum(torch.minimum(fwd, left), right) + 1
-        new = torch.where(free, torch.minimum(d, best.clamp(max=big)), big)
-        if torch.equal(new, d):
-            break
-        d = new
-    return d.permute(0, 2, 3, 1).contiguous().to(torch.int32)
-
-
 class MemoryField:
     """Exact state distances on ``B`` memory maps, repaired incrementally as the robots see.
 
