@@ -28,7 +28,7 @@ Glossary of dimensions (used in every docstring of the package)
 ``n``      predicates in a predicate set
 ``A = 3``  actions: ``0 = forward``, ``1 = turn left``, ``2 = turn right``
 ``H, W``   grid rows and columns (row 0 at the top; the paper's ``(x, y)`` is ``(col, row)``)
-``K``      cells in the vision stencil
+``V``      cells in the vision stencil
 ``T``      time steps
 
 Cells: ``occupied [H, W] bool`` (True = obstacle) for true maps; memory maps are

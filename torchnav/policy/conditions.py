@@ -141,7 +141,7 @@ class Conditions:
         if self.vis is None:
             return
         P, R = self.act_v.shape[:2]
-        val = seen.new_occupied.to(self.act_v.dtype) - seen.new_free.to(self.act_v.dtype)  # [B, K]
+        val = seen.new_occupied.to(self.act_v.dtype) - seen.new_free.to(self.act_v.dtype)  # [B, V]
         b, k = torch.nonzero(val, as_tuple=True)
         if len(b) == 0:
             return

@@ -58,7 +58,7 @@ def _coefficients(K: int, device) -> torch.Tensor:
 
 
 def stencil_occupied(world, memory: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
-    """``[B, K] bool`` the memory of the vision stencil around ``pos [B, 2]`` (``True`` = occupied or
+    """``[B, V] bool`` the memory of the vision stencil around ``pos [B, 2]`` (``True`` = occupied or
     off-grid; a cell never seen counts as free, which cannot happen for the current cell's stencil)."""
     B, H, W = memory.shape
     cells = pos[:, None, :] + world.offsets[None, :, :].to(pos.device)

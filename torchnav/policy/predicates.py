@@ -603,19 +603,19 @@ class Egocentric(Family):
         self.window = w = int(window)
         offs = [(dr, dc) for dr in range(-w, w + 1) for dc in range(-w, w + 1)]
         self.names = [f"ego[{dr},{dc}]" for dr, dc in offs]
-        o = torch.tensor(offs, dtype=torch.int64)  # [K, 2]
+        o = torch.tensor(offs, dtype=torch.int64)  # [(2w+1)^2, 2]
         world = []
         for h in range(4):
             f = torch.tensor([DR[h], DC[h]])
             q = torch.tensor([DR[right_of(h)], DC[right_of(h)]])
             world.append(-o[:, 0:1] * f + o[:, 1:2] * q)
-        self.register_buffer("world_offsets", torch.stack(world), persistent=False)  # [4, K, 2]
+        self.register_buffer("world_offsets", torch.stack(world), persistent=False)  # [4, (2w+1)^2, 2]
 
     def forward(self, obs: Observation) -> torch.Tensor:
         """``[B, (2w+1)^2] float32``."""
         B, H, W = obs.memory.shape
         dev = obs.memory.device
-        off = self.world_offsets.to(dev)[obs.heading]  # [B, K, 2]
+        off = self.world_offsets.to(dev)[obs.heading]  # [B, (2w+1)^2, 2]
         r = obs.pos[:, 0, None] + off[..., 0]
         c = obs.pos[:, 1, None] + off[..., 1]
         inb = (r >= 0) & (r < H) & (c >= 0) & (c < W)

@@ -5,7 +5,7 @@ Functional core: :func:`make_world` builds the static batch (true maps, goals, `
 inputs, and each returns a :class:`Seen` record of what the robot's vision revealed (the planner's
 incremental distance repair consumes it).
 
-Every tensor lives on ``world.device``. Shapes use the package glossary (``B, H, W, K``).
+Every tensor lives on ``world.device``. Shapes use the package glossary (``B, H, W, V``).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ class EnvConfig:
 
 
 def vision_offsets(radius: float, vision: str = "paper") -> torch.Tensor:
-    """``[K, 2] int64`` offsets ``(dr, dc)`` of the visible cells, in row-major order, ``(0, 0)`` included."""
+    """``[V, 2] int64`` offsets ``(dr, dc)`` of the visible cells, in row-major order, ``(0, 0)`` included."""
     EnvConfig(radius=radius, vision=vision)  # validates
     bound = radius if vision == "paper" else radius * radius
     R = int(math.floor(math.sqrt(bound)))
@@ -81,7 +81,7 @@ class World:
             on obstacles); ``pstar = true_dist`` at the start state.
         pstar: ``[B] int64`` ``|p*|``, the fewest actions from the start state to the goal cell.
         cap: ``[B] int64`` step cap ``ceil(cap_factor * |p*|)``.
-        offsets: ``[K, 2] int64`` the vision stencil.
+        offsets: ``[V, 2] int64`` the vision stencil.
         names: the domains' names.
         config: the :class:`EnvConfig`.
     """
@@ -142,8 +142,8 @@ class State:
 
 @dataclass(frozen=True)
 class Seen:
-    """What one observation revealed. ``cells [B, K, 2] int64`` are the stencil cells (clamped to the
-    grid), ``new_occupied [B, K] bool`` / ``new_free [B, K] bool`` flag cells that were unknown before
+    """What one observation revealed. ``cells [B, V, 2] int64`` are the stencil cells (clamped to the
+    grid), ``new_occupied [B, V] bool`` / ``new_free [B, V] bool`` flag cells that were unknown before
     this observation and are now known occupied / free."""
 
     cells: torch.Tensor
@@ -227,15 +227,15 @@ def make_world(domains: Sequence[Domain], config: EnvConfig = EnvConfig(), devic
 def observe(world: World, memory: torch.Tensor, pos: torch.Tensor) -> tuple[torch.Tensor, Seen]:
     """Impose the vision from ``pos [B, 2]`` on ``memory [B, H, W] int8``; returns ``(new memory, Seen)``."""
     B, H, W = memory.shape
-    cells = pos[:, None, :] + world.offsets[None, :, :]  # [B, K, 2]
+    cells = pos[:, None, :] + world.offsets[None, :, :]  # [B, V, 2]
     r, c = cells[..., 0], cells[..., 1]
     valid = (r >= 0) & (r < H) & (c >= 0) & (c < W)
     rc, cc = r.clamp(0, H - 1), c.clamp(0, W - 1)
-    flat = (torch.arange(B, device=memory.device)[:, None] * H + rc) * W + cc  # [B, K]
+    flat = (torch.arange(B, device=memory.device)[:, None] * H + rc) * W + cc  # [B, V]
     # cells off the grid write the robot's own (free, always visible) cell instead of a clamped one
     own = ((torch.arange(B, device=memory.device) * H + pos[:, 0]) * W + pos[:, 1])[:, None]
     flat = torch.where(valid, flat, own)
-    truth = world.occupied.reshape(-1)[flat]  # [B, K] bool
+    truth = world.occupied.reshape(-1)[flat]  # [B, V] bool
     old = memory.reshape(-1)[flat]
     unknown = old == 0
     new_mem = memory.clone()

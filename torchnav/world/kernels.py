@@ -356,8 +356,8 @@ def make_scratch(n_chunks: int, H: int, W: int) -> tuple:
 
 @njit(**_OPTS)
 def update_robot(occ, dist, cells, newmask, value, todo, mark, inv, tent, fifo_s, fifo_d):
-    """One robot of :func:`update_batch`: ``occ [H, W]``, ``dist [H, W, 4]``, ``cells [K, 2]``,
-    ``newmask [K]``, ``todo [K, 2] int64`` scratch. Returns the states re-valued."""
+    """One robot of :func:`update_batch`: ``occ [H, W]``, ``dist [H, W, 4]``, ``cells [V, 2]``,
+    ``newmask [V]``, ``todo [V, 2] int64`` scratch. Returns the states re-valued."""
     k = 0
     for j in range(cells.shape[0]):
         if newmask[j]:
@@ -379,19 +379,19 @@ def update_robot(occ, dist, cells, newmask, value, todo, mark, inv, tent, fifo_s
 def update_batch(occ, dist, cells, newmask, value, mark, inv, tent, fifo_s, fifo_d):
     """Apply newly seen cells to every robot's field and repair it.
 
-    ``occ [B, H, W] uint8`` and ``dist [B, H, W, 4] int32`` are updated in place; ``cells [B, K, 2]``
-    and ``newmask [B, K] bool`` say which stencil cells changed; ``value`` is the new ``occ`` value
+    ``occ [B, H, W] uint8`` and ``dist [B, H, W, 4] int32`` are updated in place; ``cells [B, V, 2]``
+    and ``newmask [B, V] bool`` say which stencil cells changed; ``value`` is the new ``occ`` value
     (1: cells became occupied, distances grow; 0: cells became free, distances shrink). Robots are
     split into ``C`` chunks, one per row of the scratch arrays from :func:`make_scratch`.
     Returns ``[B] int64`` states re-valued per robot. Launching the threads costs about 0.35 ms on a
     2-core machine, so few robots with new cells go to :func:`update_batch_serial` (same result).
     """
     B = occ.shape[0]
-    K = cells.shape[1]
+    V = cells.shape[1]
     n_chunks = mark.shape[0]
     out = np.zeros(B, dtype=np.int64)
     for ch in prange(n_chunks):
-        todo = np.empty((K, 2), dtype=np.int64)
+        todo = np.empty((V, 2), dtype=np.int64)
         # robots interleaved over the chunks: a batch is pool- or domain-major, and neighbours tend to
         # finish together, so contiguous chunks would leave one thread with all the work
         for b in range(ch, B, n_chunks):
@@ -486,13 +486,13 @@ def naive_episode(occ_true, goal_r, goal_c, r, c, h, cap, offs, mem, occ, dist, 
     ``(steps, success)``.
     """
     H, W = occ_true.shape
-    K = offs.shape[0]
+    V = offs.shape[0]
     for rr in range(H):
         for cc in range(W):
             occ[rr, cc] = 1 if mem[rr, cc] == 1 else 0
     pend[:] = 0
     rec = traj.shape[0] > 0
-    for k in range(K):
+    for k in range(V):
         rr = r + offs[k, 0]
         cc = c + offs[k, 1]
         if 0 <= rr < H and 0 <= cc < W:
@@ -513,7 +513,7 @@ def naive_episode(occ_true, goal_r, goal_c, r, c, h, cap, offs, mem, occ, dist, 
             traj[steps, 1] = c
             traj[steps, 2] = h
         new = False
-        for k in range(K):
+        for k in range(V):
             rr = r + offs[k, 0]
             cc = c + offs[k, 1]
             if 0 <= rr < H and 0 <= cc < W and mem[rr, cc] == 0:
@@ -539,7 +539,7 @@ def naive_episode(occ_true, goal_r, goal_c, r, c, h, cap, offs, mem, occ, dist, 
 def naive_episodes(occ_true, goals, starts, headings, caps, offs, mem, n_chunks, traj):
     """Batched :func:`naive_episode` over ``B`` robots (``prange`` over chunks with their own scratch).
 
-    ``occ_true [B, H, W] uint8``, ``goals, starts [B, 2]``, ``headings, caps [B]``, ``offs [K, 2]``,
+    ``occ_true [B, H, W] uint8``, ``goals, starts [B, 2]``, ``headings, caps [B]``, ``offs [V, 2]``,
     ``mem [B, H, W] int8`` (the initial memory, filled), ``traj [B, T, 3] int32`` (``T = 0``: not recorded).
     Returns ``(steps [B] int64, success [B] bool, final [B, 3] int64)`` (final ``(row, col, heading)``).
     """

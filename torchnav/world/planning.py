@@ -9,7 +9,7 @@ lower them. The field is repaired incrementally from each :class:`~torchnav.worl
 compiled kernels in :mod:`torchnav.world.kernels`, so it is always exact, at every step, for every robot.
 
 The field lives on the CPU (numpy shares the torch tensor's memory); with a CUDA world the few
-``[B, K]`` masks of each step are copied to the host and the results back.
+``[B, V]`` masks of each step are copied to the host and the results back.
 """
 
 from __future__ import annotations
