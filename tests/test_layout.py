@@ -7,6 +7,7 @@ so the test needs nothing to be importable.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 from conftest import REPO
@@ -108,3 +109,11 @@ def test_the_checks_find_a_planted_circle_and_upward_import(tmp_path):
     _, g = _graph(tmp_path)
     assert _upward(g) == [("torchnav.world.b", "torchnav.learn.c")]
     assert _circles(g) == [["torchnav.world.a", "torchnav.world.b", "torchnav.world.a"]]
+
+
+def test_the_package_docstring_lists_the_layers_in_order():
+    doc = (REPO / "torchnav" / "__init__.py").read_text().split('"""')[1]
+    block = doc.split("Layers", 1)[1].split("\n\n", 2)[1]  # the bullet list after the heading sentence
+    listed = re.findall(r":mod:`torchnav\.(\w+)`", block)
+    layers = [m for m in sorted(LAYERS, key=LAYERS.get) if m not in ("__main__", "__init__")]
+    assert listed == layers, f"torchnav/__init__.py lists {listed}, tests/test_layout.py enforces {layers}"

@@ -5,16 +5,18 @@ partially observable domain". ``docs/model.md`` writes the model down (state, vi
 predicates, genes, fusion, learning rules, and where torchnav departs from the paper); the README
 records every other design choice.
 
-Layers (each imports only the ones above it in this list; ``tests/test_layout.py`` checks it):
+Layers (each imports only its own layer and the ones above it in this list, with no import circles;
+``tests/test_layout.py`` checks it):
 
-* :mod:`torchnav.errors`  the error types
-* :mod:`torchnav.world`   domains, map files, office generator, batched simulator, planners, costs
+* :mod:`torchnav.errors`, :mod:`torchnav.files`  the error types; atomic writes and checked reads
+* :mod:`torchnav.world`   headings, domains, map files, office generator, batched simulator, planners, costs
 * :mod:`torchnav.policy`  predicates, gene pools, conditions, fusion, rollouts of a fixed pool
 * :mod:`torchnav.report`  drawings, TensorBoard logging, the paper's figures
 * :mod:`torchnav.envs`    gymnasium environments (the ``[gym]`` extra; ``import torchnav`` never imports
   gymnasium, it registers the ids once gymnasium is imported)
 * :mod:`torchnav.learn`   run configs, credit, selection and genetic operators, trainer, tuner, runs
-* :mod:`torchnav.cli`     the ``torchnav`` command
+* :mod:`torchnav.baselines`  the other learners (PPO, DAgger, EvoTorch, XCSF) on the same task
+* :mod:`torchnav.cli`     the ``torchnav`` command (and this package face, which loads the names below)
 
 The common names are importable from here (``from torchnav import office, make_world, Trainer``);
 they load their module on first use.

@@ -1,5 +1,7 @@
 """Other learners beside the LCS, on the same task and the same maps (``benchmarks/baselines.py``).
 
+The top library layer (only :mod:`torchnav.cli` is above it), built on every layer below:
+
 * :mod:`~torchnav.baselines.common`     evaluating any policy on a domain list; wall-time budgets
 * :mod:`~torchnav.baselines.ppo`        PPO (stable-baselines3) on the vector environment
 * :mod:`~torchnav.baselines.imitation`  DAgger with a small CNN over the memory window, taught by the true-map expert

@@ -1,5 +1,8 @@
 """Gymnasium environments (the ``[gym]`` extra): the navigation task for any gymnasium agent.
 
+Built on :mod:`torchnav.world`, :mod:`torchnav.policy` and :mod:`torchnav.report`; below
+:mod:`torchnav.learn`, which never needs it:
+
 * :mod:`~torchnav.envs.core`    the batched core: ``B`` robots over a domain set, restartable per robot
 * :mod:`~torchnav.envs.nav`     :class:`NavEnv`, one robot (``torchnav/Office-v0``, ``torchnav/Map-v0``)
 * :mod:`~torchnav.envs.vector`  :class:`NavVectorEnv`, the native batched vector environment

@@ -1,6 +1,7 @@
 """The policy model: predicates, gene pools, conditions, fusion rules and rollouts of a fixed pool.
 
-Built on :mod:`torchnav.world`; knows nothing of learning:
+Built on :mod:`torchnav.world` (and :mod:`torchnav.errors`, :mod:`torchnav.files`); knows nothing of
+reporting, environments or learning:
 
 * :mod:`~torchnav.policy.predicates`  predicate families (tensor feature extractors) and preset sets
 * :mod:`~torchnav.policy.predicate_kernels`  the compiled dead-end flood fill

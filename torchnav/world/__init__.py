@@ -1,6 +1,6 @@
 """The world: domains, map files, the office generator, the batched grid simulator, the planners.
 
-Bottom layer of torchnav (it imports nothing of the package but :mod:`torchnav.errors`):
+The first layer above :mod:`torchnav.errors` and :mod:`torchnav.files` (it imports nothing else of the package):
 
 * :mod:`~torchnav.world.headings` the heading/action table (steps, names, turn rule) every layer uses
 * :mod:`~torchnav.world.domain`   one navigation problem (true grid, start, goal, heading)
