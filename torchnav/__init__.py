@@ -5,15 +5,18 @@ partially observable domain". ``docs/model.md`` writes the model down (state, vi
 predicates, genes, fusion, learning rules, and where torchnav departs from the paper); the README
 records every other design choice.
 
-Layers (each imports only the ones above it in this list; ``tests/test_layout.py`` checks it):
+Layers (each imports only its own layer and the ones above it in this list, with no import circles;
+``tests/test_layout.py`` checks it):
 
-* :mod:`torchnav.errors`  the error types
-* :mod:`torchnav.world`   domains, map files, office generator, batched simulator, planners, costs
+* :mod:`torchnav.errors`, :mod:`torchnav.files`  the error types; atomic writes and checked reads
+* :mod:`torchnav.world`   headings, domains, map files, office generator, batched simulator, planners, costs
 * :mod:`torchnav.policy`  predicates, gene pools, conditions, fusion, rollouts of a fixed pool
 * :mod:`torchnav.report`  drawings, TensorBoard logging, the paper's figures
-* :mod:`torchnav.envs`    gymnasium environments (the ``[gym]`` extra; registered on import)
+* :mod:`torchnav.envs`    gymnasium environments (the ``[gym]`` extra; ``import torchnav`` never imports
+  gymnasium, it registers the ids once gymnasium is imported)
 * :mod:`torchnav.learn`   run configs, credit, selection and genetic operators, trainer, tuner, runs
-* :mod:`torchnav.cli`     the ``torchnav`` command
+* :mod:`torchnav.baselines`  the other learners (PPO, DAgger, EvoTorch, XCSF) on the same task
+* :mod:`torchnav.cli`     the ``torchnav`` command (and this package face, which loads the names below)
 
 The common names are importable from here (``from torchnav import office, make_world, Trainer``);
 they load their module on first use.
@@ -27,7 +30,7 @@ Glossary of dimensions (used in every docstring of the package)
 ``n``      predicates in a predicate set
 ``A = 3``  actions: ``0 = forward``, ``1 = turn left``, ``2 = turn right``
 ``H, W``   grid rows and columns (row 0 at the top; the paper's ``(x, y)`` is ``(col, row)``)
-``K``      cells in the vision stencil
+``V``      cells in the vision stencil
 ``T``      time steps
 
 Cells: ``occupied [H, W] bool`` (True = obstacle) for true maps; memory maps are
@@ -53,6 +56,7 @@ on 2 cores: 6-33x slower steps). So importing torchnav:
 from __future__ import annotations
 
 import importlib
+import importlib.abc
 import importlib.util
 import os
 import sys
@@ -65,7 +69,7 @@ def _configure_threads() -> None:
         os.environ["NUMBA_THREADING_LAYER"] = "workqueue"
         if "numba" in sys.modules:  # imported already: the layer is chosen at the first parallel launch
             sys.modules["numba"].config.THREADING_LAYER = "workqueue"
-    import torch
+    import torch  # local: the environment settings above must come before torch is first imported
 
     want = os.environ.get("TORCHNAV_TORCH_THREADS", "1").strip().lower()
     if want == "keep":
@@ -94,7 +98,7 @@ _PUBLIC = {
     "write_movingai": "torchnav.world.maps",
     "office": "torchnav.world.office", "OfficeParams": "torchnav.world.office",
     "DomainsConfig": "torchnav.world.sets", "load_sets": "torchnav.world.sets",
-    "EnvConfig": "torchnav.world.env", "Env": "torchnav.world.env", "make_world": "torchnav.world.env",
+    "EnvConfig": "torchnav.world.env", "make_world": "torchnav.world.env",
     "reset": "torchnav.world.env", "step": "torchnav.world.env", "episode_cost": "torchnav.world.env",
     "MemoryField": "torchnav.world.planning", "naive_rollout": "torchnav.world.planning",
     "cautious_rollout": "torchnav.world.planning", "shortest_path": "torchnav.world.planning",
@@ -122,12 +126,35 @@ _PUBLIC = {
 __all__ = ["ConfigError", "MapFormatError", "TorchnavError", "__version__", *sorted(_PUBLIC)]
 
 
-def _register_gym() -> None:
-    """Register the gymnasium ids (``torchnav/Office-v0``, ``torchnav/Map-v0``) when gymnasium is installed."""
-    if importlib.util.find_spec("gymnasium") is not None:
-        from torchnav.envs import register
+class _RegisterAfterGymnasium(importlib.abc.MetaPathFinder):
+    """A one-shot import hook: right after gymnasium's own import, import :mod:`torchnav.envs`, which
+    registers torchnav's ids. So ``gymnasium.make("torchnav/Office-v0")`` works after ``import torchnav``
+    in either import order, and torchnav itself never imports gymnasium."""
 
-        register()
+    def find_spec(self, name, path=None, target=None):
+        if name != "gymnasium":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)  # the finders after this one
+        if spec is not None and spec.loader is not None:
+            exec_module = spec.loader.exec_module
+
+            def exec_then_register(module):
+                exec_module(module)
+                importlib.import_module("torchnav.envs")
+
+            spec.loader.exec_module = exec_then_register  # this spec's own loader object only
+        return spec
+
+
+def _register_gym() -> None:
+    """Register the gymnasium ids (``torchnav/Office-v0``, ``torchnav/Map-v0``) now if gymnasium is
+    imported already (as in ``gymnasium.make("torchnav:torchnav/Office-v0")``), else as soon as it is
+    imported; nothing where it is not installed."""
+    if "gymnasium" in sys.modules:
+        importlib.import_module("torchnav.envs")
+    elif importlib.util.find_spec("gymnasium") is not None:
+        sys.meta_path.insert(0, _RegisterAfterGymnasium())
 
 
 _register_gym()

@@ -16,8 +16,8 @@ import torch
 
 from torchnav.errors import ConfigError
 from torchnav.policy.predicates import Egocentric, Observation
-from torchnav.world.env import EnvConfig, State, World, make_world, observe, step
-from torchnav.world.kernels import DC, DR
+from torchnav.world.env import EnvConfig, State, World, forward_cell, make_world, observe, reset, step
+from torchnav.world.headings import DC_NP, DR_NP, left_of, right_of
 from torchnav.world.planning import MemoryField
 
 REWARDS = ("cost", "supervised")
@@ -74,8 +74,6 @@ class NavBatch:
     # ------------------------------------------------------------------------------------------ reset
     def reset_all(self, domain: torch.Tensor) -> None:
         """Start every robot's episode, robot ``b`` in domain ``domain[b]`` (``[B] int64``)."""
-        from torchnav.world.env import reset
-
         self.domain = domain.to(torch.int64).cpu().clone()
         self.world = self._gather(self.domain)
         self.state, _ = reset(self.world)
@@ -136,13 +134,11 @@ class NavBatch:
         """``[B] int64`` the true-map expert's action: the action whose successor state is nearest the
         goal on the true map (ties forward, left, right). Privileged: it reads the true map, as the
         supervised potential does; imitation learning uses it as the teacher."""
-        from torchnav.world.env import forward_cell
-
         s = self.state
         ahead, free = forward_cell(self.world, s.pos, s.heading)
         fwd = torch.where(free[:, None], ahead, s.pos)
-        rho = torch.stack([self._rho(fwd, s.heading), self._rho(s.pos, (s.heading + 3) % 4),
-                           self._rho(s.pos, (s.heading + 1) % 4)], 1)
+        rho = torch.stack([self._rho(fwd, s.heading), self._rho(s.pos, left_of(s.heading)),
+                           self._rho(s.pos, right_of(s.heading))], 1)
         return rho.argmin(1)  # first minimum: forward, left, right
 
     # ---------------------------------------------------------------------------------- observations
@@ -163,8 +159,8 @@ class NavBatch:
         window = self.ego(obs).to(torch.int8).view(self.num, k, k)
         d = (self.world.goal - s.pos).cpu().numpy()
         h = s.heading.cpu().numpy()
-        ahead = d[:, 0] * DR[h] + d[:, 1] * DC[h]
-        right = d[:, 0] * DR[(h + 1) % 4] + d[:, 1] * DC[(h + 1) % 4]
+        ahead = d[:, 0] * DR_NP[h] + d[:, 1] * DC_NP[h]
+        right = d[:, 0] * DR_NP[right_of(h)] + d[:, 1] * DC_NP[right_of(h)]
         out = {
             "window": window.cpu().numpy(),
             "heading": h.astype(np.int64),

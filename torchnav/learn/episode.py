@@ -37,8 +37,7 @@ from torchnav.learn.credit import (
 from torchnav.learn.genetic import apply_death, select_zones
 from torchnav.policy.genes import GenePool, joint
 from torchnav.policy.rollout import Rollout
-from torchnav.learn.gradient import next_states  # moves to world.env (layout branch)
-from torchnav.world.env import World
+from torchnav.world.env import World, next_states
 
 
 # ------------------------------------------------------------------------------------------- records

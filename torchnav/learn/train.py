@@ -22,7 +22,8 @@ from torchnav.learn.covering import CoverLedger, accept_covers, add_covers, froz
 from torchnav.learn.episode import EpisodeResult, EpisodeStats, learning_episode
 from torchnav.learn.genetic import evolve
 from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, CKPT_VERSION, check_resumable, load_checkpoint
-from torchnav.policy.genes import GenePool, atomic_save, empty_keyed, empty_pool, pool_from_state_dict, seed_naive, set_pool_slice
+from torchnav.files import atomic_save
+from torchnav.policy.genes import GenePool, empty_keyed, empty_pool, pool_from_state_dict, seed_naive, set_pool_slice
 from torchnav.policy.keys import view_hash_map
 from torchnav.policy.predicates import keyed_columns
 from torchnav.policy.rollout import evaluate_pools, pool_major

@@ -3,14 +3,13 @@
 Functional core: :func:`make_world` builds the static batch (true maps, goals, ``|p*|``, caps),
 :func:`reset` and :func:`step` map a :class:`State` to the next one without writing into their
 inputs, and each returns a :class:`Seen` record of what the robot's vision revealed (the planner's
-incremental distance repair consumes it). :class:`Env` is a small stateful wrapper for notebooks.
+incremental distance repair consumes it).
 
-Every tensor lives on ``world.device``. Shapes use the package glossary (``B, H, W, K``).
+Every tensor lives on ``world.device``. Shapes use the package glossary (``B, H, W, V``).
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -19,11 +18,10 @@ import numpy as np
 import torch
 
 from torchnav.world import kernels
+from torchnav.world.headings import ACTIONS, DC, DR, FORWARD, LEFT, RIGHT, heading_steps, left_of, right_of, turn
 from torchnav.world.domain import Domain
 from torchnav.errors import ConfigError, MapFormatError
 
-FORWARD, LEFT, RIGHT = 0, 1, 2
-ACTIONS = ("forward", "left", "right")
 VISIONS = ("paper", "disk")
 
 
@@ -56,7 +54,7 @@ class EnvConfig:
 
 
 def vision_offsets(radius: float, vision: str = "paper") -> torch.Tensor:
-    """``[K, 2] int64`` offsets ``(dr, dc)`` of the visible cells, in row-major order, ``(0, 0)`` included."""
+    """``[V, 2] int64`` offsets ``(dr, dc)`` of the visible cells, in row-major order, ``(0, 0)`` included."""
     EnvConfig(radius=radius, vision=vision)  # validates
     bound = radius if vision == "paper" else radius * radius
     R = int(math.floor(math.sqrt(bound)))
@@ -83,7 +81,7 @@ class World:
             on obstacles); ``pstar = true_dist`` at the start state.
         pstar: ``[B] int64`` ``|p*|``, the fewest actions from the start state to the goal cell.
         cap: ``[B] int64`` step cap ``ceil(cap_factor * |p*|)``.
-        offsets: ``[K, 2] int64`` the vision stencil.
+        offsets: ``[V, 2] int64`` the vision stencil.
         names: the domains' names.
         config: the :class:`EnvConfig`.
     """
@@ -144,8 +142,8 @@ class State:
 
 @dataclass(frozen=True)
 class Seen:
-    """What one observation revealed. ``cells [B, K, 2] int64`` are the stencil cells (clamped to the
-    grid), ``new_occupied [B, K] bool`` / ``new_free [B, K] bool`` flag cells that were unknown before
+    """What one observation revealed. ``cells [B, V, 2] int64`` are the stencil cells (clamped to the
+    grid), ``new_occupied [B, V] bool`` / ``new_free [B, V] bool`` flag cells that were unknown before
     this observation and are now known occupied / free."""
 
     cells: torch.Tensor
@@ -226,36 +224,26 @@ def make_world(domains: Sequence[Domain], config: EnvConfig = EnvConfig(), devic
     )
 
 
-_DR = (-1, 0, 1, 0)
-_DC = (0, 1, 0, -1)
-
-
 def successors_at(r: int, c: int, h: int, passable) -> list[tuple[int, int, int]]:
     """The states ``(row, col, heading)`` that forward, left and right lead to from the state ``(r, c, h)``
     (plain ints: one robot, in Python), where ``passable(row, col)`` says whether the robot may enter a
     cell (False off the grid). A forward into a cell it may not enter stays put."""
-    fr, fc = r + _DR[h], c + _DC[h]
-    return [(fr, fc, h) if passable(fr, fc) else (r, c, h), (r, c, (h + 3) % 4), (r, c, (h + 1) % 4)]
-
-
-@functools.lru_cache(maxsize=None)
-def _dirs(device):
-    """``([4], [4]) int64`` row and column step of each heading on ``device`` (built once per device)."""
-    return torch.tensor(_DR, device=device), torch.tensor(_DC, device=device)
+    fr, fc = r + DR[h], c + DC[h]
+    return [(fr, fc, h) if passable(fr, fc) else (r, c, h), (r, c, left_of(h)), (r, c, right_of(h))]
 
 
 def observe(world: World, memory: torch.Tensor, pos: torch.Tensor) -> tuple[torch.Tensor, Seen]:
     """Impose the vision from ``pos [B, 2]`` on ``memory [B, H, W] int8``; returns ``(new memory, Seen)``."""
     B, H, W = memory.shape
-    cells = pos[:, None, :] + world.offsets[None, :, :]  # [B, K, 2]
+    cells = pos[:, None, :] + world.offsets[None, :, :]  # [B, V, 2]
     r, c = cells[..., 0], cells[..., 1]
     valid = (r >= 0) & (r < H) & (c >= 0) & (c < W)
     rc, cc = r.clamp(0, H - 1), c.clamp(0, W - 1)
-    flat = (torch.arange(B, device=memory.device)[:, None] * H + rc) * W + cc  # [B, K]
+    flat = (torch.arange(B, device=memory.device)[:, None] * H + rc) * W + cc  # [B, V]
     # cells off the grid write the robot's own (free, always visible) cell instead of a clamped one
     own = ((torch.arange(B, device=memory.device) * H + pos[:, 0]) * W + pos[:, 1])[:, None]
     flat = torch.where(valid, flat, own)
-    truth = world.occupied.reshape(-1)[flat]  # [B, K] bool
+    truth = world.occupied.reshape(-1)[flat]  # [B, V] bool
     old = memory.reshape(-1)[flat]
     unknown = old == 0
     new_mem = memory.clone()
@@ -284,12 +272,22 @@ def forward_cell(world: World, pos: torch.Tensor, heading: torch.Tensor) -> tupl
     """The cell ahead of each robot and whether a forward can enter it (on the grid and free on the
     true map): ``(cell [B, 2] int64, free [B] bool)`` for ``pos [B, 2]``, ``heading [B]``."""
     B, H, W = world.occupied.shape
-    dr, dc = _dirs(pos.device)
+    dr, dc = heading_steps(pos.device)
     tr = pos[:, 0] + dr[heading]
     tc = pos[:, 1] + dc[heading]
     inb = (tr >= 0) & (tr < H) & (tc >= 0) & (tc < W)
     free = inb & ~world.occupied[torch.arange(B, device=pos.device), tr.clamp(0, H - 1), tc.clamp(0, W - 1)]
     return torch.stack([tr, tc], dim=1), free
+
+
+def next_states(world: World, pos: torch.Tensor, heading: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The state after each action from ``(pos [B, 2], heading [B])`` on the true map:
+    ``(pos [B, 3, 2], heading [B, 3])`` for forward, left, right (a blocked forward stays)."""
+    ahead, free = forward_cell(world, pos, heading)
+    fwd = torch.where(free[:, None], ahead, pos)
+    p3 = torch.stack([fwd, pos, pos], 1)
+    h3 = torch.stack([heading, left_of(heading), right_of(heading)], 1)
+    return p3, h3
 
 
 def step(world: World, state: State, actions: torch.Tensor) -> tuple[State, Seen]:
@@ -308,8 +306,7 @@ def step(world: World, state: State, actions: torch.Tensor) -> tuple[State, Seen
     ahead, free = forward_cell(world, state.pos, h)
     move = active & (a == FORWARD) & free
     pos = torch.where(move[:, None], ahead, state.pos)
-    turn = torch.where(a == LEFT, 3, torch.where(a == RIGHT, 1, 0))
-    heading = torch.where(active, (h + turn) % 4, h)
+    heading = torch.where(active, turn(h, a), h)
     steps = state.steps + active.to(torch.int64)
     memory, seen = observe(world, state.memory, pos)
     at_goal = (pos == world.goal).all(dim=1)
@@ -324,30 +321,8 @@ def episode_cost(world: World, state: State) -> torch.Tensor:
     return length.double() / world.pstar.double()
 
 
-class Env:
-    """A stateful convenience wrapper: ``env = Env(domains); env.reset(); env.step(actions)``.
-
-    Holds ``world``, ``state`` and the last ``seen``; the functional API underneath is the reference.
-    """
-
-    def __init__(self, domains: Sequence[Domain], config: EnvConfig = EnvConfig(), device="cpu"):
-        self.world = make_world(domains, config, device)
-        self.state, self.seen = reset(self.world)
-
-    def reset(self) -> State:
-        self.state, self.seen = reset(self.world)
-        return self.state
-
-    def step(self, actions) -> State:
-        self.state, self.seen = step(self.world, self.state, torch.as_tensor(actions))
-        return self.state
-
-    @property
-    def done(self) -> bool:
-        return bool(self.state.done.all())
-
-
 __all__ = [
-    "ACTIONS", "Env", "EnvConfig", "successors_at", "FORWARD", "LEFT", "RIGHT", "Seen", "State", "World",
-    "episode_cost", "make_world", "observe", "pad_domains", "reset", "resolve_device", "step", "vision_offsets",
+    "ACTIONS", "EnvConfig", "FORWARD", "LEFT", "RIGHT", "Seen", "State", "World",
+    "episode_cost", "make_world", "next_states", "observe", "pad_domains", "reset", "resolve_device", "step",
+    "successors_at", "vision_offsets",
 ]

@@ -9,21 +9,21 @@ lower them. The field is repaired incrementally from each :class:`~torchnav.worl
 compiled kernels in :mod:`torchnav.world.kernels`, so it is always exact, at every step, for every robot.
 
 The field lives on the CPU (numpy shares the torch tensor's memory); with a CUDA world the few
-``[B, K]`` masks of each step are copied to the host and the results back.
+``[B, V]`` masks of each step are copied to the host and the results back.
 """
 
 from __future__ import annotations
 
-
+import numba
 import numpy as np
 import torch
 
+from torchnav.errors import ConfigError
 from torchnav.world import kernels
-from torchnav.world.env import Seen, State, World
+from torchnav.world.env import Seen, State, World, reset, step
+from torchnav.world.headings import heading_steps, left_of, right_of
 
 INF = int(kernels.INF)
-_DR_T = torch.from_numpy(kernels.DR)  # [4] row step of each heading (CPU, where the fields live)
-_DC_T = torch.from_numpy(kernels.DC)
 
 
 # A numba thread launch costs about 0.35 ms on this project's 2-core machine, more than the repairs of
@@ -34,56 +34,7 @@ SERIAL_MAX = 128
 
 
 def _chunks(B: int) -> int:
-    import numba
-
     return max(1, min(B, 4 * numba.get_num_threads()))
-
-
-def state_distance(occupied: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-    """``[B, H, W, 4] int32`` exact state distance to the goal cell on ``occupied [B, H, W] bool``.
-
-    ``goal [B, 2] int64``. Unreachable states and obstacles hold :data:`INF`. Computed on the CPU by
-    the compiled queue BFS, returned on ``occupied.device``.
-    """
-    occ = np.ascontiguousarray(occupied.detach().cpu().numpy().astype(np.uint8))
-    B, H, W = occ.shape
-    dist = np.empty((B, H, W, 4), dtype=np.int32)
-    kernels.bfs_batch(occ, goal.detach().cpu().numpy().astype(np.int64), dist)
-    return torch.from_numpy(dist).to(occupied.device)
-
-
-def wavefront_distance(occupied: torch.Tensor, goal: torch.Tensor, max_iters: int | None = None) -> torch.Tensor:
-    """The same field as :func:`state_distance`, as a batched torch min-plus wavefront (any device).
-
-    ``occupied [B, H, W] bool``, ``goal [B, 2] int64`` -> ``[B, H, W, 4] int32``. Each iteration relaxes
-    every state through its three actions; it stops when nothing changes. An independent
-    implementation used by the tests, and a device-side option.
-    """
-    B, H, W = occupied.shape
-    dev = occupied.device
-    big = INF
-    d = torch.full((B, 4, H, W), big, dtype=torch.int64, device=dev)
-    b = torch.arange(B, device=dev)
-    d[b, :, goal[:, 0], goal[:, 1]] = 0
-    free = ~occupied[:, None, :, :]  # [B, 1, H, W]
-    pad = torch.full((B, H + 2, W + 2), big, dtype=torch.int64, device=dev)
-    for _ in range(max_iters or 4 * H * W + 4):
-        # successor values: forward neighbour (self when blocked), left (h + 3), right (h + 1)
-        fwd = []
-        for h, (dr, dc) in enumerate(((-1, 0), (0, 1), (1, 0), (0, -1))):
-            pad[:, 1:-1, 1:-1] = d[:, h]
-            pad[:, 1:-1, 1:-1] = torch.where(occupied, big, pad[:, 1:-1, 1:-1])
-            nb = pad[:, 1 + dr : 1 + dr + H, 1 + dc : 1 + dc + W]
-            fwd.append(nb.clone())
-        fwd = torch.stack(fwd, dim=1)
-        left = d.roll(-3, dims=1)  # left[:, h] = d[:, (h + 3) % 4]
-        right = d.roll(-1, dims=1)  # right[:, h] = d[:, (h + 1) % 4]
-        best = torch.minimum(torch.minimum(fwd, left), right) + 1
-        new = torch.where(free, torch.minimum(d, best.clamp(max=big)), big)
-        if torch.equal(new, d):
-            break
-        d = new
-    return d.permute(0, 2, 3, 1).contiguous().to(torch.int32)
 
 
 class MemoryField:
@@ -162,8 +113,8 @@ class MemoryField:
         B = pos.shape[0]
         H, W = self.occ.shape[1:]
         b = torch.arange(B)
-        dr = _DR_T[h]
-        dc = _DC_T[h]
+        DR, DC = heading_steps(h.device)  # the fields live on the CPU
+        dr, dc = DR[h], DC[h]
         fr, fc = pos[:, 0] + dr, pos[:, 1] + dc
         inb = (fr >= 0) & (fr < H) & (fc >= 0) & (fc < W)
         frc, fcc = fr.clamp(0, H - 1), fc.clamp(0, W - 1)
@@ -172,8 +123,8 @@ class MemoryField:
         d = self.dist_t
         here = d[b, pos[:, 0], pos[:, 1]]  # [B, 4]
         fwd = torch.where(free, d[b, frc, fcc, h], here[b, h])
-        left = here[b, (h + 3) % 4]
-        right = here[b, (h + 1) % 4]
+        left = here[b, left_of(h)]
+        right = here[b, right_of(h)]
         cand = torch.stack([fwd, left, right], dim=1)
         return cand.argmin(dim=1).to(torch.int64).to(state.pos.device)  # first minimum: F, L, R
 
@@ -190,8 +141,6 @@ def naive_rollout(world: World, record: bool = False, engine: str = "fused"):
     same actions (tested); the fused engine is several times faster, the step engine is the one the
     policies use.
     """
-    from torchnav.world.env import reset, step
-
     if engine == "fused":
         return _naive_fused(world, record)
     if engine != "step":
@@ -219,9 +168,6 @@ def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = Fal
     an evaluation tool, not a hot-loop one. Returns ``(state, trajectory [T + 1, B, 3] or None)`` like
     :func:`naive_rollout`.
     """
-    from torchnav.world.env import reset, step
-    from torchnav.errors import ConfigError
-
     if (isinstance(unknown_cost, bool) or not isinstance(unknown_cost, (int, float))
             or not 0 < unknown_cost < float("inf")):
         raise ConfigError("unknown_cost", f"must be a finite number > 0, got {unknown_cost!r}")
@@ -240,8 +186,6 @@ def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = Fal
 
 
 def _naive_fused(world: World, record: bool):
-    from torchnav.world.env import State
-
     occ = np.ascontiguousarray(world.occupied.cpu().numpy().astype(np.uint8))
     B, H, W = occ.shape
     cap = world.cap.cpu().numpy().astype(np.int64)
