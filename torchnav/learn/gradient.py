@@ -21,7 +21,6 @@ every gene that is tuned or that votes must have its ``alpha`` inside those colu
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -29,10 +28,16 @@ from pathlib import Path
 import torch
 
 from torchnav.errors import ConfigError
-from torchnav.learn.config import TuneConfig
+from torchnav.files import atomic_save, atomic_write_json
+from torchnav.learn.config import TuneConfig, from_dict, to_dict
+from torchnav.learn.credit import field_at
+from torchnav.learn.runs import TUNE_CHECKPOINT, TUNE_FORMAT, check_resumable, load_tune_checkpoint
 from torchnav.policy.fusion import A
-from torchnav.policy.genes import GenePool, empty_pool, sample_alpha, seed_naive
-from torchnav.world.env import next_states
+from torchnav.policy.genes import GenePool, describe, empty_pool, pool_from_state_dict, sample_alpha, save_pool, seed_naive
+from torchnav.policy.rollout import Rollout, pool_major, rollout_pool
+from torchnav.world.env import make_world, next_states, resolve_device
+from torchnav.world.metrics import domain_results, summarize
+from torchnav.world.sets import load_sets
 
 NO_VOTE = -1.0  # the soft score of an action nobody votes for: below every real vote (c > 0)
 
@@ -84,8 +89,6 @@ def action_regret(world, pos: torch.Tensor, heading: torch.Tensor) -> torch.Tens
     ``rho(s'_a) - min_a' rho(s'_a')``, with ``rho`` the state distance to the goal (docs/model.md, section 2). The best
     action has regret 0 and leads to ``rho(s) - 1``, so off the goal the supervised reward of action
     ``a`` is ``beta * (1 - regret_a) / rho(s0)``."""
-    from torchnav.learn.credit import field_at
-
     p3, h3 = next_states(world, pos, heading)
     td = world.true_dist
     rho = torch.stack([field_at(td, p3[:, a], h3[:, a]) for a in range(A)], 1).to(pos.device)
@@ -156,8 +159,6 @@ def collect(world, pset, pool: GenePool, families, fusion: str = "vote"):
     """Roll ``pool``'s hard policy (``B = P * R`` robots, pool-major) to the end and record every live
     robot's state. Returns ``(Samples, final State, deviations [P] int64)``, ``deviations`` counting the
     steps whose action differed from pi_0."""
-    from torchnav.policy.rollout import Rollout
-
     families = tuple(families)
     cols = family_columns(pset, families)
     ro = Rollout(world, pset, pool, fusion)
@@ -284,10 +285,6 @@ class Tuner:
     """
 
     def __init__(self, cfg, run_dir=None):
-        from torchnav.policy.rollout import pool_major
-        from torchnav.world.env import make_world, resolve_device
-        from torchnav.world.sets import load_sets
-
         if cfg.learn.fusion != "vote":
             raise ConfigError("learn.fusion", f"the tuner relaxes pi_2 and needs 'vote', got {cfg.learn.fusion!r}")
         self.cfg, self.tc = cfg, cfg.tune
@@ -308,9 +305,6 @@ class Tuner:
 
     # ---------------------------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:
-        from torchnav.learn.config import to_dict
-        from torchnav.learn.runs import TUNE_FORMAT
-
         d = self.data
         data = None if d is None else {"b": d.b, "regret": d.regret, "columns": d.columns, "taken": d.taken}
         return {"format": TUNE_FORMAT, "version": 1, "round": self.round, "pool": self.pool.state_dict(),
@@ -319,9 +313,6 @@ class Tuner:
 
     def save_checkpoint(self) -> Path:
         """Write ``run_dir/tune-checkpoint.pt`` atomically (temp file + rename)."""
-        from torchnav.learn.runs import TUNE_CHECKPOINT
-        from torchnav.policy.genes import atomic_save
-
         return atomic_save(self.state_dict(), self.run_dir / TUNE_CHECKPOINT)
 
     @classmethod
@@ -329,10 +320,6 @@ class Tuner:
         """Continue the run in ``run_dir`` from its ``tune-checkpoint.pt``. ``cfg`` (if given) must
         equal the saved config (``tune.rounds`` too: the last round is not tuned, so a finished run
         cannot be extended to the result of a longer one)."""
-        from torchnav.learn.config import from_dict
-        from torchnav.learn.runs import check_resumable, load_tune_checkpoint
-        from torchnav.policy.genes import pool_from_state_dict
-
         run_dir = Path(run_dir)
         ck = load_tune_checkpoint(run_dir)
         saved = from_dict(ck["config"], source=str(run_dir))
@@ -348,18 +335,12 @@ class Tuner:
 
     def _save(self) -> None:
         """``pool.pt`` (the best round so far), ``history.json`` and the checkpoint, each atomically."""
-        from torchnav.policy.genes import save_pool
-
         save_pool(self.best, self.run_dir / "pool.pt")
-        tmp = self.run_dir / "history.json.tmp"
-        tmp.write_text(json.dumps(self.history, indent=2))
-        tmp.replace(self.run_dir / "history.json")
+        atomic_write_json(self.history, self.run_dir / "history.json")
         self.save_checkpoint()
 
     # ------------------------------------------------------------------------------------- tuning
     def _costs(self, world, state, D):
-        from torchnav.world.metrics import domain_results, summarize
-
         res = domain_results(world, state)
         return [summarize(res[p * D : (p + 1) * D]) for p in range(self.P)]
 
@@ -367,20 +348,15 @@ class Tuner:
         """Rounds ``self.round .. rounds`` (0 for a new tuner): round ``r`` evaluates the pool tuned ``r``
         times (round 0 = the initial pool) and, except after the last, tunes it again on everything
         collected. With a run folder every round ends with :meth:`_save`, before ``callback``."""
-        from torchnav.policy.genes import describe
-        from torchnav.policy.rollout import rollout_pool
-
         tc, D = self.tc, len(self.train_domains)
         names = [s.name for s in self.cfg.pools]
         writer = None
         if self.run_dir is not None:
             from torch.utils.tensorboard import SummaryWriter
 
-            from torchnav.learn.config import to_dict
-
             # on resume, events at or after the resumed round are dropped (a crash between logging and saving)
             writer = SummaryWriter(log_dir=str(self.run_dir), purge_step=self.round or None)
-            (self.run_dir / "config.json").write_text(json.dumps(to_dict(self.cfg), indent=2))
+            atomic_write_json(to_dict(self.cfg), self.run_dir / "config.json")
         tunable = self.pool.alive.clone()
         if not tc.tune_seeds:
             tunable[:, :3] = False
