@@ -335,7 +335,7 @@ def test_failures_never_look_like_a_cost():
 def test_tables_align_wide_names(tmp_path):
     (tmp_path / "办公室.txt").write_text("S...#\n.##.#\n....G\n")
     (tmp_path / "b.txt").write_text("S....\n.##..\n....G\n")
-    from torchnav.cli import _width
+    from torchnav.world.metrics import display_width as _width
 
     for args in (["naive", str(tmp_path)], ["eval", "naive", str(tmp_path)]):
         head, *rows = [x.rstrip() for x in run(*args).stdout.splitlines() if x.startswith(("domain", "b ", "办公室"))]

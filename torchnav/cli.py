@@ -119,53 +119,6 @@ def _check_out(path, field: str, folder: bool) -> Path:
     return path
 
 
-def _width(text: str) -> int:
-    """Display width on a terminal: East Asian wide and fullwidth characters take two columns."""
-    import unicodedata
-
-    return sum(2 if unicodedata.east_asian_width(ch) in "WF" else 1 for ch in text)
-
-
-def _pad(text: str, width: int) -> str:
-    """``text`` left-aligned in ``width`` display columns (:func:`_width`)."""
-    return text + " " * max(0, width - _width(text))
-
-
-# --------------------------------------------------------------------------------------------------
-# the result tables
-# --------------------------------------------------------------------------------------------------
-def _format_table(results: list[dict], summary: dict, cap_factor: float, title: str | None = None,
-                  naive: list[dict] | None = None) -> str:
-    """The per-domain table and summary of ``naive`` and ``eval``, padded by display width (wide
-    characters in map names). A failed domain shows ``failed`` in its C column, not its cost, and a
-    summary with failures says how many and what they count as (the numbers are the metric's:
-    ``torchnav.world.metrics``, a failure costs its cap)."""
-    from torchnav.world.metrics import summarize, summary_line
-
-    w = max([len("domain")] + [_width(r["name"]) for r in results])
-    cost = lambda r, n: f"{r['cost']:>{n}.3f}" if r["success"] else f"{'failed':>{n}}"  # noqa: E731
-    lines = [title] if title else []
-    lines.append(f"{_pad('domain', w)}  {'|p*|':>6}  {'|p|':>6}  {'C':>6}  success" + ("  naive C" if naive else ""))
-    for i, r in enumerate(results):
-        extra = f"  {cost(naive[i], 7)}" if naive else ""
-        lines.append(f"{_pad(r['name'], w)}  {r['pstar']:>6}  {r['length']:>6}  {cost(r, 6)}  "
-                     f"{'yes' if r['success'] else 'NO ':<7}{extra}")
-    for prefix, rows, s in (("", results, summary), ("naive: ", naive, summarize(naive) if naive else None)):
-        if rows:
-            lines.append(prefix + summary_line(s, len(rows)) + _failures(rows, cap_factor))
-    return "\n".join(lines)
-
-
-def _failures(results: list[dict], cap_factor: float) -> str:
-    """What a summary line adds when robots failed: how many, and that each counts as its step cap."""
-    failed = sum(not r["success"] for r in results)
-    if not failed:
-        return ""
-    what = "NO ROBOT ARRIVED" if failed == len(results) else f"FAILED on {failed} of {len(results)} domains"
-    return (f"  -- {what}: a failure counts as C = cap / |p*| ~ {cap_factor:g} (the cap factor), "
-            "so this mean C is no path cost")
-
-
 # --------------------------------------------------------------------------------------------------
 # naive, maps, render
 # --------------------------------------------------------------------------------------------------
@@ -186,7 +139,7 @@ def _naive_results(chunks, total, config, device, desc="naive"):
 
 
 def cmd_naive(args) -> int:
-    from torchnav.world.metrics import summarize
+    from torchnav.world.metrics import format_table, summarize
 
     config = _env_config(args)
     total, chunks = _domain_chunks(args)
@@ -210,7 +163,7 @@ def cmd_naive(args) -> int:
     if args.json:
         print(json.dumps({"domains": results, "summary": summary}, indent=2))
     else:
-        print(_format_table(results, summary, config.cap_factor, title=title))
+        print(format_table(results, summary, title=title, cap_factor=config.cap_factor))
     return 0
 
 
@@ -391,7 +344,7 @@ def _eval_run(args, target: Path) -> int:
 
 
 def _print_pools(args, pools, naive, cap_factor, title) -> None:
-    from torchnav.world.metrics import summarize
+    from torchnav.world.metrics import format_table, summarize
 
     if args.json:
         out = {"pools": pools}
@@ -402,7 +355,7 @@ def _print_pools(args, pools, naive, cap_factor, title) -> None:
         print(json.dumps(out, indent=2))
         return
     for pl in pools:
-        print(_format_table(pl["domains"], pl["summary"], cap_factor, title=title(pl), naive=naive))
+        print(format_table(pl["domains"], pl["summary"], title=title(pl), naive=naive, cap_factor=cap_factor))
         if "deviation_rate" in pl:
             print(f"deviating from pi_0: {100 * pl['deviation_rate']:.1f}% of the steps")
         print()

@@ -6,6 +6,7 @@ Library functions return plain dicts; only the CLI and the trainer format or log
 from __future__ import annotations
 
 import math
+import unicodedata
 
 import torch
 
@@ -42,20 +43,44 @@ def summarize(results: list[dict]) -> dict:
     }
 
 
-def format_table(results: list[dict], summary: dict, title: str | None = None, naive: list[dict] | None = None) -> str:
-    """A fixed-width per-domain table and a summary line; with ``naive`` (the naive planner's results
-    on the same domains, same order) a ``naive C`` column and a naive summary line too."""
-    w = max([len("domain")] + [len(r["name"]) for r in results])
+def display_width(text: str) -> int:
+    """Width of ``text`` on a terminal: East Asian wide and fullwidth characters take two columns."""
+    return sum(2 if unicodedata.east_asian_width(ch) in "WF" else 1 for ch in text)
+
+
+def _pad(text: str, width: int) -> str:
+    return text + " " * max(0, width - display_width(text))
+
+
+def format_table(results: list[dict], summary: dict, title: str | None = None, naive: list[dict] | None = None,
+                 cap_factor: float | None = None) -> str:
+    """A per-domain table and a summary line, padded by display width (wide characters in map names);
+    with ``naive`` (the naive planner's results on the same domains, same order) a ``naive C`` column
+    and a naive summary line too. A failed domain shows ``failed`` in its C column, not its cost, and a
+    summary with failures says how many and that each counts as its step cap (``cap_factor``, if given,
+    is named)."""
+    w = max([len("domain")] + [display_width(r["name"]) for r in results])
+    cost = lambda r, n: f"{r['cost']:>{n}.3f}" if r["success"] else f"{'failed':>{n}}"  # noqa: E731
     lines = [title] if title else []
-    lines.append(f"{'domain':<{w}}  {'|p*|':>6}  {'|p|':>6}  {'C':>6}  success" + ("  naive C" if naive else ""))
+    lines.append(f"{_pad('domain', w)}  {'|p*|':>6}  {'|p|':>6}  {'C':>6}  success" + ("  naive C" if naive else ""))
     for i, r in enumerate(results):
-        extra = f"  {naive[i]['cost']:>7.3f}" if naive else ""
-        lines.append(f"{r['name']:<{w}}  {r['pstar']:>6}  {r['length']:>6}  {r['cost']:>6.3f}  "
+        extra = f"  {cost(naive[i], 7)}" if naive else ""
+        lines.append(f"{_pad(r['name'], w)}  {r['pstar']:>6}  {r['length']:>6}  {cost(r, 6)}  "
                      f"{'yes' if r['success'] else 'NO ':<7}{extra}")
-    lines.append(summary_line(summary, len(results)))
-    if naive:
-        lines.append("naive: " + summary_line(summarize(naive), len(naive)))
+    for prefix, rows, s in (("", results, summary), ("naive: ", naive, summarize(naive) if naive else None)):
+        if rows:
+            lines.append(prefix + summary_line(s, len(rows)) + _failures(rows, cap_factor))
     return "\n".join(lines)
+
+
+def _failures(results: list[dict], cap_factor: float | None) -> str:
+    """What a summary line adds when robots failed: how many, and that each counts as its step cap."""
+    failed = sum(not r["success"] for r in results)
+    if not failed:
+        return ""
+    what = "NO ROBOT ARRIVED" if failed == len(results) else f"FAILED on {failed} of {len(results)} domains"
+    cap = f" ~ {cap_factor:g} (the cap factor)" if cap_factor is not None else ""
+    return f"  -- {what}: a failure counts as C = cap / |p*|{cap}, so this mean C is no path cost"
 
 
 def summary_line(s: dict, n: int) -> str:
