@@ -60,8 +60,11 @@ class EpisodeStats:
 
     @classmethod
     def zeros(cls, P: int, device="cpu") -> "EpisodeStats":
-        f = lambda dtype: torch.zeros(P, dtype=dtype, device=device)  # noqa: E731
-        return cls(f(torch.float64), f(torch.float64), *(f(torch.int64) for _ in range(6)))
+        """All zero: the credit and deviation totals on ``device`` (where the pool is), the covering
+        counts on the CPU (they are added to from Python)."""
+        on = lambda dtype, dev: torch.zeros(P, dtype=dtype, device=dev)  # noqa: E731
+        return cls(on(torch.float64, device), on(torch.float64, device), on(torch.int64, device),
+                   *(on(torch.int64, "cpu") for _ in range(5)))
 
     def add(self, other: "EpisodeStats") -> None:
         for name in self.__dataclass_fields__:
@@ -204,9 +207,7 @@ class LearningEpisode:
         self.covers = [lc.covers(pot) and self.pool.keyed is not None for pot in self.potentials]
         self.buffers = {p: StepBuffer(s.delay(self.generation)) for p, s in enumerate(self.cfg.pools)
                         if s.potential != "supervised"}
-        self.stats = EpisodeStats.zeros(P)
-        self.stats.credit_pos, self.stats.credit_neg = (torch.zeros(P, dtype=torch.float64, device=dev) for _ in range(2))
-        self.stats.deviations = torch.zeros(P, dtype=torch.int64, device=dev)
+        self.stats = EpisodeStats.zeros(P, dev)
         self.proposals: list[Proposal] = []
         self.n_proposed = torch.zeros(P * R, dtype=torch.int64)  # proposals per robot this episode
         self.domain_of = torch.arange(R) if self.domains is None else self.domains.cpu()
