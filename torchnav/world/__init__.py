@@ -4,7 +4,8 @@ The first layer above :mod:`torchnav.errors` and :mod:`torchnav.files` (it impor
 
 * :mod:`~torchnav.world.headings` the heading/action table (steps, names, turn rule) every layer uses
 * :mod:`~torchnav.world.domain`   one navigation problem (true grid, start, goal, heading)
-* :mod:`~torchnav.world.maps`     Moving AI ``.map``/``.scen``, ASCII and ROS YAML + PGM files
+* :mod:`~torchnav.world.maps`     map files, read by suffix: one module per format (``movingai``
+  ``.map``/``.scen``, ``ascii``, ``ros`` YAML + PGM) and ``common``, what the readers share
 * :mod:`~torchnav.world.office`   the seeded office-floor generator (the default domains)
 * :mod:`~torchnav.world.sets`     domain sets of a run (generated or read from files)
 * :mod:`~torchnav.world.env`      ``World``/``State``, ``reset``/``step``: the batched simulator
