@@ -105,7 +105,7 @@ _PUBLIC = {
     "domain_results": "torchnav.world.metrics", "summarize": "torchnav.world.metrics",
     "format_table": "torchnav.world.metrics",
     # policy
-    "predicate_set": "torchnav.policy.predicates", "make_observation": "torchnav.policy.predicates",
+    "predicate_set": "torchnav.policy.predicates", "make_observation": "torchnav.policy.observation",
     "PredicateSet": "torchnav.policy.predicates", "Family": "torchnav.policy.predicates",
     "GenePool": "torchnav.policy.genes", "naive_pool": "torchnav.policy.genes", "empty_pool": "torchnav.policy.genes",
     "seed_naive": "torchnav.policy.genes", "describe": "torchnav.policy.genes", "load_pool": "torchnav.policy.genes",

@@ -18,6 +18,7 @@ from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.errors import ConfigError
 from torchnav.world.maps import parse_ascii
 from torchnav.world.planning import MemoryField
+from torchnav.policy.observation import make_observation
 from torchnav.policy.predicates import (
     PRESETS,
     DeadEnd,
@@ -31,7 +32,6 @@ from torchnav.policy.predicates import (
     PredicateSet,
     Predictive,
     Vision,
-    make_observation,
     predicate_set,
 )
 

@@ -17,7 +17,8 @@ from torchnav.world.env import EnvConfig, make_world, reset
 from torchnav.policy.genes import empty_pool, seed_naive, transfer_pool
 from torchnav.world.planning import MemoryField, naive_rollout
 from torchnav.policy.rollout import rollout_pool
-from torchnav.policy.predicates import make_observation, predicate_set
+from torchnav.policy.observation import make_observation
+from torchnav.policy.predicates import predicate_set
 
 needs_maps = pytest.mark.skipif(not SHARED_MAPS.is_dir(), reason="../shared/maps (the benchmark maps) is not present")
 

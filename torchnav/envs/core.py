@@ -15,7 +15,8 @@ import numpy as np
 import torch
 
 from torchnav.errors import ConfigError
-from torchnav.policy.predicates import Egocentric, Observation
+from torchnav.policy.observation import Observation
+from torchnav.policy.predicates import Egocentric
 from torchnav.world.env import EnvConfig, State, World, forward_cell, make_world, observe, reset, step
 from torchnav.world.headings import DC_NP, DR_NP, left_of, right_of
 from torchnav.world.planning import MemoryField

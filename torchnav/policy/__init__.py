@@ -3,6 +3,7 @@
 Built on :mod:`torchnav.world` (and :mod:`torchnav.errors`, :mod:`torchnav.files`); knows nothing of
 reporting, environments or learning:
 
+* :mod:`~torchnav.policy.observation` the observation (what a policy may know at one step), make_observation
 * :mod:`~torchnav.policy.predicates`  predicate families (tensor feature extractors) and preset sets
 * :mod:`~torchnav.policy.predicate_kernels`  the compiled dead-end flood fill
 * :mod:`~torchnav.policy.genes`       the gene pool (a struct of tensors), pool files, readable genes

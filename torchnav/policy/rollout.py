@@ -16,7 +16,8 @@ from torchnav.policy.conditions import Conditions, dense_conditions
 from torchnav.policy.fusion import fuse
 from torchnav.policy.genes import GenePool, joint, transfer_pool
 from torchnav.policy.keys import origin_fingerprint, state_codes, view_hash_map
-from torchnav.policy.predicates import make_observation, predicate_set
+from torchnav.policy.observation import make_observation
+from torchnav.policy.predicates import predicate_set
 from torchnav.world.env import EnvConfig, State, World, make_world, reset, step
 from torchnav.world.metrics import domain_results, summarize
 from torchnav.world.planning import MemoryField
