@@ -428,3 +428,36 @@ def test_interrupted_train_says_how_to_resume(tmp_path, monkeypatch):
     p = run(*args, "--name", "later", "--overwrite", ok=False)
     assert "every finished generation is in its checkpoint" in p.stderr and p.stderr.rstrip().endswith("--name later --resume")
     assert "--overwrite" not in p.stderr
+
+
+def test_resume_needs_the_commands_own_checkpoint(tmp_path):
+    """``--resume`` on a folder without the command's checkpoint (another command's run, an older
+    torchnav's, or one that never finished a generation) is refused and the folder left as it was."""
+    runs = tmp_path / "runs"
+    (runs / "r").mkdir(parents=True)
+    (runs / "r" / "pool.pt").write_bytes(b"a tune run of an older torchnav")
+    for cmd, ckpt in (("train", "checkpoint.pt"), ("tune", "tune-checkpoint.pt")):
+        p = run(cmd, "--config", "quick", "--runs", str(runs), "--name", "r", "--resume", ok=False)
+        assert_one_line_error(p, f"has no {ckpt} to resume")
+    assert sorted(x.name for x in (runs / "r").iterdir()) == ["pool.pt"]
+
+
+def test_render_checks_the_file_it_writes(tmp_path):
+    (tmp_path / "fig.png").mkdir()  # render --out fig writes fig.png, here a folder
+    assert_one_line_error(run("render", "--n", "1", "--out", str(tmp_path / "fig"), ok=False), "--out")
+
+
+def test_a_bad_tune_family_is_refused_before_anything_is_written(tmp_path):
+    p = run("tune", "--runs", str(tmp_path), "--name", "t", "--set", 'tune.families=["heading"]', ok=False)
+    assert_one_line_error(p, "tune.families")
+    assert not (tmp_path / "t").exists()
+
+
+def test_eval_of_an_older_checkpoint_names_the_version(tmp_path):
+    import torch
+
+    from torchnav.learn.runs import CKPT_FORMAT
+
+    (tmp_path / "old").mkdir()
+    torch.save({"format": CKPT_FORMAT, "version": 1}, tmp_path / "old" / "checkpoint.pt")
+    assert_one_line_error(run("eval", str(tmp_path / "old"), ok=False), "older torchnav")

@@ -190,7 +190,8 @@ def cmd_render(args) -> int:
     from torchnav.world.env import make_world
     from torchnav.world.planning import naive_rollout, shortest_path
 
-    _check_out(args.out, "--out", folder=False)
+    out = Path(args.out)
+    _check_out(out if out.suffix.lower() == ".png" else out.with_name(out.name + ".png"), "--out", folder=False)  # what save_png writes
     domains = _domains(args)
     if not 0 <= args.index < len(domains):
         raise ConfigError("--index", f"must be in 0..{len(domains) - 1}, got {args.index}")
@@ -439,12 +440,33 @@ def _run_config(args, default: str):
     return replace(cfg, name=name), name, run_dir
 
 
+def _checkpoint_of(command: str) -> str:
+    """The file name of a ``train`` or ``tune`` run's checkpoint."""
+    from torchnav.learn.runs import CHECKPOINT, TUNE_CHECKPOINT
+
+    return {"train": CHECKPOINT, "tune": TUNE_CHECKPOINT}[command]
+
+
+def _resumable(args, run_dir: Path) -> bool:
+    """``--resume`` needs the command's own checkpoint in the run folder (a folder of the other command, or
+    of an older torchnav, is refused rather than started again in place)."""
+    from torchnav.errors import ConfigError
+
+    if not args.resume:
+        return False
+    ckpt = _checkpoint_of(args.command)
+    if not (run_dir / ckpt).exists():
+        raise ConfigError("--resume", f"{run_dir} has no {ckpt} to resume "
+                          f"(not a {args.command} run, or none of it finished; use --overwrite to start again)")
+    return True
+
+
 def _interrupted(args, run_dir: Path) -> int:
     """Ctrl-C in ``train``/``tune``: say what was kept and the exact command that continues."""
     import shlex
 
     argv = [a for a in args.argv if a != "--overwrite"]
-    kept = run_dir.is_dir() and any(run_dir.iterdir())
+    kept = (run_dir / _checkpoint_of(args.command)).exists()
     cmd = shlex.join(["torchnav", *argv, *([] if "--resume" in argv or not kept else ["--resume"])])
     what = "every finished generation is in its checkpoint" if args.command == "train" else "every finished round is in its checkpoint"
     print(f"torchnav: interrupted; {what if kept else 'nothing was finished yet'}; continue with: {cmd}", file=sys.stderr)
@@ -468,7 +490,7 @@ def cmd_train(args) -> int:
 
     cfg, name, run_dir = _run_config(args, "paper")
     # the trainer validates the config and loads the maps; it writes nothing before its first generation
-    tr = Trainer.resume(run_dir, cfg) if args.resume and (run_dir / "checkpoint.pt").exists() else Trainer(cfg, run_dir)
+    tr = Trainer.resume(run_dir, cfg) if _resumable(args, run_dir) else Trainer(cfg, run_dir)
     prepare_run_dir(run_dir, args.resume, args.overwrite)
     bar = _bar(cfg.generations, f"train {name}", "gen")
     bar.update(tr.generation)
@@ -495,12 +517,11 @@ def cmd_train(args) -> int:
 
 def cmd_tune(args) -> int:
     from torchnav.learn.gradient import Tuner
-    from torchnav.learn.runs import TUNE_CHECKPOINT, prepare_run_dir
+    from torchnav.learn.runs import prepare_run_dir
 
     cfg, name, run_dir = _run_config(args, "tune")
     # the tuner validates the config and loads the maps; it writes nothing before run()
-    resume = args.resume and (run_dir / TUNE_CHECKPOINT).exists()
-    tuner = Tuner.resume(run_dir, cfg) if resume else Tuner(cfg, run_dir)
+    tuner = Tuner.resume(run_dir, cfg) if _resumable(args, run_dir) else Tuner(cfg, run_dir)
     prepare_run_dir(run_dir, args.resume, args.overwrite)
     bar = _bar(cfg.tune.rounds + 1, f"tune {name}", "round")
     bar.update(tuner.round)

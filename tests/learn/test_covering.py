@@ -431,3 +431,24 @@ def test_cli_eval_best(trap_dir, tmp_path, capsys):
     assert main(["eval", str(tmp_path / "run"), "--best", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["pools"][0]["summary"]["mean_cost"] == 1.0 and out["pools"][0]["generation"] == 1
+
+
+def test_files_of_torchnav_01_keys_are_refused_by_name(trap_dir, tmp_path):
+    """A pool saved with the removed 'origin' key scheme, or with diluters, would load and silently act
+    as pi_0: refused, naming the field. A ledger of the wrong shape in a checkpoint is refused too."""
+    from torchnav.errors import ConfigError
+    from torchnav.policy.genes import keyed_from_state_dict
+
+    tr = Trainer(_trap_cfg(trap_dir), None, log=False)
+    tr.train_generation()
+    sd = tr.pool.keyed.state_dict()
+    keyed_from_state_dict(sd)  # today's file loads
+    with pytest.raises(ConfigError, match="keyed.scheme"):
+        keyed_from_state_dict(dict(sd, scheme="origin"))
+    role = torch.zeros_like(sd["key"])
+    role[sd["alive"]] = 1
+    with pytest.raises(ConfigError, match="keyed.role"):
+        keyed_from_state_dict(dict(sd, role=role))
+    ledger = tr.ledger.state_dict()
+    with pytest.raises(ConfigError, match=r"cover_ledger.hits: expected shape \(1, 64\)"):
+        CoverLedger.from_state_dict(dict(ledger, hits=ledger["hits"][:, :3]), tr.pool.keyed)

@@ -72,11 +72,18 @@ class CoverLedger:
         return {f.name: getattr(self, f.name).detach().cpu().clone() for f in fields(self)}
 
     @classmethod
-    def from_state_dict(cls, sd: dict, source: str = "checkpoint") -> "CoverLedger":
+    def from_state_dict(cls, sd: dict, keyed: KeyedGenes, source: str = "checkpoint") -> "CoverLedger":
+        """Rebuild the ledger of the keyed block ``keyed`` (its shape is checked against the block's)."""
         names = [f.name for f in fields(cls)]
         missing = [k for k in names if k not in sd]
         if missing:
             raise ConfigError(f"cover_ledger.{missing[0]}", "missing from the checkpoint", source=source)
+        P, K = keyed.key.shape
+        for k in names:
+            want = (P,) if k == "tabu_n" else (P, K)
+            if tuple(sd[k].shape) != want:
+                raise ConfigError(f"cover_ledger.{k}", f"expected shape {want} (the keyed block's), got {tuple(sd[k].shape)}",
+                                  source=source)
         return cls(**{k: sd[k] for k in names})
 
 

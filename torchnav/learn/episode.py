@@ -201,6 +201,8 @@ class LearningEpisode:
         self.P, self.G = P, G
         self.keep = seed_mask(self.cfg, dev, G) if lc.keep_seeds else None
         self.pool = self._zoned(self.pool)
+        if self.pool.keyed is not None and self.ledger is None:  # a keyed pool fresh from a file or a test
+            self.ledger = CoverLedger.empty(P, self.pool.K, dev)
         self.rollout = Rollout(self.world, self.pset, self.pool, lc.fusion, views=self.views)
         R = self.R = self.rollout.R
         self.potentials = [s.potential for s in self.cfg.pools]
@@ -399,7 +401,7 @@ class LearningEpisode:
         ``cover.min_regret`` steps or more in hindsight."""
         cover, R, ro = self.cfg.learn.cover, self.R, self.rollout
         regret, best = regret_and_best(r3)
-        bad = en.valid & (regret.gather(1, en.taken.to(regret.device)[:, None])[:, 0] >= cover.min_regret)
+        bad = en.valid.to(regret.device) & (regret.gather(1, en.taken.to(regret.device)[:, None])[:, 0] >= cover.min_regret)
         robots = torch.nonzero(bad).flatten()
         chains = {}
         if cover.chain > 1:

@@ -295,6 +295,7 @@ class Tuner:
         self.P = len(cfg.pools)
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self.pool = tuning_pool(self.pset, self.P, self.tc, cfg.learn.w_seed, self.generator, self.device)
+        check_columns(self.pool, family_columns(self.pset, self.tc.families))  # before any file is written
         self.world = make_world(pool_major(self.train_domains, self.P), cfg.env, self.device, shape=self.shape)
         self.heldout_world = (make_world(pool_major(self.heldout_domains, self.P), cfg.env, self.device, shape=self.shape)
                               if self.heldout_domains else None)

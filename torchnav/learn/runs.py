@@ -40,8 +40,13 @@ def check_run_name(name: str, field: str = "--name") -> str:
 
 
 def load_checkpoint(path) -> dict:
-    """Read and check a checkpoint file; a missing, truncated or foreign file raises ConfigError naming it."""
-    return read_torch_file(path, "checkpoint", CKPT_FORMAT)
+    """Read and check a checkpoint file; a missing, truncated or foreign file, or one of another format
+    version (an older torchnav's), raises ConfigError naming it."""
+    ck = read_torch_file(path, "checkpoint", CKPT_FORMAT)
+    if ck.get("version") != CKPT_VERSION:
+        raise ConfigError("checkpoint.version", f"is {ck.get('version')!r}; this torchnav reads version {CKPT_VERSION} "
+                          "(the run was made by an older torchnav: train it again)", str(path))
+    return ck
 
 
 def load_tune_checkpoint(run_dir) -> dict:

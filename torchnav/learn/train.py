@@ -123,17 +123,16 @@ class Trainer:
         run_dir = Path(run_dir)
         source = str(run_dir)
         ck = load_checkpoint(run_dir / CHECKPOINT if run_dir.is_dir() else run_dir)
-        if ck.get("version") != CKPT_VERSION:
-            raise ConfigError("checkpoint.version", f"is {ck.get('version')!r}; this torchnav resumes version {CKPT_VERSION} "
-                              "(the run was made by an older torchnav: train it again)", source)
         saved = from_dict(ck["config"], source=source)
         cfg = saved if cfg is None else check_resumable(cfg, saved, run_dir, free=("generations",))
         tr = cls(cfg, run_dir if run_dir.is_dir() else run_dir.parent, log=log, progress=progress)
         pool = pool_from_state_dict(ck["pool"], source=source)
         tr.pset.check_spec(pool.spec, source=source)
         tr.pool = pool.to(tr.device)
+        if (ck["cover_ledger"] is None) != (tr.pool.keyed is None):
+            raise ConfigError("cover_ledger", "does not match the checkpoint's pool (a keyed block needs its ledger)", source)
         if ck["cover_ledger"] is not None:
-            tr.ledger = CoverLedger.from_state_dict(ck["cover_ledger"], source).to(tr.device)
+            tr.ledger = CoverLedger.from_state_dict(ck["cover_ledger"], tr.pool.keyed, source).to(tr.device)
         tr.generator.set_state(ck["rng"])
         tr.generation = int(ck["generation"])
         tr.history = list(ck["history"])

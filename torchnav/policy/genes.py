@@ -143,6 +143,13 @@ def keyed_from_state_dict(sd: dict, source: str = "pool") -> KeyedGenes:
     missing = [k for k in KEYED_TENSORS + ("columns",) if k not in sd]
     if missing:
         raise ConfigError(f"keyed.{missing[0]}", "missing from the saved pool", source=source)
+    # torchnav 0.1 files: their keys must be of today's scheme, and diluters (role 1) no longer exist
+    if sd.get("scheme", "origin+view") != "origin+view":
+        raise ConfigError("keyed.scheme", f"is {sd['scheme']!r}; this torchnav's keys are 'origin+view' (train the pool again)",
+                          source=source)
+    if "role" in sd and bool((sd["role"][sd["alive"]] != 0).any()):
+        raise ConfigError("keyed.role", "the pool has diluter genes, which this torchnav no longer has (train it again)",
+                          source=source)
     kg = KeyedGenes(**{k: sd[k] for k in KEYED_TENSORS}, columns=tuple(sd["columns"]))
     P, K = kg.key.shape
     for k in KEYED_TENSORS:
