@@ -24,10 +24,20 @@ def test_round_trips_and_no_temporary_files_left(tmp_path):
     assert sorted(p.name for p in tmp_path.rglob("*")) == ["a.pt", "b.txt", "c.json", "sub"]
 
 
-def test_a_failed_write_keeps_the_old_file(tmp_path):
+def test_a_failed_write_keeps_the_old_file(tmp_path, monkeypatch):
     atomic_write_text("old", tmp_path / "a.json")
     with pytest.raises(TypeError):
         atomic_write_json({"bad": object()}, tmp_path / "a.json")
+    # a write that fails after the text went out (the disk fills at the flush to disk): the old file stays
+    import torchnav.files
+
+    def full_disk(fd):
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(torchnav.files.os, "fsync", full_disk)
+    with pytest.raises(OSError, match="No space"):
+        atomic_write_json({"new": list(range(100))}, tmp_path / "a.json")
+    monkeypatch.undo()
     with pytest.raises(Exception):
         atomic_save(lambda: 0, tmp_path / "a.json")  # a lambda cannot be pickled
     assert (tmp_path / "a.json").read_text() == "old"
