@@ -412,22 +412,38 @@ def test_interrupted_tune_resumes_to_the_same_result(tmp_path, monkeypatch):
 
 def test_interrupted_train_says_how_to_resume(tmp_path, monkeypatch):
     """Ctrl-C before the first checkpoint: the same command again; after one: the command with --resume
-    (and without --overwrite, which --resume refuses)."""
+    (and without --overwrite, which --resume refuses), and running that command finishes the run
+    exactly as an uninterrupted one."""
+    import shlex
+
     from torchnav.learn import train
+    from torchnav.learn.runs import load_checkpoint
 
-    def interrupt(self, callback=None):
-        if self.run_dir.name == "later":
-            (self.run_dir / "checkpoint.pt").write_bytes(b"")  # as if a generation had been checkpointed
-        raise KeyboardInterrupt
+    real = train.Trainer.train_generation
 
-    monkeypatch.setattr(train.Trainer, "train", interrupt)
-    args = ["train", "--config", "quick", "--runs", str(tmp_path), *_tiny()]
-    p = run(*args, "--name", "first", ok=False)
+    def interrupt_at_1(self):
+        if self.generation == 1:
+            raise KeyboardInterrupt
+        return real(self)
+
+    args = ["train", "--config", "quick", "--runs", str(tmp_path), *_tiny(), "--set", "generations=2"]
+    with monkeypatch.context() as m:
+        m.setattr(train.Trainer, "train_generation", lambda self: (_ for _ in ()).throw(KeyboardInterrupt()))
+        p = run(*args, "--name", "first", ok=False)
     assert p.returncode == 130 and "nothing was finished yet" in p.stderr and "--resume" not in p.stderr
     assert p.stderr.split("continue with: ")[1].split()[:4] == ["torchnav", "train", "--config", "quick"]
-    p = run(*args, "--name", "later", "--overwrite", ok=False)
+    with monkeypatch.context() as m:
+        m.setattr(train.Trainer, "train_generation", interrupt_at_1)
+        p = run(*args, "--name", "later", "--overwrite", ok=False)
     assert "every finished generation is in its checkpoint" in p.stderr and p.stderr.rstrip().endswith("--name later --resume")
     assert "--overwrite" not in p.stderr
+    again = shlex.split(p.stderr.split("continue with: ")[1].strip())
+    assert again[0] == "torchnav"
+    run(*again[1:])
+    run(*args, "--name", "straight")
+    strip = lambda h: [{k: v for k, v in g.items() if k not in ("robot_steps_per_s", "seconds")} for g in h]  # noqa: E731
+    resumed, straight = (load_checkpoint(tmp_path / n / "checkpoint.pt") for n in ("later", "straight"))
+    assert resumed["generation"] == 2 and strip(resumed["history"]) == strip(straight["history"])
 
 
 def test_resume_needs_the_commands_own_checkpoint(tmp_path):
