@@ -44,8 +44,7 @@ def test_retrospective_with_M0_equals_classical():
     tr.pool, _ = __import__("torchnav.learn.genetic", fromlist=["evolve"]).evolve(pool, cfg.learn, gen, tr.allowed)
     p = tr.pool
     same = replace(p, **{k: getattr(p, k)[:1].expand_as(getattr(p, k)).clone() for k in ("alpha", "action", "weight", "age", "alive", "active")})
-    ep = learning_episode(world, tr.pset, same, None, cfg, generation=0)
-    out, state = ep.pool, ep.state
+    out = learning_episode(world, tr.pset, same, None, cfg, generation=0).pool
     assert torch.allclose(out.weight[0], out.weight[1], atol=1e-6)
     assert torch.equal(out.alive[0], out.alive[1])
 
@@ -154,8 +153,6 @@ def test_bad_config_names_the_key_and_file(tmp_path):
 
 
 def test_shipped_configs_load():
-    from pathlib import Path
-
     root = REPO / "configs"
     paper = load_config(root / "paper.toml")
     assert paper.learn.fusion == "vote" and paper.predicates == "paper" and paper.env.radius == 5

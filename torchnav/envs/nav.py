@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Sequence
 
 import gymnasium as gym
 import numpy as np

@@ -372,7 +372,7 @@ class LearningEpisode:
         """A classical or retrospective pool's due steps, on the memory-map field of now:
         ``[(share [R, G + K], dC [R, 3], taken [R]), ...]``; where a settled step had hindsight regret of
         at least ``cover.min_regret``, a proposal (with its chain) is recorded."""
-        lc, R, G, dev = self.cfg.learn, self.R, self.G, self.pool.device
+        lc, G, dev = self.cfg.learn, self.G, self.pool.device
         ro, sl, kg = self.rollout, self._slice(p), self.pool.keyed
         lower = ro.lower.dist_t[sl]
         rho0 = field_at(lower, self.world.start[sl], self.world.start_heading[sl])
