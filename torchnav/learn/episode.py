@@ -312,8 +312,8 @@ class LearningEpisode:
         """Phase 7: ``[P, G + K] float64`` the weight change of every gene from the steps settled now."""
         lc, P, dev = self.cfg.learn, self.P, self.pool.device
         taken = step.actions.view(P, self.R)
-        _, action_all, _, _ = joint(self.pool)
-        dw = torch.zeros(P, action_all.shape[1], dtype=torch.float64, device=dev)
+        action_all = joint(self.pool)[1] if lc.credit == "counterfactual" else None  # the genes' own actions
+        dw = torch.zeros(P, shares.shape[-1], dtype=torch.float64, device=dev)
         for p, pot in enumerate(self.potentials):
             sl = self._slice(p)
             if pot == "supervised":
