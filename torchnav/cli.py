@@ -138,12 +138,51 @@ def _naive_results(chunks, total, config, device, desc="naive"):
     return results
 
 
+def _planner_results(chunks, total, config, device, family):
+    """The learned planner ``pi_L`` of ``family`` (a predicate set's ``prior`` family) alone over the domain
+    chunks, with a progress bar; returns the result rows."""
+    from torchnav.policy.prior import prior_rollout
+    from torchnav.world.env import make_world
+    from torchnav.world.metrics import domain_results
+
+    results = []
+    with _bar(total, "learned planner", "map") as bar:
+        for doms in chunks:
+            world = make_world(doms, config, device)
+            state, _ = prior_rollout(world, family.model, family.lam, family.refresh)
+            results += domain_results(world, state)
+            bar.update(len(doms))
+    return results
+
+
+def _prior_family(target: Path):
+    """The trained ``prior`` family of a run folder or checkpoint (``torchnav naive --prior RUN``)."""
+    from torchnav.errors import ConfigError
+    from torchnav.learn.runs import load_run
+
+    run = load_run(target)
+    if run.cfg.prior is None:
+        raise ConfigError("--prior", f"{target} has no learned prior (expected a run trained with a [prior] table, "
+                          "e.g. --config transfer)")
+    pset, _, _ = _run_pset(run)
+    return pset.family("prior")
+
+
 def cmd_naive(args) -> int:
     from torchnav.world.metrics import format_table, summarize
 
     config = _env_config(args)
+    if args.prior is not None and args.unknown_cost is not None:
+        from torchnav.errors import ConfigError
+
+        raise ConfigError("--prior", "the learned planner prices unknown cells itself (drop --unknown-cost)")
+    fam = _prior_family(Path(args.prior)) if args.prior is not None else None
     total, chunks = _domain_chunks(args)
-    if args.unknown_cost is not None and args.unknown_cost != 1:
+    if fam is not None:
+        results = _planner_results(chunks, total, config, args.device, fam)
+        title = (f"learned planner pi_L of {args.prior} (unknown cells cost 1 + {fam.lam:g} q), "
+                 f"vision={config.vision}, r={config.radius:g}")
+    elif args.unknown_cost is not None and args.unknown_cost != 1:
         from torchnav.world.env import make_world
         from torchnav.world.metrics import domain_results
         from torchnav.world.planning import cautious_rollout
@@ -244,7 +283,7 @@ def _run_pset(run):
     from torchnav.world.sets import load_sets
 
     train, held, shape = load_sets(run.cfg.train_domains, run.cfg.heldout_domains)
-    return run.cfg.predicate_set(shape), train, held
+    return run.predicate_set(shape), train, held
 
 
 def _refuse_max_over_keyed(pool, fusion: str, own: str = "vote") -> None:
@@ -315,6 +354,7 @@ def cmd_eval(args) -> int:
 def _eval_run(args, target: Path) -> int:
     from torchnav.learn.runs import load_run
     from torchnav.policy.rollout import evaluate_pools
+    from torchnav.world.metrics import summarize
 
     _refuse_world_args_for_run(args)
     run = load_run(target, best=args.best)
@@ -339,8 +379,14 @@ def _eval_run(args, target: Path) -> int:
         pools.append({"name": spec.name, "potential": spec.potential, "M0": spec.M0, "dM": spec.dM,
                       "fusion": fusion, "kind": run.kind, "best": run.best is not None, "generation": gen, **r})
     what = "generation" if run.kind == "train" else "rounds"
-    _print_pools(args, pools, naive, run.cfg.env.cap_factor, lambda pl: f"pool {pl['name']} ({pl['potential']}), "
-                 f"{'best frozen pool, after ' if pl['best'] else ''}{what} {pl['generation']}")
+    fam = pset.family("prior")
+    if fam is not None:  # the learned heuristic alone, beside the pools that use it
+        planner = _planner_results([domains], len(domains), run.cfg.env, args.device, fam)
+        pools.append({"name": "learned planner", "potential": None, "kind": "planner", "best": False,
+                      "generation": run.generation, "domains": planner, "summary": summarize(planner)})
+    _print_pools(args, pools, naive, run.cfg.env.cap_factor, lambda pl: (
+        f"the learned planner pi_L alone (unknown cells cost 1 + {fam.lam:g} q)" if pl.get("kind") == "planner" else
+        f"pool {pl['name']} ({pl['potential']}), {'best frozen pool, after ' if pl['best'] else ''}{what} {pl['generation']}"))
     return 0
 
 
@@ -602,6 +648,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--unknown-cost", type=float, default=None, metavar="K",
                    help="plan with unknown cells costing K (> 0) instead of 1: the cautious planner, not pi_0 "
                         "(replans every step, ~2 ms per robot-step)")
+    p.add_argument("--prior", default=None, metavar="RUN",
+                   help="the learned planner pi_L of a run trained with a [prior] table (e.g. runs/transfer): "
+                        "unknown cells cost 1 + lam * q, q its network's predicted occupancy")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=cmd_naive)
 

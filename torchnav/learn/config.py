@@ -2,7 +2,8 @@
 
 A run file has top-level keys (``name``, ``generations``, ...) and the tables ``[env]``,
 ``[train_domains]``, ``[heldout_domains]``, ``[learn]`` (the paper's rules) with an optional ``[learn.cover]``
-(the covering learner), ``[tune]`` and an array ``[[pools]]``. Unknown keys and
+(the covering learner), an optional ``[prior]`` (the learned occupancy prior, with ``[prior.domains]``),
+``[tune]`` and an array ``[[pools]]``. Unknown keys and
 wrong types raise :class:`~torchnav.errors.ConfigError` naming the key and the file.
 """
 
@@ -14,7 +15,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from torchnav.errors import ConfigError
-from torchnav.policy.predicates import PRESETS, predicate_set
+from torchnav.learn.prior import PriorConfig
+from torchnav.policy.predicates import LEARNED_PRESETS, PRESETS, predicate_set
 from torchnav.world.env import EnvConfig
 from torchnav.world.sets import DomainsConfig
 
@@ -236,6 +238,9 @@ class PoolSpec:
             ``retrospective`` (credit for step t settled at t + M, ``M = M0 + dM * generation``).
         M0, dM: the retrospective delay schedule.
         seed_naive: start from the 3 naive genes.
+        seed_prior: start from the 3 learned-planner genes too (``prior[a] -> a``, weight ``w_seed``,
+            no margin: where ``pi_L`` and ``pi_0`` disagree the pool starts as ``pi_L``); needs a predicate
+            set with the ``prior`` family.
     """
 
     name: str = "supervised"
@@ -243,6 +248,7 @@ class PoolSpec:
     M0: int = 0
     dM: int = 2
     seed_naive: bool = True
+    seed_prior: bool = False
 
     def __post_init__(self):
         if self.potential not in POTENTIALS:
@@ -277,6 +283,9 @@ class TrainConfig:
         paths_every: log a PNG of a few paths every k generations (0 = never).
         env, train_domains, heldout_domains, learn, pools: the sub-records.
         tune: the gradient tuner's settings (``torchnav tune``; :class:`~torchnav.learn.gradient.TuneConfig`).
+        prior: the learned occupancy prior (:class:`~torchnav.learn.prior.PriorConfig`, the ``[prior]``
+            table), trained before the first generation; None without one. A predicate preset with a
+            learned family (``transfer``) needs it.
     """
 
     name: str = "run"
@@ -294,6 +303,7 @@ class TrainConfig:
     learn: LearnConfig = field(default_factory=LearnConfig)
     pools: tuple = (PoolSpec(),)
     tune: TuneConfig = field(default_factory=TuneConfig)
+    prior: PriorConfig | None = None
 
     def __post_init__(self):
         if self.mode not in ("batch", "sequential"):
@@ -309,15 +319,30 @@ class TrainConfig:
             raise ConfigError("pools.name", f"pool names must be unique, got {names}")
         if self.predicates not in PRESETS:
             raise ConfigError("predicates", f"must be one of {sorted(PRESETS)}, got {self.predicates!r}")
+        if self.predicates in LEARNED_PRESETS and self.prior is None:
+            raise ConfigError("prior", f"predicates = {self.predicates!r} has a learned family: the run file needs a "
+                              "[prior] table (e.g. configs/transfer.toml)")
+        if self.predicates not in LEARNED_PRESETS and any(p.seed_prior for p in self.pools):
+            raise ConfigError("pools.seed_prior", f"needs a predicate set with the prior family (e.g. predicates = "
+                              f"\"transfer\"), got {self.predicates!r}")
+
+    def prior_settings(self) -> dict | None:
+        """The learned family's settings (:class:`~torchnav.policy.predicates.Prior` arguments), or None."""
+        if self.predicates not in LEARNED_PRESETS:
+            return None
+        p = self.prior
+        return {"channels": p.channels, "lam": p.lam, "refresh": p.refresh, "reach": p.reach}
 
     def predicate_set(self, shape: tuple[int, int]):
-        """The run's predicate set (preset ``predicates``, radius ``env.radius``) for ``shape = (H, W)``."""
-        return predicate_set(self.predicates, *shape, radius=self.env.radius)
+        """The run's predicate set (preset ``predicates``, radius ``env.radius``, the ``[prior]``
+        settings) for ``shape = (H, W)``; a learned family starts untrained."""
+        return predicate_set(self.predicates, *shape, radius=self.env.radius, prior=self.prior_settings())
 
 
 _SUB = {"env": EnvConfig, "train_domains": DomainsConfig, "heldout_domains": DomainsConfig, "learn": LearnConfig,
         "tune": TuneConfig}
-_NESTED = {(LearnConfig, "cover"): CoverConfig}  # tables inside tables: [learn.cover]
+# optional tables and tables inside tables: [learn.cover], [prior], [prior.domains]
+_NESTED = {(LearnConfig, "cover"): CoverConfig, (TrainConfig, "prior"): PriorConfig, (PriorConfig, "domains"): DomainsConfig}
 
 
 def _coerce(key: str, value, default, source):
@@ -416,7 +441,8 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
                 table = table[part]
             table[parts[-1]] = parse_value(text)
         else:
-            raise ConfigError(key, "expected 'key', 'table.key' or 'learn.cover.key' (pools are set in the TOML file)", "--set")
+            raise ConfigError(key, "expected 'key', 'table.key' or 'learn.cover.key' / 'prior.domains.key' (pools are set in "
+                              "the TOML file)", "--set")
     return out
 
 

@@ -138,10 +138,13 @@ class EpisodeResult:
 
 # --------------------------------------------------------------------------------------------- zones
 def seed_mask(cfg: TrainConfig, device="cpu", G: int | None = None) -> torch.Tensor:
-    """``[P, G] bool`` the slots of the 3 naive seed genes: slots 0..2 of every pool that is seeded."""
+    """``[P, G] bool`` the slots of the seed genes: slots 0..2 (the naive seeds) of every pool that is
+    seeded, and 3..5 (the learned-planner seeds) of every pool with ``seed_prior``."""
     P, G = len(cfg.pools), (cfg.learn.capacity if G is None else G)
     m = torch.zeros(P, G, dtype=torch.bool, device=device)
     m[:, :3] = torch.tensor([p.seed_naive for p in cfg.pools], device=device)[:, None]
+    if any(p.seed_prior for p in cfg.pools):
+        m[:, 3:6] = torch.tensor([p.seed_prior for p in cfg.pools], device=device)[:, None]
     return m
 
 

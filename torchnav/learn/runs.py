@@ -126,6 +126,31 @@ class Run:
     def pool_names(self) -> list[str]:
         return [s.name for s in self.cfg.pools]
 
+    def predicate_set(self, shape: tuple[int, int]):
+        """The run's predicate set for ``shape = (H, W)``, with its trained prior network when it has one."""
+        pset = self.cfg.predicate_set(shape)
+        if pset.family("prior") is not None:
+            state = (self.checkpoint or {}).get("prior")
+            if state is None or not (self.checkpoint or {}).get("prior_ready", False):
+                raise ConfigError("prior", f"{self.path} has no trained prior yet (the run stopped before its "
+                                  "network was trained; resume it with torchnav train --resume)")
+            load_prior_weights(pset, state, str(self.path))
+        return pset
+
+
+def load_prior_weights(pset, state: dict, source: str | None = None) -> None:
+    """Load a trained prior network (a ``prior`` family ``state_dict``, as in a checkpoint) into ``pset``;
+    a set without the family, or weights of another shape, raise ConfigError naming ``source``."""
+    fam = pset.family("prior")
+    if fam is None:
+        raise ConfigError("prior", "the predicate set has no learned family to load a prior into", source)
+    try:
+        fam.load_state_dict(state)
+    except (RuntimeError, KeyError) as e:
+        raise ConfigError("prior", f"the saved prior does not fit this network ({str(e).splitlines()[0]}); "
+                          "expected the same [prior] channels", source) from None
+    fam.model.eval()
+
 
 def _read_json(path: Path, what: str):
     try:

@@ -21,9 +21,10 @@ from torchnav.learn.config import TrainConfig, from_dict, to_dict
 from torchnav.learn.covering import CoverLedger, accept_covers, add_covers, frozen_zone, seed_margin_alpha
 from torchnav.learn.episode import EpisodeResult, EpisodeStats, learning_episode
 from torchnav.learn.genetic import evolve
-from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, CKPT_VERSION, check_resumable, load_checkpoint
+from torchnav.learn.prior import train_prior
+from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, CKPT_VERSION, check_resumable, load_checkpoint, load_prior_weights
 from torchnav.files import atomic_save
-from torchnav.policy.genes import GenePool, empty_keyed, empty_pool, pool_from_state_dict, seed_naive, set_pool_slice
+from torchnav.policy.genes import GenePool, empty_keyed, empty_pool, pool_from_state_dict, seed_naive, seed_prior, set_pool_slice
 from torchnav.policy.keys import view_hash_map
 from torchnav.policy.predicates import keyed_columns
 from torchnav.policy.rollout import evaluate_pools, pool_major
@@ -33,13 +34,23 @@ from torchnav.world.metrics import domain_results, summarize
 from torchnav.world.sets import load_sets
 
 
+#: the naive seeds' tie-break margin in a pool seeded with the learned planner (and no covering learner,
+#: which sets its own): they vote ``(1 - m) / (1 + 3 m) = 0.83`` against the planner seeds' 1
+PRIOR_SEED_MARGIN = 0.05
+
+
 def initial_pool(cfg: TrainConfig, pset, device) -> GenePool:
     """``P`` pools with the 3 naive genes (mature, active, weight ``w_seed``) where the pool asks for them;
     with the covering learner (``learn.cover``), the seeds carry the tie-break margin and each pool gets an
-    empty keyed block of ``learn.cover.capacity`` slots."""
+    empty keyed block of ``learn.cover.capacity`` slots. Pools with ``seed_prior`` also get the 3
+    learned-planner genes in slots 3..5 (:func:`~torchnav.policy.genes.seed_prior`)."""
     lc = cfg.learn
     P, G = len(cfg.pools), lc.capacity
     pool = seed_naive(empty_pool(P, G, pset.spec(), device), pset.names, weight=lc.w_seed)
+    if any(p.seed_prior for p in cfg.pools):
+        pool = seed_prior(pool, pset.names, [p.seed_prior for p in cfg.pools], weight=lc.w_seed)
+        if lc.cover is None:  # pi_L wins where it and pi_0 disagree (the naive seeds vote below 1)
+            pool = replace(pool, alpha=seed_margin_alpha(pool.alpha, pset.names, PRIOR_SEED_MARGIN))
     keep = torch.tensor([p.seed_naive for p in cfg.pools], device=device)[:, None]
     alive = pool.alive & keep
     alpha, keyed = pool.alpha, None
@@ -96,6 +107,8 @@ class Trainer:
         self._log = log and self.run_dir is not None
         self.world = make_world(pool_major(self.train_domains, P), cfg.env, self.device, shape=self.shape)
         self._views = None  # keys.view_hash_map of self.world, computed on first use
+        # the learned family's network: trained (or loaded from prior.load) before the first generation
+        self.prior_ready = self.pset.family("prior") is None
 
     # ---------------------------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:
@@ -111,6 +124,8 @@ class Trainer:
             "best_pool": None if self.best_pool is None else self.best_pool.state_dict(),
             "best": self.best,
             "best_len": self.best_len.clone(),
+            "prior": None if self.pset.family("prior") is None else self.pset.family("prior").state_dict(),
+            "prior_ready": self.prior_ready,
         }
 
     def save_checkpoint(self) -> Path:
@@ -140,7 +155,40 @@ class Trainer:
             tr.best_pool = pool_from_state_dict(ck["best_pool"], source=source).to(tr.device)
             tr.best = list(ck["best"])
         tr.best_len = ck["best_len"].clone()
+        if ck.get("prior") is not None:
+            load_prior_weights(tr.pset, ck["prior"], source)
+            tr.prior_ready = bool(ck.get("prior_ready", True))
         return tr
+
+    # -------------------------------------------------------------------------------- learned prior
+    def fit_prior(self) -> None:
+        """Train the learned family's network on ``[prior.domains]`` (:func:`torchnav.learn.prior.train_prior`;
+        TensorBoard ``prior/loss``, ``prior/snapshots``, ``prior/seconds``), or copy it from the run named
+        by ``prior.load``; then checkpoint, so a resumed run does not train it again."""
+        if self.prior_ready:
+            return
+        pc = self.cfg.prior
+        fam = self.pset.family("prior")
+        t0 = time.perf_counter()
+        if pc.load:
+            ck = load_checkpoint(Path(pc.load) / CHECKPOINT if Path(pc.load).is_dir() else pc.load)
+            if ck.get("prior") is None:
+                raise ConfigError("prior.load", f"{pc.load} holds no trained prior (expected a run trained with a "
+                                  "[prior] table)")
+            load_prior_weights(self.pset, ck["prior"], pc.load)
+        else:
+            log = None
+            if self.logger is not None:
+                log = lambda tag, v, k: self.logger.writer.add_scalar(tag, v, k)  # noqa: E731
+            model = train_prior(pc, self.cfg.env, self.device, log=log)
+            fam.model.load_state_dict(model.state_dict())
+        fam.model.eval()
+        if self.logger is not None:
+            self.logger.writer.add_scalar("prior/seconds", time.perf_counter() - t0, 0)
+            self.logger.flush()
+        self.prior_ready = True
+        if self.run_dir is not None:
+            self.save_checkpoint()
 
     # ------------------------------------------------------------------------------------- training
     @property
@@ -155,6 +203,7 @@ class Trainer:
         """One generation: learning episodes on every training domain (with the length test of new
         covering genes), its metrics, the genetic operators, the frozen evaluations due, logging and the
         checkpoint. Returns the generation's metrics (also appended to :attr:`history`)."""
+        self.fit_prior()
         t0 = time.perf_counter()
         gen = self.run_episodes()
         metrics = self.generation_metrics(gen, time.perf_counter() - t0)
@@ -296,6 +345,7 @@ class Trainer:
 
     def train(self, callback=None) -> list[dict]:
         """Run the remaining generations; ``callback(metrics)`` after each."""
+        self.fit_prior()
         while self.generation < self.cfg.generations:
             m = self.train_generation()
             if callback is not None:

@@ -234,6 +234,33 @@ def seed_naive(pool: GenePool, names: list[str], weight: float = 1.0) -> GenePoo
     return replace(pool, alpha=alpha, action=action, weight=w, age=age, alive=alive, active=active)
 
 
+def seed_prior(pool: GenePool, names: list[str], pools: list[bool], weight: float = 1.0) -> GenePool:
+    """Put the 3 learned-planner genes ``prior[a] -> a`` (``alpha`` = 1 on ``prior[a]``; alive, active,
+    age 0) in slots 3..5 of the pools flagged in ``pools [P]``. Their conditions are exactly 1 on
+    ``pi_L``'s action, so under vote they win every disagreement with margin-carrying naive seeds."""
+    P, G, n = pool.shape
+    if G < 6:
+        raise ConfigError("capacity", f"need at least 6 slots for the naive and learned-planner genes, got {G}")
+    try:
+        cols = [names.index(f"prior[{a}]") for a in ("forward", "left", "right")]
+    except ValueError:
+        raise ConfigError("pools.seed_prior", "the predicate set has no prior family (prior[forward] ...)") from None
+    rows = torch.tensor(pools, dtype=torch.bool, device=pool.device)
+    alpha, action, w = pool.alpha.clone(), pool.action.clone(), pool.weight.clone()
+    age, alive, active = pool.age.clone(), pool.alive.clone(), pool.active.clone()
+    for k, col in enumerate(cols):
+        g = 3 + k
+        row = torch.zeros(n, device=pool.device)
+        row[col] = 1.0
+        alpha[rows, g] = row
+        action[rows, g] = k
+        w[rows, g] = weight
+        age[rows, g] = 0
+        alive[rows, g] = True
+        active[rows, g] = True
+    return replace(pool, alpha=alpha, action=action, weight=w, age=age, alive=alive, active=active)
+
+
 def naive_pool(pset, P: int = 1, G: int = 3, device="cpu") -> GenePool:
     """The built-in pool ``naive``: only the 3 naive genes, for predicate set ``pset``."""
     return seed_naive(empty_pool(P, G, pset.spec(), device), pset.names)
@@ -392,6 +419,6 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
 __all__ = [
     "GenePool", "KeyedGenes", "check_pool", "check_spec", "describe",
     "empty_keyed", "empty_pool", "joint", "keyed_from_state_dict", "load_pool", "naive_alpha", "naive_pool",
-    "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "set_pool_slice",
+    "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "seed_prior", "set_pool_slice",
     "transfer_pool",
 ]

@@ -40,6 +40,8 @@ class Observation:
             padded domain), or None for unpadded ``(H, W)``. The position, goal and distance
             predicates normalise by it, as the paper's formulas do by the domain's size, so a domain's
             predicates do not depend on the batch it is padded into.
+        prior: the learned planner's :class:`~torchnav.policy.prior.PriorView` (``action [B]``,
+            ``q [B, H, W]``), or None. Only the ``prior`` family reads it.
 
     ``memory, pos, heading, goal, naive`` share one device; ``lower``/``upper`` may live on the CPU.
     :meth:`take` selects robots (every predicate of robot ``b`` depends on row ``b`` only, so
@@ -54,6 +56,7 @@ class Observation:
     lower: torch.Tensor
     upper: torch.Tensor | None = None
     size: torch.Tensor | None = None
+    prior: object | None = None
 
     @property
     def batch_size(self) -> int:
@@ -89,10 +92,12 @@ class Observation:
         return Observation(
             memory=sel(self.memory), pos=sel(self.pos), heading=sel(self.heading), goal=sel(self.goal),
             naive=sel(self.naive), lower=sel(self.lower), upper=sel(self.upper), size=sel(self.size),
+            prior=None if self.prior is None else self.prior.take(idx if not isinstance(idx, torch.Tensor)
+                                                                  else idx.to(self.prior.action.device)),
         )
 
 
-def make_observation(world, state, lower_field, upper_field=None) -> Observation:
+def make_observation(world, state, lower_field, upper_field=None, prior_planner=None) -> Observation:
     """Build the :class:`Observation` of every robot of ``state``.
 
     Args:
@@ -101,6 +106,8 @@ def make_observation(world, state, lower_field, upper_field=None) -> Observation
         lower_field: the :class:`~torchnav.world.planning.MemoryField` with ``unknown="free"`` (``L``); it
             also gives ``pi_0``'s actions (:meth:`~torchnav.world.planning.MemoryField.naive_actions`).
         upper_field: the field with ``unknown="occupied"`` (``U``), needed by :class:`Predictive` only.
+        prior_planner: the learned planner (:class:`~torchnav.policy.prior.PriorPlanner`), needed by the
+            ``prior`` family only.
 
     ``lower``/``upper`` are the fields' own CPU tensors (no copy); everything else is on
     ``world.device``.
@@ -121,4 +128,5 @@ def make_observation(world, state, lower_field, upper_field=None) -> Observation
         lower=lower_field.dist_t,
         upper=None if upper_field is None else upper_field.dist_t,
         size=world.size.to(dev),
+        prior=None if prior_planner is None else prior_planner.view(state),
     )

@@ -28,6 +28,8 @@ family         names (``n``)                              value
 ``deadend``    ``deadend[ahead]`` (1)                     see :class:`DeadEnd`
 ``obstacle``   ``obstacle[ahead|left|right]`` (3)         ``1 - 2 (k - 1) / r``, or -1
 ``ego``        ``ego[dr,dc]``, row-major ((2w+1)^2)       see :class:`Egocentric`
+``prior``      ``prior[forward|left|right]`` then         ``2 [pi_L = a] - 1``; ``2 qbar - 1``
+               ``prior.occupied[ahead|left|right]`` (6)   (learned: see :class:`Prior`)
 =============  =========================================  =========================================
 
 Presets (:data:`PRESETS`; the family order is part of the gene layout and never changes):
@@ -40,6 +42,8 @@ Presets (:data:`PRESETS`; the family order is part of the gene layout and never 
 * ``"ego"``: ego (window ``w = floor(radius)``), heading, naive, deadend, distance, obstacle: the
   experiment model with the allocentric vision/position/goal blocks replaced by an egocentric window
   (its size does not depend on the map size).
+* ``"transfer"``: heading, naive, prior, deadend, distance, obstacle: only predicates that mean the
+  same on any floor (no absolute cells), with the learned family (rules that transfer, issue 17).
 
 ``radius`` (default 5, the paper's vision radius) is the ``r`` of the obstacle and dead-end
 predicates and sets the egocentric window.
@@ -80,6 +84,8 @@ __all__ = [
     "PRESETS",
     "PredicateSet",
     "Predictive",
+    "Prior",
+    "prior_settings",
     "Vision",
     "predicate_set",
 ]
@@ -118,11 +124,12 @@ class Family(nn.Module):
     """Base class of a predicate family: ``names`` and ``forward(obs) -> [B, n] float32``.
 
     Class attributes: ``family_name`` (the key in :attr:`PredicateSet.slices`), ``needs_upper``
-    (reads ``obs.upper``).
+    (reads ``obs.upper``), ``needs_prior`` (reads ``obs.prior``, the learned planner's view).
     """
 
     family_name = "family"
     needs_upper = False
+    needs_prior = False
 
     def __init__(self):
         super().__init__()
@@ -519,6 +526,72 @@ class Egocentric(Family):
 
 
 # --------------------------------------------------------------------------------------------------
+# learned predicates
+# --------------------------------------------------------------------------------------------------
+
+
+class Prior(Family):
+    """The learned family (docs/model.md, section 4b): the learned planner ``pi_L`` as a heuristic
+    action predicate and the occupancy prior's view around the robot as fuzzy predicates.
+
+    * ``prior[a] = 2 [pi_L = a] - 1`` for ``a = forward, left, right`` (like ``naive[a]`` for ``pi_0``);
+    * ``prior.occupied[d] = 2 qbar - 1`` for ``d = ahead, left, right``: ``qbar`` is the predicted
+      occupancy ``q`` (exact on known cells) averaged over the ``reach`` cells in that direction from
+      the robot; off the grid counts as occupied.
+
+    The module owns the network (:class:`~torchnav.policy.prior.OccupancyPrior`, ``self.model``), so
+    its weights are in the predicate set's ``state_dict`` and a run's checkpoint. ``lam`` and
+    ``refresh`` configure the planner (:class:`~torchnav.policy.prior.PriorPlanner`) that the rollout
+    builds from :meth:`planner` and keeps in ``obs.prior``. ``[B, 6]``.
+    """
+
+    family_name = "prior"
+    needs_prior = True
+
+    def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 4, reach: int = 5):
+        super().__init__()
+        from torchnav.policy.prior import OccupancyPrior, _check_planner
+
+        _check_planner(lam, refresh)
+        if isinstance(reach, bool) or not isinstance(reach, int) or reach < 1:
+            raise ConfigError("prior.reach", f"must be an integer >= 1, got {reach!r}")
+        self.model = OccupancyPrior(channels)
+        self.lam, self.refresh, self.reach = float(lam), int(refresh), int(reach)
+        self.names = [f"prior[{a}]" for a in ACTIONS] + [f"prior.occupied[{d}]" for d in ("ahead", "left", "right")]
+
+    def planner(self, world):
+        """A :class:`~torchnav.policy.prior.PriorPlanner` for the robots of ``world``."""
+        from torchnav.policy.prior import PriorPlanner
+
+        return PriorPlanner(self.model, world, self.lam, self.refresh)
+
+    def forward(self, obs: Observation) -> torch.Tensor:
+        """``[B, 6] float32``."""
+        if obs.prior is None:
+            raise ConfigError("predicates", "the prior family needs obs.prior (build the observation with a "
+                              "PriorPlanner: torchnav.policy.rollout.Rollout does)")
+        a = obs.prior.action.to(obs.memory.device, torch.int64)
+        act = 2.0 * torch.nn.functional.one_hot(a, 3).to(torch.float32) - 1.0
+        q = obs.prior.q.to(obs.memory.device, torch.float32)
+        B, H, W = q.shape
+        DR_T, DC_T = heading_steps(obs.memory.device)
+        k = torch.arange(1, self.reach + 1, device=obs.memory.device)
+        bidx = torch.arange(B, device=obs.memory.device)[:, None]
+        cols = []
+        for h in (obs.heading, left_of(obs.heading), right_of(obs.heading)):
+            r = obs.pos[:, 0, None] + DR_T[h][:, None] * k[None]
+            c = obs.pos[:, 1, None] + DC_T[h][:, None] * k[None]
+            inb = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+            v = q[bidx, r.clamp(0, H - 1), c.clamp(0, W - 1)]
+            cols.append(torch.where(inb, v, torch.ones_like(v)).mean(1))
+        return torch.cat([act, 2.0 * torch.stack(cols, 1) - 1.0], 1)
+
+    def spec(self):
+        return {"family": self.family_name, "channels": self.model.channels, "lam": self.lam,
+                "refresh": self.refresh, "reach": self.reach}
+
+
+# --------------------------------------------------------------------------------------------------
 # predicate sets
 # --------------------------------------------------------------------------------------------------
 
@@ -561,6 +634,25 @@ class PredicateSet(nn.Module):
     @property
     def needs_upper(self) -> bool:
         return any(f.needs_upper for f in self.families.values())
+
+    @property
+    def needs_prior(self) -> bool:
+        return any(f.needs_prior for f in self.families.values())
+
+    def prior_planner(self, world):
+        """The learned planner of the ``prior`` family for ``world``'s robots, or None without one."""
+        fam = self.family("prior")
+        return None if fam is None else fam.planner(world)
+
+    def resized(self, H: int, W: int) -> "PredicateSet":
+        """The same preset for ``H x W`` maps, with this set's learned weights (the prior's network is
+        fully convolutional, so it applies at any size)."""
+        spec = self.spec()
+        out = predicate_set(self.preset, H, W, radius=self.radius, prior=prior_settings(spec))
+        fam = self.family("prior")
+        if fam is not None:
+            out.family("prior").load_state_dict(fam.state_dict())
+        return out
 
     def family(self, name: str) -> Family | None:
         """The family module called ``name`` (``"vision"``, ``"position"``, ...), or None if absent."""
@@ -660,6 +752,10 @@ def _ego(H, W, radius):
     return [Egocentric(int(math.floor(radius))), Heading(), Naive(), DeadEnd(radius), Distance(H, W), Obstacles(radius)]
 
 
+def _transfer(H, W, radius, prior=None):
+    return [Heading(), Naive(), Prior(**(prior or {})), DeadEnd(radius), Distance(H, W), Obstacles(radius)]
+
+
 #: the families :class:`~torchnav.policy.conditions.Conditions` evaluates incrementally or in closed form
 #: (the others are evaluated densely each step)
 FACTORED = ("vision", "position", "goal")
@@ -673,7 +769,7 @@ def keyed_columns(pset) -> list[str]:
 
 #: family name -> class: every predicate family torchnav defines.
 FAMILIES = {cls.family_name: cls for cls in (Vision, Position, Heading, Goal, Distance, Naive, Predictive, DeadEnd,
-                                             Obstacles, Egocentric)}
+                                             Obstacles, Egocentric, Prior)}
 
 #: preset name -> family builder ``(H, W, radius) -> list of families`` (order = gene layout).
 PRESETS = {
@@ -682,11 +778,28 @@ PRESETS = {
     "paper": _paper,
     "paper+predictive": _paper_predictive,
     "ego": _ego,
+    "transfer": _transfer,
 }
 
+#: the presets with a learned family (their builder takes ``prior``: the :class:`Prior` settings)
+LEARNED_PRESETS = ("transfer",)
 
-def predicate_set(name: str, H: int, W: int, radius: float = 5) -> PredicateSet:
+
+def prior_settings(spec: dict) -> dict | None:
+    """The :class:`Prior` settings (``channels``, ``lam``, ``refresh``, ``reach``) recorded in a
+    predicate set's ``spec``, or None when it has no learned family."""
+    for fam in spec.get("families", []):
+        if fam.get("family") == "prior":
+            return {k: fam[k] for k in ("channels", "lam", "refresh", "reach")}
+    return None
+
+
+def predicate_set(name: str, H: int, W: int, radius: float = 5, prior: dict | None = None) -> PredicateSet:
     """The preset predicate set ``name`` (see :data:`PRESETS` and the module docstring) for ``H x W`` maps.
+
+    ``prior``: settings of the learned family (:class:`Prior` keyword arguments) for a preset that has
+    one (:data:`LEARNED_PRESETS`); its network starts untrained (load weights with
+    ``load_state_dict``, or train them: :func:`torchnav.learn.prior.train_prior`).
 
     Raises :class:`~torchnav.errors.ConfigError` (field ``predicates``) for an unknown name, and for a
     bad ``H``, ``W`` or ``radius``.
@@ -695,4 +808,5 @@ def predicate_set(name: str, H: int, W: int, radius: float = 5) -> PredicateSet:
         raise ConfigError("predicates", f"unknown predicate set {name!r} (expected one of {', '.join(PRESETS)})")
     H, W = _check_hw(H, W)
     radius = _check_radius(radius)
-    return PredicateSet(PRESETS[name](H, W, radius), H, W, radius, preset=name)
+    fams = PRESETS[name](H, W, radius, prior) if name in LEARNED_PRESETS else PRESETS[name](H, W, radius)
+    return PredicateSet(fams, H, W, radius, preset=name)

@@ -55,6 +55,7 @@ class Rollout:
         self.state, self.seen = reset(self.world)
         self.lower = MemoryField(self.world, self.state, "free")
         self.upper = MemoryField(self.world, self.state, "occupied") if self.pset.needs_upper else None
+        self.prior = self.pset.prior_planner(self.world) if self.pset.needs_prior else None
         self.cond.reset(self.state.memory)
         self.fingerprint = origin_fingerprint(self.world, self.state)
         self._views = self.views  # keys.view_hash_map, built on first use unless given
@@ -73,7 +74,7 @@ class Rollout:
         return out
 
     def observation(self):
-        return make_observation(self.world, self.state, self.lower, self.upper)
+        return make_observation(self.world, self.state, self.lower, self.upper, self.prior)
 
     def decide(self, obs=None):
         """``(obs, c [P, R, G], actions [B], info)`` for the current state under the current pool.
@@ -155,7 +156,7 @@ def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion:
     P, D = pool.shape[0], len(domains)
     shape = common_shape(domains, at_least=(pset.H, pset.W))
     if shape != (pset.H, pset.W):
-        bigger = predicate_set(pset.preset, *shape, radius=pset.radius)
+        bigger = pset.resized(*shape)
         pool, pset = transfer_pool(pool, pset.names, bigger), bigger
     world = make_world(pool_major(domains, P), env_config or EnvConfig(), device, shape=shape)
     stats: dict = {}

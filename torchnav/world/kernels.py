@@ -642,3 +642,139 @@ def cautious_actions(mem, pos, heading, goals, live, unknown_cost, out):
         dist = np.empty((H, W, 4), dtype=np.float64)
         cautious_field(mem[b], goals[b, 0], goals[b, 1], unknown_cost, dist)
         out[b] = cautious_action(mem[b], dist, pos[b, 0], pos[b, 1], heading[b], goals[b, 0], goals[b, 1], unknown_cost)
+
+
+# --------------------------------------------------------------------------------------------------
+# the weighted planner: unknown cells cost what a prior says (the learned planner's field)
+# --------------------------------------------------------------------------------------------------
+#: integer cost of one action in the weighted field (a turn, a forward into a known free cell); the
+#: cost of entering an unknown cell is ``UNIT + round(UNIT * lam * q)``, so costs are exact integers
+#: and Dial's bucket queue replaces a binary heap (about 10x faster than :func:`cautious_field`)
+UNIT = 16
+
+
+@njit(**_OPTS)
+def weighted_field(mem, cost, goal_r, goal_c, dist, head, nxt, node, stop=-1):
+    """Cheapest state cost to the goal cell on a memory map, written into ``dist [H, W, 4] int32``.
+
+    ``mem [H, W] int8`` is ``-1 free / 0 unknown / +1 occupied``; ``cost [H, W] int32`` is what
+    entering each cell costs while it is unknown (at least :data:`UNIT`). A turn and a forward into
+    a known free cell (or the goal cell) cost :data:`UNIT`; known occupied cells cannot be entered.
+    Dial's algorithm (buckets of equal cost, ``max(cost) + 1`` of them, reused round-robin) from the
+    goal states backwards. Scratch: ``head [>= max(cost) + 1] int32``, ``nxt``, ``node [>= 4 H W * 4]
+    int32``. With ``cost == UNIT`` everywhere this is ``UNIT`` times the freespace field of pi_0.
+
+    ``stop`` (a state index ``(r * W + c) * 4 + h``, or -1): return as soon as that state is settled.
+    Every state cheaper than it is then exact, which is all :func:`weighted_action` needs from it
+    (a successor on a cheapest path is cheaper; one that is not settled yet costs more, so it can
+    neither win nor tie). Entries of other states may be INF or upper bounds.
+    """
+    H, W = mem.shape
+    dist[:] = INF
+    maxc = UNIT
+    for r in range(H):
+        for c in range(W):
+            if mem[r, c] == 0 and cost[r, c] > maxc:
+                maxc = cost[r, c]
+    K = maxc + 1
+    head[:K] = -1
+    ne = 0
+    pending = 0
+    for h in range(4):
+        s = (goal_r * W + goal_c) * 4 + h
+        dist[goal_r, goal_c, h] = 0
+        node[ne] = s
+        nxt[ne] = head[0]
+        head[0] = ne
+        ne += 1
+        pending += 1
+    d = 0
+    while pending > 0:
+        b = d % K
+        while head[b] != -1:
+            e = head[b]
+            head[b] = nxt[e]
+            pending -= 1
+            s = node[e]
+            h = s & 3
+            cell = s >> 2
+            r = cell // W
+            c = cell - r * W
+            if dist[r, c, h] != d:
+                continue  # a stale entry: the state was settled cheaper
+            if s == stop:
+                return
+            nd = d + UNIT
+            for hp in (right_of_jit(h), left_of_jit(h)):  # (r, c, hp) turns into (r, c, h)
+                if nd < dist[r, c, hp]:
+                    dist[r, c, hp] = nd
+                    bb = nd % K
+                    node[ne] = (r * W + c) * 4 + hp
+                    nxt[ne] = head[bb]
+                    head[bb] = ne
+                    ne += 1
+                    pending += 1
+            pr = r - DR_NP[h]
+            pc = c - DC_NP[h]  # (pr, pc, h) moves forward into (r, c)
+            if 0 <= pr < H and 0 <= pc < W and mem[pr, pc] != 1:
+                w = cost[r, c] if (mem[r, c] == 0 and not (r == goal_r and c == goal_c)) else UNIT
+                nd = d + w
+                if nd < dist[pr, pc, h]:
+                    dist[pr, pc, h] = nd
+                    bb = nd % K
+                    node[ne] = (pr * W + pc) * 4 + h
+                    nxt[ne] = head[bb]
+                    head[bb] = ne
+                    ne += 1
+                    pending += 1
+        d += 1
+
+
+@njit(**_OPTS)
+def weighted_action(mem, cost, dist, r, c, h, goal_r, goal_c):
+    """First action of a cheapest path on ``dist`` (from :func:`weighted_field` with the same
+    ``cost``); ties forward, left, right. A forward into a known obstacle or off the grid is never
+    chosen."""
+    H, W = mem.shape
+    best = np.int64(1) << 40
+    a = 0
+    tr, tc = r + DR_NP[h], c + DC_NP[h]
+    if 0 <= tr < H and 0 <= tc < W and mem[tr, tc] != 1 and dist[tr, tc, h] < INF:
+        unknown = mem[tr, tc] == 0 and not (tr == goal_r and tc == goal_c)
+        best = (cost[tr, tc] if unknown else UNIT) + dist[tr, tc, h]
+    left = UNIT + dist[r, c, left_of_jit(h)]
+    if left < best:
+        best, a = left, 1
+    right = UNIT + dist[r, c, right_of_jit(h)]
+    if right < best:
+        a = 2
+    return a
+
+
+@njit(parallel=True, **_OPTS)
+def weighted_actions(mem, cost, pos, heading, goals, live, n_chunks, out):
+    """Batched: ``out [B] int64`` the weighted planner's action for every ``live [B] bool`` robot,
+    replanning from scratch on ``mem [B, H, W] int8`` with ``cost [B, H, W] int32`` (see
+    :func:`weighted_field`; each search stops when the robot's own state is settled). Robots in
+    ``n_chunks`` parallel chunks, each with its own scratch."""
+    B, H, W = mem.shape
+    n = H * W * 4
+    per = (B + n_chunks - 1) // n_chunks
+    for ch in prange(n_chunks):
+        dist = np.empty((H, W, 4), dtype=np.int32)
+        nxt = np.empty(3 * n + 8, dtype=np.int32)
+        node = np.empty(3 * n + 8, dtype=np.int32)
+        head = np.empty(UNIT + 1, dtype=np.int32)
+        for b in range(ch * per, min(B, (ch + 1) * per)):
+            if not live[b]:
+                continue
+            mc = UNIT
+            for r in range(H):
+                for c in range(W):
+                    if cost[b, r, c] > mc:
+                        mc = cost[b, r, c]
+            if mc + 1 > head.shape[0]:
+                head = np.empty(mc + 1, dtype=np.int32)
+            r0, c0, h0 = pos[b, 0], pos[b, 1], heading[b]
+            weighted_field(mem[b], cost[b], goals[b, 0], goals[b, 1], dist, head, nxt, node, (r0 * W + c0) * 4 + h0)
+            out[b] = weighted_action(mem[b], cost[b], dist, r0, c0, h0, goals[b, 0], goals[b, 1])

@@ -1,0 +1,174 @@
+"""Training the occupancy prior by gradient (docs/model.md, section 4b).
+
+The labels come from the true maps of the *training* floors only: every snapshot is a robot's memory
+at some step of an episode, and the target is the true occupancy of each cell that memory still holds
+unknown (cells the robot has seen and each domain's padding carry no loss). The snapshots come from
+robots driven by ``pi_0`` (round 1) and then by the learned planner itself (later rounds, so that the
+network also sees the memories its own planner makes: the DAgger idea for a prior).
+
+:func:`train_prior` is the whole recipe; :func:`collect_snapshots` and :func:`fit_prior` are its two
+steps, each callable on its own from a notebook.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+
+from torchnav.errors import ConfigError
+from torchnav.policy.prior import OccupancyPrior, PriorPlanner
+from torchnav.world.env import EnvConfig, make_world, reset, step
+from torchnav.world.planning import MemoryField
+from torchnav.world.sets import DomainsConfig
+
+__all__ = ["PriorConfig", "Snapshots", "collect_snapshots", "fit_prior", "train_prior"]
+
+
+@dataclass(frozen=True)
+class PriorConfig:
+    """The ``[prior]`` table of a run file: the learned occupancy prior and its planner.
+
+    Attributes:
+        domains: the floors the prior trains on (``[prior.domains]``, a domain set like
+            ``[train_domains]``; default 400 office floors of seed 0). Their true maps give the labels.
+        channels: network width (:class:`~torchnav.policy.prior.OccupancyPrior`).
+        every: a memory snapshot every ``every`` steps of each training episode.
+        rounds: data rounds: round 1 drives the robots by ``pi_0``, each later round by the planner
+            with the network trained so far (its own memories).
+        epochs: passes over all snapshots after each round.
+        batch: snapshots per gradient step.
+        lr: Adam's learning rate.
+        seed: initialisation and shuffling (a ``torch.Generator``; the global RNG is left alone).
+        lam: the planner's price of predicted occupancy: an unknown cell costs ``1 + lam * q``.
+        refresh: the planner re-runs the network every ``refresh`` steps.
+        reach: cells along each direction that the ``prior.occupied[...]`` predicates average.
+        load: a run folder or checkpoint whose trained prior to reuse instead of training one (its
+            ``[prior]`` network settings must match); "" trains.
+    """
+
+    domains: DomainsConfig = field(default_factory=lambda: DomainsConfig(n=400, seed=0))
+    channels: int = 24
+    every: int = 6
+    rounds: int = 2
+    epochs: int = 2
+    batch: int = 32
+    lr: float = 2e-3
+    seed: int = 0
+    lam: float = 10.0
+    refresh: int = 4
+    reach: int = 5
+    load: str = ""
+
+    def __post_init__(self):
+        for f in ("channels", "every", "rounds", "epochs", "batch", "refresh", "reach"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f, f"must be an integer >= 1, got {v!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ConfigError("seed", f"must be an integer >= 0, got {self.seed!r}")
+        if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) or not 0 < self.lr < 1:
+            raise ConfigError("lr", f"must be a number in (0, 1), got {self.lr!r}")
+        if isinstance(self.lam, bool) or not isinstance(self.lam, (int, float)) or not 0 <= self.lam < 1e6:
+            raise ConfigError("lam", f"must be a number >= 0, got {self.lam!r}")
+
+
+@dataclass
+class Snapshots:
+    """Training data: ``memory [N, H, W] int8`` snapshots, ``robot [N] int64`` the robot (domain) of
+    each, and the world whose true maps label them (``world.occupied [D, H, W]``)."""
+
+    memory: torch.Tensor
+    robot: torch.Tensor
+    world: object
+
+    def __len__(self) -> int:
+        return self.memory.shape[0]
+
+    def batch(self, idx: torch.Tensor):
+        """``(memory [b, H, W] int8, goal [b, 2], size [b, 2], target [b, H, W] float32, mask [b, H, W]
+        bool)`` of snapshots ``idx [b]``: the target is the true map; the mask keeps the cells the
+        memory holds unknown inside each domain."""
+        w = self.world
+        r = self.robot[idx]
+        mem = self.memory[idx]
+        mask = (mem == 0) & ~w.outside()[r]
+        return mem, w.goal[r], w.size[r], w.occupied[r].float(), mask
+
+
+def collect_snapshots(world, every: int = 6, model: OccupancyPrior | None = None, lam: float = 10.0,
+                      refresh: int = 4) -> Snapshots:
+    """Run one episode on every robot of ``world`` and keep each live robot's memory every ``every``
+    steps (the first observation included). The robots follow ``pi_0``, or the learned planner of
+    ``model`` when given."""
+    state, seen = reset(world)
+    if model is None:
+        field_ = MemoryField(world, state, "free")
+    else:
+        planner = PriorPlanner(model, world, lam, refresh)
+    mems, robots = [], []
+    t = 0
+    while not bool(state.done.all()):
+        if t % every == 0:
+            live = (~state.done).nonzero()[:, 0]
+            mems.append(state.memory[live].cpu())
+            robots.append(live.cpu())
+        a = field_.naive_actions(state) if model is None else planner.view(state).action
+        state, seen = step(world, state, a)
+        if model is None:
+            field_.update(seen)
+        t += 1
+    return Snapshots(memory=torch.cat(mems), robot=torch.cat(robots), world=world)
+
+
+def fit_prior(model: OccupancyPrior, data: list[Snapshots], epochs: int, batch: int, lr: float,
+              generator: torch.Generator, log=None, step0: int = 0) -> int:
+    """Adam on the binary cross-entropy of the unknown cells, ``epochs`` passes over ``data`` (a list
+    of :class:`Snapshots`). ``log(tag, value, step)`` (optional) gets ``prior/loss`` per epoch (the
+    mean per-cell loss). Returns the next epoch counter (``step0 + epochs``)."""
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    index = torch.cat([torch.stack([torch.full((len(d),), i), torch.arange(len(d))], 1) for i, d in enumerate(data)])
+    model.train()
+    for ep in range(epochs):
+        order = index[torch.randperm(len(index), generator=generator)]
+        total, cells = 0.0, 0
+        for i in range(0, len(order), batch):
+            chunk = order[i:i + batch]
+            parts = [data[int(k)].batch(chunk[chunk[:, 0] == k, 1]) for k in chunk[:, 0].unique()]
+            mem, goal, size, target, mask = (torch.cat(x) for x in zip(*parts))
+            logit = model(mem, goal, size)
+            loss = F.binary_cross_entropy_with_logits(logit[mask], target[mask])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            n = int(mask.sum())
+            total += float(loss.detach()) * n
+            cells += n
+        if log is not None:
+            log("prior/loss", total / max(1, cells), step0 + ep)
+    model.eval()
+    return step0 + epochs
+
+
+def train_prior(cfg: PriorConfig, env: EnvConfig = EnvConfig(), device="cpu", log=None, progress=None) -> OccupancyPrior:
+    """The whole recipe: ``cfg.rounds`` rounds of :func:`collect_snapshots` on ``cfg.domains`` (round
+    1 by ``pi_0``, later rounds by the planner trained so far) each followed by ``cfg.epochs`` of
+    :func:`fit_prior` on everything collected. Deterministic for a given ``cfg.seed``.
+    ``progress(round)`` (optional) is called as each round starts."""
+    gen = torch.Generator().manual_seed(cfg.seed)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        model = OccupancyPrior(cfg.channels)
+    model.to(device)
+    world = make_world(cfg.domains.load(), env, device)
+    data: list[Snapshots] = []
+    step0 = 0
+    for rnd in range(cfg.rounds):
+        if progress is not None:
+            progress(rnd)
+        data.append(collect_snapshots(world, cfg.every, None if rnd == 0 else model, cfg.lam, cfg.refresh))
+        if log is not None:
+            log("prior/snapshots", float(sum(len(d) for d in data)), rnd)
+        step0 = fit_prior(model, data, cfg.epochs, cfg.batch, cfg.lr, gen, log, step0)
+    return model

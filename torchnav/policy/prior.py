@@ -1,0 +1,202 @@
+"""The learned occupancy prior and the planner that uses it (docs/model.md, section 4b).
+
+:class:`OccupancyPrior` is a small fully convolutional network over what a robot knows: its memory
+map, where the goal lies and how far the domain extends. It predicts, for every cell, the probability
+``q`` that the cell is occupied. It is trained by gradient on training floors only
+(:mod:`torchnav.learn.prior`, labels from the true map); at evaluation it sees nothing but the memory.
+
+:class:`PriorPlanner` is the learned planner ``pi_L``: like ``pi_0`` it takes the first action of a
+cheapest path to the goal on the memory map, but entering an unknown cell costs ``1 + lam * q`` instead
+of 1 (known free cells and turns cost 1, known obstacles cannot be entered). Every unknown cell keeps
+a finite cost, so a path exists on the memory map wherever ``pi_0`` has one; with the policy's loop
+guard (:mod:`torchnav.policy.guard`) the robot arrives wherever ``pi_0`` does (tested on edited floors).
+``lam = 0`` is ``pi_0`` exactly (tested).
+
+Costs are integers in units of 1/:data:`~torchnav.world.kernels.UNIT` (``q`` rounded to that grid)
+so that the search is Dial's bucket queue (:func:`torchnav.world.kernels.weighted_actions`). The
+network runs every ``refresh`` steps (default 4; the memory changes by a few cells per step); the
+search runs every step on the current memory.
+
+Shapes: ``memory [B, H, W] int8`` (``-1 free / 0 unknown / +1 occupied``), ``goal [B, 2] int64``,
+``size [B, 2] int64`` (each domain's own rows and columns; the padding beyond is known occupied).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from torchnav.errors import ConfigError
+from torchnav.world import kernels
+from torchnav.world.env import reset, step
+
+__all__ = ["OccupancyPrior", "PriorPlanner", "PriorView", "prior_features", "prior_rollout"]
+
+#: input channels of :func:`prior_features`
+FEATURES = ("free", "occupied", "unknown", "row", "goal_drow", "goal_dcol")
+
+
+def prior_features(memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
+    """``[B, 6, H, W] float32`` the network's input (:data:`FEATURES`): the three memory states as
+    indicator maps, each cell's row as a share of its domain's height, and the goal's row and column
+    offset from the cell as shares of the domain's height and width. Only what the robot knows."""
+    B, H, W = memory.shape
+    dev = memory.device
+    if size is None:
+        size = torch.tensor([[H, W]], device=dev).expand(B, 2)
+    hs = size[:, 0].to(dev, torch.float32)[:, None, None]
+    ws = size[:, 1].to(dev, torch.float32)[:, None, None]
+    r = torch.arange(H, device=dev, dtype=torch.float32)[None, :, None]
+    c = torch.arange(W, device=dev, dtype=torch.float32)[None, None, :]
+    g = goal.to(dev, torch.float32)
+    row = (r / hs).expand(B, H, W)
+    dr = ((g[:, 0, None, None] - r) / hs).expand(B, H, W)
+    dc = ((g[:, 1, None, None] - c) / ws).expand(B, H, W)
+    return torch.stack([(memory == -1).float(), (memory == 1).float(), (memory == 0).float(), row, dr, dc], 1)
+
+
+class OccupancyPrior(nn.Module):
+    """``logit [B, H, W]`` of each cell being occupied, from :func:`prior_features`.
+
+    An encoder of two stride-2 convolutions (to ``H / 4``), four residual dilated convolutions there
+    (dilations 1, 2, 4, 8: the receptive field spans about 130 cells, the whole of a 100 x 100 floor),
+    a 1 x 1 decoder back to ``H / 2`` with a skip connection and a 1 x 1 output there, upsampled
+    (bilinear) to full resolution, plus a linear 3 x 3 convolution of the known free and occupied
+    maps at full resolution (a wall seen on both sides of an unknown cell). A full-resolution
+    non-linear head made inference about 3x slower on 2 cores. ``channels`` sets the width; about
+    26 k parameters at the default 24.
+    """
+
+    def __init__(self, channels: int = 24):
+        super().__init__()
+        if isinstance(channels, bool) or not isinstance(channels, int) or channels < 1:
+            raise ConfigError("prior.channels", f"must be an integer >= 1, got {channels!r}")
+        c = channels
+        n_in = len(FEATURES)
+        self.channels = c
+        self.enc1 = nn.Conv2d(n_in, 16, 3, stride=2, padding=1)
+        self.enc2 = nn.Conv2d(16, c, 3, stride=2, padding=1)
+        self.mid = nn.ModuleList([nn.Conv2d(c, c, 3, padding=d, dilation=d) for d in (1, 2, 4, 8)])
+        self.dec = nn.Conv2d(c + 16, 16, 1)
+        self.out = nn.Conv2d(16, 1, 1)
+        self.local = nn.Conv2d(2, 1, 3, padding=1)  # over the free and occupied maps
+
+    def forward(self, memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
+        """``[B, H, W] float32`` logits for ``memory [B, H, W] int8``, ``goal [B, 2]``, ``size [B, 2]``."""
+        x = prior_features(memory, goal, size)
+        H, W = x.shape[-2:]
+        a = F.relu(self.enc1(x))
+        z = F.relu(self.enc2(a))
+        for conv in self.mid:
+            z = F.relu(conv(z)) + z
+        z = F.interpolate(z, size=a.shape[-2:], mode="nearest")
+        z = F.relu(self.dec(torch.cat([z, a], 1)))
+        coarse = F.interpolate(self.out(z), size=(H, W), mode="bilinear", align_corners=False)
+        return (coarse + self.local(x[:, :2]))[:, 0]
+
+    @torch.no_grad()
+    def occupancy(self, memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
+        """``q [B, H, W] float32`` in ``[0, 1]``: the predicted occupancy of the unknown cells; known
+        cells are exact (0 free, 1 occupied)."""
+        q = torch.sigmoid(self(memory, goal, size))
+        return torch.where(memory == 0, q, (memory == 1).to(q.dtype))
+
+    def spec(self) -> dict:
+        return {"channels": self.channels}
+
+
+@dataclass(frozen=True)
+class PriorView:
+    """What the learned planner offers a policy at one step: ``action [B] int64`` (``pi_L``'s action,
+    0 forward, 1 left, 2 right) and ``q [B, H, W] float32`` (the prior's occupancy map, exact on
+    known cells, as of the last refresh)."""
+
+    action: torch.Tensor
+    q: torch.Tensor
+
+    def take(self, idx) -> "PriorView":
+        return PriorView(action=self.action[idx], q=self.q[idx])
+
+
+def _check_planner(lam, refresh):
+    if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0 <= lam < 1e6:
+        raise ConfigError("prior.lam", f"must be a number >= 0, got {lam!r}")
+    if isinstance(refresh, bool) or not isinstance(refresh, int) or refresh < 1:
+        raise ConfigError("prior.refresh", f"must be an integer >= 1, got {refresh!r}")
+
+
+class PriorPlanner:
+    """The learned planner ``pi_L`` for ``B`` robots of one world, step by step (see the module doc).
+
+    Call :meth:`view` once per step, before the world steps: it refreshes ``q`` when due (every
+    ``refresh`` calls, the first included) and plans on the current memory.
+    """
+
+    def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 4):
+        _check_planner(lam, refresh)
+        self.model, self.world, self.lam, self.refresh = model, world, float(lam), int(refresh)
+        self.goals = np.ascontiguousarray(world.goal.cpu().numpy().astype(np.int64))
+        self.t = 0
+        self.q = None
+        self._cost = None
+        self._chunks = max(1, min(world.batch_size, 4 * numba.get_num_threads()))
+
+    def reset(self) -> None:
+        self.t = 0
+        self.q = None
+        self._last = None
+
+    def _refresh(self, state) -> None:
+        """Re-run the network for the robots still going (a finished robot keeps its last ``q``)."""
+        was = self.model.training
+        self.model.eval()
+        live = (~state.done).nonzero()[:, 0]
+        if self.q is None:
+            self.q = torch.zeros(state.memory.shape, dtype=torch.float32, device=state.memory.device)
+            self._cost = np.empty(tuple(state.memory.shape), dtype=np.int32)
+        if len(live):
+            w = self.world
+            q = self.model.occupancy(state.memory[live], w.goal[live], w.size[live])
+            self.q = self.q.index_copy(0, live, q)
+            u = kernels.UNIT
+            cost = (u + torch.round(u * self.lam * q)).to(torch.int32).cpu().numpy()
+            self._cost[live.cpu().numpy()] = cost
+        self.model.train(was)
+
+    def view(self, state) -> PriorView:
+        """The planner's actions and ``q`` for ``state`` (a :class:`~torchnav.world.env.State`); asked
+        again for the same state object, the same view (the step counter moves once per state)."""
+        hit = getattr(self, "_last", None)
+        if hit is not None and hit[0] is state:
+            return hit[1]
+        if self.q is None or self.t % self.refresh == 0:
+            self._refresh(state)
+        self.t += 1
+        out = np.zeros(self.world.batch_size, dtype=np.int64)
+        kernels.weighted_actions(np.ascontiguousarray(state.memory.cpu().numpy()), self._cost,
+                                 np.ascontiguousarray(state.pos.cpu().numpy()), np.ascontiguousarray(state.heading.cpu().numpy()),
+                                 self.goals, np.ascontiguousarray((~state.done).cpu().numpy()), self._chunks, out)
+        view = PriorView(action=torch.from_numpy(out).to(state.pos.device), q=self.q)
+        self._last = (state, view)
+        return view
+
+
+def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int = 4, record: bool = False):
+    """Run the learned planner alone on every robot of ``world`` until all are done.
+
+    Returns ``(state, trajectory)`` like :func:`torchnav.world.planning.naive_rollout`:
+    ``trajectory [T + 1, B, 3] int64`` rows ``(row, col, heading)`` when ``record``, else None.
+    """
+    state, _ = reset(world)
+    planner = PriorPlanner(model, world, lam, refresh)
+    traj = [torch.cat([state.pos, state.heading[:, None]], dim=1)] if record else None
+    while not bool(state.done.all()):
+        state, _ = step(world, state, planner.view(state).action)
+        if record:
+            traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
+    return state, (torch.stack(traj) if record else None)
