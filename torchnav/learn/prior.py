@@ -57,7 +57,7 @@ class PriorConfig:
     lr: float = 2e-3
     seed: int = 0
     lam: float = 10.0
-    refresh: int = 4
+    refresh: int = 8
     reach: int = 5
     load: str = ""
 
@@ -98,7 +98,7 @@ class Snapshots:
 
 
 def collect_snapshots(world, every: int = 6, model: OccupancyPrior | None = None, lam: float = 10.0,
-                      refresh: int = 4) -> Snapshots:
+                      refresh: int = 8) -> Snapshots:
     """Run one episode on every robot of ``world`` and keep each live robot's memory every ``every``
     steps (the first observation included). The robots follow ``pi_0``, or the learned planner of
     ``model`` when given."""

@@ -548,7 +548,7 @@ class Prior(Family):
     family_name = "prior"
     needs_prior = True
 
-    def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 4, reach: int = 5):
+    def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5):
         super().__init__()
         from torchnav.policy.prior import OccupancyPrior, _check_planner
 

@@ -14,7 +14,7 @@ guard (:mod:`torchnav.policy.guard`) the robot arrives wherever ``pi_0`` does (t
 
 Costs are integers in units of 1/:data:`~torchnav.world.kernels.UNIT` (``q`` rounded to that grid)
 so that the search is Dial's bucket queue (:func:`torchnav.world.kernels.weighted_actions`). The
-network runs every ``refresh`` steps (default 4; the memory changes by a few cells per step); the
+network runs every ``refresh`` steps (default 8; the memory changes by a few cells per step); the
 search runs every step on the current memory.
 
 Shapes: ``memory [B, H, W] int8`` (``-1 free / 0 unknown / +1 occupied``), ``goal [B, 2] int64``,
@@ -65,11 +65,13 @@ class OccupancyPrior(nn.Module):
 
     An encoder of two stride-2 convolutions (to ``H / 4``), four residual dilated convolutions there
     (dilations 1, 2, 4, 8: the receptive field spans about 130 cells, the whole of a 100 x 100 floor),
-    a 1 x 1 decoder back to ``H / 2`` with a skip connection and a 1 x 1 output there, upsampled
-    (bilinear) to full resolution, plus a linear 3 x 3 convolution of the known free and occupied
-    maps at full resolution (a wall seen on both sides of an unknown cell). A full-resolution
-    non-linear head made inference about 3x slower on 2 cores. ``channels`` sets the width; about
-    26 k parameters at the default 24.
+    a decoder back to ``H / 2`` with a skip connection, and a head at full resolution that mixes the
+    decoder's features with the cell's own input (two 1 x 1 convolutions). About 4 ms per 100 x 100
+    map at inference on 2 cores. A cheaper variant (a 1 x 1 decoder, the output at ``H / 2``
+    upsampled, a linear full-resolution term) ran in 1.4 ms but its planner was no better than
+    ``pi_0`` on 100 unseen floors (1.013 x naive against 0.90 x): the one-cell detail of the memory
+    (walls are one cell thick, doors one or two wide) matters. ``channels`` sets the width; about
+    30 k parameters at the default 24.
     """
 
     def __init__(self, channels: int = 24):
@@ -82,9 +84,9 @@ class OccupancyPrior(nn.Module):
         self.enc1 = nn.Conv2d(n_in, 16, 3, stride=2, padding=1)
         self.enc2 = nn.Conv2d(16, c, 3, stride=2, padding=1)
         self.mid = nn.ModuleList([nn.Conv2d(c, c, 3, padding=d, dilation=d) for d in (1, 2, 4, 8)])
-        self.dec = nn.Conv2d(c + 16, 16, 1)
-        self.out = nn.Conv2d(16, 1, 1)
-        self.local = nn.Conv2d(2, 1, 3, padding=1)  # over the free and occupied maps
+        self.dec = nn.Conv2d(c + 16, 16, 3, padding=1)
+        self.head = nn.Conv2d(16 + n_in, 8, 1)
+        self.out = nn.Conv2d(8, 1, 1)
 
     def forward(self, memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
         """``[B, H, W] float32`` logits for ``memory [B, H, W] int8``, ``goal [B, 2]``, ``size [B, 2]``."""
@@ -96,8 +98,9 @@ class OccupancyPrior(nn.Module):
             z = F.relu(conv(z)) + z
         z = F.interpolate(z, size=a.shape[-2:], mode="nearest")
         z = F.relu(self.dec(torch.cat([z, a], 1)))
-        coarse = F.interpolate(self.out(z), size=(H, W), mode="bilinear", align_corners=False)
-        return (coarse + self.local(x[:, :2]))[:, 0]
+        z = F.interpolate(z, size=(H, W), mode="nearest")
+        z = F.relu(self.head(torch.cat([z, x], 1)))
+        return self.out(z)[:, 0]
 
     @torch.no_grad()
     def occupancy(self, memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
@@ -137,7 +140,7 @@ class PriorPlanner:
     ``refresh`` calls, the first included) and plans on the current memory.
     """
 
-    def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 4):
+    def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 8):
         _check_planner(lam, refresh)
         self.model, self.world, self.lam, self.refresh = model, world, float(lam), int(refresh)
         self.goals = np.ascontiguousarray(world.goal.cpu().numpy().astype(np.int64))
@@ -186,7 +189,7 @@ class PriorPlanner:
         return view
 
 
-def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int = 4, record: bool = False):
+def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int = 8, record: bool = False):
     """Run the learned planner alone on every robot of ``world`` until all are done.
 
     Returns ``(state, trajectory)`` like :func:`torchnav.world.planning.naive_rollout`:

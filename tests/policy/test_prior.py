@@ -1,0 +1,237 @@
+"""The learned occupancy prior, its planner pi_L and the ``prior`` predicate family (docs/model.md, section 4b)."""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import random_domain
+from torchnav.errors import ConfigError
+from torchnav.policy.observation import make_observation
+from torchnav.policy.predicates import Prior, predicate_set
+from torchnav.policy.prior import OccupancyPrior, PriorPlanner, prior_features, prior_rollout
+from torchnav.world import kernels
+from torchnav.world.env import EnvConfig, make_world, reset, step
+from torchnav.world.office import office
+from torchnav.world.planning import MemoryField, naive_rollout
+
+DR, DC = (-1, 0, 1, 0), (0, 1, 0, -1)
+
+
+def _model(seed=0, channels=8):
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return OccupancyPrior(channels).eval()
+
+
+def _py_weighted_action(mem, cost, goal, r, c, h):
+    """Plain-Python reference of pi_L's search: a dict Dijkstra from the goal states backwards with
+    integer costs (a turn and a known free cell UNIT, an unknown cell ``cost[r][c]``), then the first
+    action of a cheapest path, ties forward, left, right."""
+    U = kernels.UNIT
+    H, W = len(mem), len(mem[0])
+    enter = lambda rr, cc: U if (mem[rr][cc] == -1 or (rr, cc) == tuple(goal)) else cost[rr][cc]  # noqa: E731
+    dist = {(goal[0], goal[1], g): 0 for g in range(4)}
+    heap = [(0, goal[0], goal[1], g) for g in range(4)]
+    while heap:
+        d, rr, cc, hh = heapq.heappop(heap)
+        if d > dist[(rr, cc, hh)]:
+            continue
+        preds = [((rr, cc, (hh + 1) % 4), U), ((rr, cc, (hh + 3) % 4), U)]
+        pr, pc = rr - DR[hh], cc - DC[hh]
+        if 0 <= pr < H and 0 <= pc < W and mem[pr][pc] != 1:
+            preds.append(((pr, pc, hh), enter(rr, cc)))
+        for s, w in preds:
+            if d + w < dist.get(s, float("inf")):
+                dist[s] = d + w
+                heapq.heappush(heap, (d + w, *s))
+    inf = float("inf")
+    tr, tc = r + DR[h], c + DC[h]
+    fwd = enter(tr, tc) + dist.get((tr, tc, h), inf) if 0 <= tr < H and 0 <= tc < W and mem[tr][tc] != 1 else inf
+    opts = [fwd, U + dist.get((r, c, (h + 3) % 4), inf), U + dist.get((r, c, (h + 1) % 4), inf)]
+    return min(range(3), key=lambda a: (opts[a], a))
+
+
+# ------------------------------------------------------------------------------------------ kernel
+def test_weighted_field_with_unit_costs_is_unit_times_the_bfs_field(rng):
+    doms = [random_domain(rng, 12, 14, 0.25, name=f"r{i}") for i in range(4)]
+    world = make_world(doms, EnvConfig())
+    state, _ = reset(world)
+    mem = np.ascontiguousarray(state.memory.numpy())
+    n = 12 * 14 * 4
+    for b in range(4):
+        g = world.goal[b].tolist()
+        dist = np.empty((12, 14, 4), np.int32)
+        cost = np.full((12, 14), kernels.UNIT, np.int32)
+        kernels.weighted_field(mem[b], cost, g[0], g[1], dist, np.empty(kernels.UNIT + 1, np.int32),
+                               np.empty(3 * n + 8, np.int32), np.empty(3 * n + 8, np.int32))
+        ref = MemoryField(make_world([doms[b]], EnvConfig()), reset(make_world([doms[b]], EnvConfig()))[0]).dist[0]
+        fin = ref < kernels.INF
+        assert np.array_equal(dist[fin], ref[fin] * kernels.UNIT) and bool((dist[~fin] == kernels.INF).all())
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_weighted_actions_match_a_plain_dijkstra(seed):
+    rng = np.random.default_rng(seed)
+    doms = [random_domain(rng, 9, 11, 0.25, name=f"r{i}") for i in range(3)]
+    world = make_world(doms, EnvConfig(radius=2))
+    state, _ = reset(world)
+    for _ in range(6):  # a few steps of a random walk, so the memories differ
+        state, _ = step(world, state, torch.from_numpy(rng.integers(0, 3, 3)))
+    cost = (kernels.UNIT + rng.integers(0, 9 * kernels.UNIT, size=(3, 9, 11))).astype(np.int32)
+    out = np.zeros(3, np.int64)
+    kernels.weighted_actions(np.ascontiguousarray(state.memory.numpy()), cost, state.pos.numpy(), state.heading.numpy(),
+                             world.goal.numpy(), np.ones(3, bool), 2, out)
+    for b in range(3):
+        r, c = state.pos[b].tolist()
+        want = _py_weighted_action(state.memory[b].tolist(), cost[b].tolist(), world.goal[b].tolist(), r, c,
+                                   int(state.heading[b]))
+        assert out[b] == want
+
+
+# -------------------------------------------------------------------------------------- the model
+def test_prior_features_shapes_and_values():
+    mem = torch.tensor([[[-1, 0], [1, 0]]], dtype=torch.int8)
+    x = prior_features(mem, torch.tensor([[1, 1]]), torch.tensor([[2, 2]]))
+    assert x.shape == (1, 6, 2, 2)
+    assert torch.equal(x[0, 0], torch.tensor([[1.0, 0], [0, 0]]))  # free
+    assert torch.equal(x[0, 1], torch.tensor([[0.0, 0], [1, 0]]))  # occupied
+    assert torch.equal(x[0, 2], torch.tensor([[0.0, 1], [0, 1]]))  # unknown
+    assert torch.equal(x[0, 3], torch.tensor([[0.0, 0], [0.5, 0.5]]))  # row / H
+    assert torch.equal(x[0, 4], torch.tensor([[0.5, 0.5], [0, 0]]))  # (goal row - row) / H
+    assert torch.equal(x[0, 5], torch.tensor([[0.5, 0], [0.5, 0]]))  # (goal col - col) / W
+
+
+def test_occupancy_is_exact_on_known_cells_and_in_unit_range():
+    world = make_world(office(2, seed=3, height=40, width=48), EnvConfig())
+    state, _ = reset(world)
+    q = _model().occupancy(state.memory, world.goal, world.size)
+    assert q.shape == state.memory.shape and q.dtype == torch.float32
+    assert bool(((q >= 0) & (q <= 1)).all())
+    assert bool((q[state.memory == 1] == 1).all()) and bool((q[state.memory == -1] == 0).all())
+
+
+def test_prior_rejects_bad_settings():
+    with pytest.raises(ConfigError, match="channels"):
+        OccupancyPrior(0)
+    with pytest.raises(ConfigError, match="lam"):
+        Prior(lam=-1.0)
+    with pytest.raises(ConfigError, match="refresh"):
+        Prior(refresh=0)
+    with pytest.raises(ConfigError, match="reach"):
+        Prior(reach=0)
+
+
+# ------------------------------------------------------------------------------------ the planner
+def test_planner_with_lam_zero_is_pi0_step_for_step():
+    world = make_world(office(4, seed=2, height=40, width=40), EnvConfig())
+    s1, t1 = naive_rollout(world, record=True)
+    s2, t2 = prior_rollout(world, _model(), lam=0.0, refresh=3, record=True)
+    assert torch.equal(t1, t2) and torch.equal(s1.steps, s2.steps)
+
+
+def test_planner_arrives_wherever_pi0_does_with_any_weights():
+    """Every unknown cell keeps a finite price, so a path exists on the memory wherever pi_0 has one;
+    random networks and a large lam still arrive on every floor (and on a floor edited to block the
+    naive path)."""
+    doms = office(3, seed=4, height=50, width=50)
+    world = make_world(doms, EnvConfig())
+    s0, t0 = naive_rollout(world, record=True)
+    assert bool(s0.success.all())
+    # an edited floor: block a corridor cell of pi_0's path that keeps the goal reachable
+    from torchnav.errors import MapFormatError
+    from torchnav.world.domain import make_domain
+
+    d = doms[0]
+    edited = None
+    for r, c, _ in t0[len(t0) // 2 :, 0].tolist():
+        occ = d.occupied.copy()
+        occ[r, c] = True
+        if (r, c) in (d.start, d.goal):
+            continue
+        try:
+            edited = make_domain(occ, d.start, d.goal, name="edited")
+            break
+        except MapFormatError:
+            continue
+    assert edited is not None
+    world = make_world(doms + [edited], EnvConfig())
+    for seed in range(3):
+        for lam in (1.0, 10.0, 100.0):
+            state, _ = prior_rollout(world, _model(seed), lam=lam, refresh=4)
+            assert bool(state.success.all()), (seed, lam)
+
+
+def test_planner_view_is_once_per_state_and_refreshes_on_schedule():
+    world = make_world(office(2, seed=5, height=40, width=40), EnvConfig())
+    state, _ = reset(world)
+    calls = []
+    model = _model()
+    orig = model.occupancy
+    model.occupancy = lambda *a: calls.append(1) or orig(*a)
+    pl = PriorPlanner(model, world, 10.0, refresh=3)
+    v1 = pl.view(state)
+    assert pl.view(state) is v1 and pl.t == 1  # the same state: the same view
+    for _ in range(6):  # the first view here is the cached one; then the states of steps 1..5
+        state, _ = step(world, state, pl.view(state).action)
+    assert pl.t == 6 and len(calls) == 2  # the network ran at steps 0 and 3
+    pl.view(state)
+    assert pl.t == 7 and len(calls) == 3  # and at step 6
+
+
+# --------------------------------------------------------------------------------- the family
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), steps=st.integers(0, 12))
+def test_prior_family_values_are_predicates(seed, steps):
+    rng = np.random.default_rng(seed)
+    doms = [random_domain(rng, 10, 12, 0.2, name=f"r{i}") for i in range(2)]
+    world = make_world(doms, EnvConfig())
+    pset = predicate_set("transfer", 10, 12, prior={"channels": 4, "lam": 10.0, "refresh": 2, "reach": 3})
+    state, seen = reset(world)
+    lower = MemoryField(world, state)
+    planner = pset.prior_planner(world)
+    for _ in range(steps):
+        state, seen = step(world, state, torch.from_numpy(rng.integers(0, 3, 2)))
+        lower.update(seen)
+    obs = make_observation(world, state, lower, prior_planner=planner)
+    b = pset(obs)
+    sl = pset.slices["prior"]
+    fam = b[:, sl]
+    assert fam.shape == (2, 6)
+    assert bool(((b >= -1) & (b <= 1)).all())
+    assert torch.equal((fam[:, :3] == 1).sum(1), torch.ones(2, dtype=torch.int64))  # one action is pi_L's
+    assert torch.equal(fam[:, :3].argmax(1), obs.prior.action)
+    # the occupancy predicates by hand: the mean q over the reach cells ahead (off the grid: 1)
+    q = obs.prior.q
+    for i in range(2):
+        r, c = obs.pos[i].tolist()
+        h = int(obs.heading[i])
+        vals = [float(q[i, r + DR[h] * k, c + DC[h] * k]) if 0 <= r + DR[h] * k < 10 and 0 <= c + DC[h] * k < 12 else 1.0
+                for k in range(1, 4)]
+        assert fam[i, 3].item() == pytest.approx(2 * np.mean(vals) - 1, abs=1e-6)
+
+
+def test_prior_family_weights_are_in_the_state_dict_and_resize_keeps_them():
+    pset = predicate_set("transfer", 20, 20, prior={"channels": 4, "lam": 5.0, "refresh": 2, "reach": 3})
+    keys = [k for k in pset.state_dict() if k.startswith("families.prior.model.")]
+    assert keys
+    with torch.no_grad():
+        for p in pset.family("prior").parameters():
+            p.add_(0.5)
+    big = pset.resized(30, 40)
+    assert (big.H, big.W) == (30, 40) and big.spec()["families"] == [
+        f if f["family"] != "distance" else f for f in big.spec()["families"]]
+    for k, v in pset.family("prior").state_dict().items():
+        assert torch.equal(big.family("prior").state_dict()[k], v)
+    assert big.family("prior").lam == 5.0 and big.family("prior").refresh == 2
+
+
+def test_transfer_preset_has_no_floor_specific_predicates():
+    pset = predicate_set("transfer", 100, 100, prior={"channels": 4, "lam": 10.0, "refresh": 4, "reach": 5})
+    assert list(pset.slices) == ["heading", "naive", "prior", "deadend", "distance", "obstacle"]
+    assert pset.n == 4 + 3 + 6 + 1 + 1 + 3
