@@ -15,6 +15,7 @@ REDUCED = {
     "01_world.ipynb": "N_MAPS = 3\nSEED = 0",
     "02_policy.ipynb": "N_MAPS = 2\nSEED = 0",
     "03_training.ipynb": None,  # filled in per test (needs tmp_path)
+    "04_transfer.ipynb": None,  # filled in per test
 }
 
 
@@ -44,7 +45,12 @@ def test_notebook_runs_and_shows_its_figures(name, tmp_path):
     params = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
     assert len(params) == 1, "each notebook has exactly one parameters cell"
     small = REDUCED[name]
-    if small is None:
+    if name == "04_transfer.ipynb":  # a tiny transfer run: 40 x 40 floors, a 3-floor prior of width 4, 1 generation
+        overrides = ["generations=1", "train_domains.n=2", "heldout_domains.n=2", "prior.domains.n=3", "prior.epochs=1",
+                     "prior.channels=4", "frozen_every=1", "paths_every=0"]
+        overrides += [f"{t}.{k}=40" for t in ("train_domains", "heldout_domains", "prior.domains") for k in ("height", "width")]
+        small = f"CONFIG = 'transfer'\nOVERRIDES = {json.dumps(overrides)}\nRUNS = 'runs'\nRUN_NAME = 'nb'\nN_HELDOUT = 2"
+    elif small is None:
         overrides = ["generations=1", "train_domains.n=2", "heldout_domains.n=1", "eval_every=1", "paths_every=1"]
         overrides += [f"{t}.{k}=40" for t in ("train_domains", "heldout_domains") for k in ("height", "width")]
         small = (f"CONFIG = 'quick'\nOVERRIDES = {json.dumps(overrides)}\nRUNS = 'runs'\n"
@@ -60,3 +66,5 @@ def test_notebook_runs_and_shows_its_figures(name, tmp_path):
     assert figure_cells_without_png(nb) == [], f"{name}: figure cells without an image"
     if name == "03_training.ipynb":  # runs go into runs/ of the working directory, never into the clone
         assert sorted(x.name for x in (cwd / "runs").iterdir()) == ["nb", "nb-tune"]
+    if name == "04_transfer.ipynb":  # trained into runs/nb of the working directory (no run there yet)
+        assert (cwd / "runs" / "nb" / "checkpoint.pt").exists()

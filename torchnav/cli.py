@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 CHUNK = 128  # domains per naive batch: bounded memory, and progress for long sets
@@ -538,6 +539,17 @@ def cmd_train(args) -> int:
     # the trainer validates the config and loads the maps; it writes nothing before its first generation
     tr = Trainer.resume(run_dir, cfg) if _resumable(args, run_dir) else Trainer(cfg, run_dir)
     prepare_run_dir(run_dir, args.resume, args.overwrite)
+    if not tr.prior_ready:  # the learned family's network first ([prior]; minutes on 2 cores)
+        pc = cfg.prior
+        what = f"copying the trained prior of {pc.load}" if pc.load else (
+            f"training the occupancy prior on {pc.domains.n} floors ({pc.epochs} epochs)")
+        print(f"{what} ...", flush=True)
+        t0 = time.perf_counter()
+        try:
+            tr.fit_prior()
+        except KeyboardInterrupt:
+            return _interrupted(args, run_dir)
+        print(f"prior ready in {time.perf_counter() - t0:.0f} s (TensorBoard: prior/loss)", flush=True)
     bar = _bar(cfg.generations, f"train {name}", "gen")
     bar.update(tr.generation)
 

@@ -43,6 +43,23 @@ def summarize(results: list[dict]) -> dict:
     }
 
 
+def paired(costs: list[float], baseline: list[float]) -> dict:
+    """A paired comparison of two policies' costs on the same domains (``costs[i]`` and ``baseline[i]``
+    on domain ``i``): ``mean``, ``baseline_mean``, ``ratio`` (of the means), ``diff`` (mean of the
+    per-domain differences), its standard error ``se`` (sample sd / sqrt(n)), and on how many domains
+    the policy was ``better`` / ``worse`` / ``equal``. Unseen-floor effects of a few percent need this:
+    the per-floor spread (sd ~0.4) hides them in unpaired means."""
+    if len(costs) != len(baseline) or not costs:
+        raise ValueError(f"need two equally long, non-empty cost lists, got {len(costs)} and {len(baseline)}")
+    n = len(costs)
+    d = [a - b for a, b in zip(costs, baseline)]
+    mean_d = sum(d) / n
+    sd = (sum((x - mean_d) ** 2 for x in d) / (n - 1)) ** 0.5 if n > 1 else 0.0
+    m, mb = sum(costs) / n, sum(baseline) / n
+    return {"n": n, "mean": m, "baseline_mean": mb, "ratio": m / mb, "diff": mean_d, "se": sd / n ** 0.5,
+            "better": sum(x < 0 for x in d), "worse": sum(x > 0 for x in d), "equal": sum(x == 0 for x in d)}
+
+
 def display_width(text: str) -> int:
     """Width of ``text`` on a terminal: East Asian wide and fullwidth characters take two columns."""
     return sum(2 if unicodedata.east_asian_width(ch) in "WF" else 1 for ch in text)

@@ -1,0 +1,124 @@
+"""What each part of the transfer learner does on unseen floors (the README's transfer ablation).
+
+On a finished ``configs/transfer.toml`` run (``torchnav train --config transfer``), on its held-out
+floors (200 office floors of seed 1, never used in training), paired against ``pi_0`` and against the
+learned planner alone:
+
+* ``naive``, ``planner`` (``pi_L`` alone), and every final pool of the run;
+* ``weights randomised``: each pool with every gene weight drawn log-uniform in [0.02, 100] (seeded);
+* ``learned predicates removed``: each pool with the ``prior`` family's columns of every alpha zeroed
+  (the planner seeds then never vote; the pool falls back on pi_0 and the heuristic genes);
+* with ``--retrain``, runs trained again from the same prior (``prior.load``, so only the LCS differs):
+  ``credit off`` (``learn.beta = 0``: the weights never move) and ``GA off`` (no new, mutated or crossed
+  genes: only the seeds).
+
+Prints one JSON object. ``python benchmarks/transfer_ablation.py --run runs/transfer [--retrain] [--n 200]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import torch  # noqa: E402
+
+from torchnav.learn.runs import load_run  # noqa: E402
+from torchnav.learn.train import Trainer  # noqa: E402
+from torchnav.policy.prior import prior_rollout  # noqa: E402
+from torchnav.policy.rollout import evaluate_pools  # noqa: E402
+from torchnav.world.env import make_world  # noqa: E402
+from torchnav.world.metrics import domain_results, paired  # noqa: E402
+from torchnav.world.planning import naive_rollout  # noqa: E402
+from torchnav.world.sets import DomainsConfig  # noqa: E402
+
+
+def costs_of(results) -> list[float]:
+    return [r["cost"] for r in results]
+
+
+def row(name, results, naive, planner, seconds=None) -> dict:
+    c = costs_of(results)
+    out = {"policy": name, "mean_cost": sum(c) / len(c), "success": sum(r["success"] for r in results) / len(results),
+           "vs_naive": paired(c, naive), "vs_planner": paired(c, planner) if planner else None}
+    if results and "deviations" in results[0]:
+        out["deviation_rate"] = sum(r["deviations"] for r in results) / max(1, sum(r["length"] for r in results))
+    if seconds is not None:
+        out["seconds"] = round(seconds, 1)
+    return out
+
+
+def pools_rows(tag, pset, pool, doms, cfg, naive, planner) -> list[dict]:
+    t0 = time.perf_counter()
+    res = evaluate_pools(pset, pool, doms, cfg.env, cfg.learn.fusion)
+    dt = time.perf_counter() - t0
+    return [row(f"{spec.name}{tag}", r["domains"], naive, planner, dt) for spec, r in zip(cfg.pools, res)]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--run", default="runs/transfer")
+    ap.add_argument("--n", type=int, default=None, help="held-out floors (default: the run's own, 200)")
+    ap.add_argument("--retrain", action="store_true", help="also train the credit-off and GA-off variants")
+    ap.add_argument("--seed", type=int, default=0, help="the randomised weights' seed")
+    args = ap.parse_args()
+    torch.set_num_threads(int(os.environ.get("TORCHNAV_THREADS", "2")))
+
+    run = load_run(args.run)
+    cfg = run.cfg
+    held = cfg.heldout_domains if args.n is None else dataclasses.replace(cfg.heldout_domains, n=args.n)
+    doms = held.load()
+    shape = (max(d.shape[0] for d in doms), max(d.shape[1] for d in doms))
+    pset = run.predicate_set(shape)
+    fam = pset.family("prior")
+    world = make_world(doms, cfg.env)
+    t0 = time.perf_counter()
+    naive_res = domain_results(world, naive_rollout(world)[0])
+    naive = costs_of(naive_res)
+    t1 = time.perf_counter()
+    planner_res = domain_results(world, prior_rollout(world, fam.model, fam.lam, fam.refresh)[0])
+    t2 = time.perf_counter()
+    planner = costs_of(planner_res)
+    rows = [row("naive", naive_res, naive, None, t1 - t0)]
+    rows.append(row("planner", planner_res, naive, None, t2 - t1))
+    rows += pools_rows("", pset, run.pool, doms, cfg, naive, planner)
+
+    g = torch.Generator().manual_seed(args.seed)
+    w = torch.exp(torch.empty(run.pool.weight.shape).uniform_(float(torch.log(torch.tensor(0.02))),
+                                                               float(torch.log(torch.tensor(100.0))), generator=g))
+    rows += pools_rows(" / weights randomised", pset, dataclasses.replace(run.pool, weight=w.to(run.pool.weight.dtype)),
+                       doms, cfg, naive, planner)
+    cols = torch.zeros(pset.n, dtype=torch.bool)
+    cols[pset.slices["prior"]] = True
+    alpha = run.pool.alpha.masked_fill(cols.to(run.pool.alpha.device), 0.0)
+    dead = (alpha == 0).all(-1)
+    stripped = dataclasses.replace(run.pool, alpha=alpha, alive=run.pool.alive & ~dead, active=run.pool.active & ~dead)
+    rows += pools_rows(" / learned predicates removed", pset, stripped, doms, cfg, naive, planner)
+
+    if args.retrain:
+        base = dataclasses.replace(cfg, prior=dataclasses.replace(cfg.prior, load=str(args.run)), eval_every=0,
+                                   heldout_domains=DomainsConfig(n=0))
+        lc = cfg.learn
+        variants = {
+            "credit off": dataclasses.replace(base, learn=dataclasses.replace(lc, beta=0.0)),
+            "GA off": dataclasses.replace(base, learn=dataclasses.replace(lc, n_new=0, n_mutate=0, n_crossover=0,
+                                                                          n_action_mutate=0)),
+        }
+        for tag, vcfg in variants.items():
+            t0 = time.perf_counter()
+            tr = Trainer(vcfg, None, log=False)
+            tr.train()
+            train_s = time.perf_counter() - t0
+            for r in pools_rows(f" / {tag}", pset, tr.pool, doms, cfg, naive, planner):
+                r["train_seconds"] = round(train_s, 1)
+                rows.append(r)
+    print(json.dumps({"run": str(Path(args.run)), "heldout": {"n": len(doms), "seed": held.seed}, "rows": rows}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
