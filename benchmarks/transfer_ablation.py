@@ -73,8 +73,7 @@ def main():
     cfg = run.cfg
     held = cfg.heldout_domains if args.n is None else dataclasses.replace(cfg.heldout_domains, n=args.n)
     doms = held.load()
-    shape = (max(d.shape[0] for d in doms), max(d.shape[1] for d in doms))
-    pset = run.predicate_set(shape)
+    pset = run.predicate_set()
     fam = pset.family("prior")
     world = make_world(doms, cfg.env)
     t0 = time.perf_counter()

@@ -110,6 +110,11 @@ class LearnConfig:
             it) or ``"counterfactual"`` (every gene with ``c > 0`` is paid the reward of its own action;
             needs ``fusion = "vote"``; docs/model.md, section 6).
         cover: the covering learner (:class:`CoverConfig`), or None (the paper's learner).
+        loop_guard: the learning episodes run the policy with its loop guard
+            (:class:`~torchnav.policy.guard.LoopGuard`: at a state repeated with unchanged memory the
+            robot takes pi_0's action), as every evaluation does; off, a looping pool runs to the step cap
+            (the covering learner ends such an episode itself). Off by default, so that the shipped
+            paper configs learn exactly as before; on in ``transfer.toml``, whose pools mix two planners.
     """
 
     fusion: str = "vote"
@@ -132,6 +137,7 @@ class LearnConfig:
     keep_seeds: bool = False
     credit: str = "voters"
     cover: CoverConfig | None = None
+    loop_guard: bool = False
 
     def __post_init__(self):
         if self.fusion not in ("vote", "max"):
@@ -152,6 +158,8 @@ class LearnConfig:
             raise ConfigError("learn.cover.w_cover", f"must be above w_min = {self.w_min}, got {self.cover.w_cover!r}")
         if not isinstance(self.keep_seeds, bool):
             raise ConfigError("learn.keep_seeds", f"must be true or false, got {self.keep_seeds!r}")
+        if not isinstance(self.loop_guard, bool):
+            raise ConfigError("learn.loop_guard", f"must be true or false, got {self.loop_guard!r}")
         if not isinstance(self.gene_families, tuple) or not all(isinstance(f, str) for f in self.gene_families):
             raise ConfigError("learn.gene_families", f"must be a list of predicate family names, got {self.gene_families!r}")
         if not 0 <= self.p_add_term <= 1:

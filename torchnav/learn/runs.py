@@ -19,6 +19,7 @@ from torchnav.errors import ConfigError
 from torchnav.files import read_torch_file
 from torchnav.learn.config import TrainConfig, from_dict, to_dict
 from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict
+from torchnav.world.sets import sets_shape
 
 CHECKPOINT = "checkpoint.pt"
 CKPT_FORMAT = "torchnav-checkpoint"
@@ -126,9 +127,15 @@ class Run:
     def pool_names(self) -> list[str]:
         return [s.name for s in self.cfg.pools]
 
-    def predicate_set(self, shape: tuple[int, int]):
-        """The run's predicate set for ``shape = (H, W)``, with its trained prior network when it has one."""
-        pset = self.cfg.predicate_set(shape)
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(H, W)``: the common shape of the run's training and held-out floors (its predicate set's)."""
+        return sets_shape(self.cfg.train_domains, self.cfg.heldout_domains)
+
+    def predicate_set(self, shape: tuple[int, int] | None = None):
+        """The run's predicate set for ``shape = (H, W)`` (default :attr:`shape`), with its trained prior
+        network when it has one."""
+        pset = self.cfg.predicate_set(shape or self.shape)
         if pset.family("prior") is not None:
             state = (self.checkpoint or {}).get("prior")
             if state is None or not (self.checkpoint or {}).get("prior_ready", False):

@@ -58,6 +58,15 @@ def common_shape(domains: Sequence, at_least: tuple[int, int] | None = None) -> 
     return int(H), int(W)
 
 
+def sets_shape(train: DomainsConfig, heldout: DomainsConfig) -> tuple[int, int]:
+    """The ``(H, W)`` :func:`load_sets` returns, without generating the office floors (map files are
+    read: their size is in the file)."""
+    if train.paths or heldout.paths:
+        return load_sets(train, heldout)[2]
+    sets = [d for d in (train, heldout) if d.n > 0]
+    return max(d.height for d in sets), max(d.width for d in sets)
+
+
 def load_sets(train: DomainsConfig, heldout: DomainsConfig) -> tuple[list, list, tuple[int, int]]:
     """A run's ``(training domains, held-out domains, (H, W))``; ``(H, W)`` is the common shape of
     both sets, so one predicate set serves the two. No training domain is an error."""
