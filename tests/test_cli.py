@@ -92,6 +92,7 @@ def test_eval_naive_matches_naive():
     for fusion in ("vote", "max"):
         b = json.loads(run("eval", "naive", "--n", "2", "--json", "--fusion", fusion).stdout)
         assert [d.pop("deviations") for d in b["domains"]] == [0, 0]  # the naive pool is pi_0, step by step
+        assert [d.pop("fallbacks") for d in b["domains"]] == [0, 0]  # and the loop guard never acts on it
         assert a == b
 
 

@@ -113,7 +113,7 @@ _PUBLIC = {
     "Conditions": "torchnav.policy.conditions", "dense_conditions": "torchnav.policy.conditions",
     "fuse_vote": "torchnav.policy.fusion", "fuse_max": "torchnav.policy.fusion",
     "Rollout": "torchnav.policy.rollout", "rollout_pool": "torchnav.policy.rollout",
-    "evaluate_pools": "torchnav.policy.rollout",
+    "evaluate_pools": "torchnav.policy.rollout", "LoopGuard": "torchnav.policy.guard",
     # report
     "draw_domain": "torchnav.report.render", "domain_figure": "torchnav.report.render",
     # learn

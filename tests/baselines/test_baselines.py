@@ -66,6 +66,7 @@ def test_the_evo_zero_solution_is_pi0_and_fitness_is_per_pool():
     x = torch.zeros(1, space.length)
     zero = evaluate_pools(pset, space.pools(x), DOMS)[0]
     assert [d.pop("deviations") for d in zero["domains"]] == [0] * len(DOMS) and zero["deviation_rate"] == 0.0
+    assert [d.pop("fallbacks") for d in zero["domains"]] == [0] * len(DOMS)  # the loop guard never acts on pi_0
     assert zero["domains"] == naive
     xs = torch.randn(3, space.length, generator=torch.Generator().manual_seed(0))
     batched = evaluate_pools(pset, space.pools(xs), DOMS)

@@ -15,6 +15,7 @@ import torch
 from torchnav.policy.conditions import Conditions, dense_conditions
 from torchnav.policy.fusion import fuse
 from torchnav.policy.genes import GenePool, joint, transfer_pool
+from torchnav.policy.guard import LoopGuard
 from torchnav.policy.keys import origin_fingerprint, state_codes, view_hash_map
 from torchnav.policy.observation import make_observation
 from torchnav.policy.predicates import predicate_set
@@ -33,7 +34,9 @@ class Rollout:
     :func:`torchnav.policy.keys.origin_fingerprint`). With a keyed block in ``pool`` (``pool.keyed``),
     conditions, fusion and :meth:`codes` cover the ``G + K`` genes. ``views [B, H, W] int64`` (optional):
     :func:`torchnav.policy.keys.view_hash_map` of ``world``, for a caller that runs many episodes on one
-    world (the trainer); built on first use otherwise.
+    world (the trainer); built on first use otherwise. ``guard`` (opt-in): the loop guard is part of the
+    policy (:class:`~torchnav.policy.guard.LoopGuard`): at a state visited since the robot's memory last
+    changed, :meth:`decide` takes pi_0's action, and ``fell_back [B] bool`` says where it did.
     """
 
     world: World
@@ -42,6 +45,7 @@ class Rollout:
     fusion: str = "vote"
     dense: bool = False
     views: torch.Tensor | None = None
+    guard: bool = False
 
     def __post_init__(self):
         P = self.pool.shape[0]
@@ -58,6 +62,8 @@ class Rollout:
         self.cond.reset(self.state.memory)
         self.fingerprint = origin_fingerprint(self.world, self.state)
         self._views = self.views  # keys.view_hash_map, built on first use unless given
+        self.loop_guard = LoopGuard(*self.world.occupied.shape, self.world.device) if self.guard else None
+        self.fell_back = None
         return self.state
 
     def codes(self) -> torch.Tensor:
@@ -89,7 +95,11 @@ class Rollout:
             c = self.cond(obs, p.keyed, codes)
         weight, action, _, active = joint(p)
         actions, info = fuse(self.fusion, c, weight, action, active)
-        return obs, c, actions.reshape(-1), info
+        actions = actions.reshape(-1)
+        if self.loop_guard is not None:  # checked here, marked in advance: deciding twice in a state is allowed
+            self.fell_back = self.loop_guard.check(self.state).to(actions.device)
+            actions = torch.where(self.fell_back, obs.naive.to(actions.device), actions)
+        return obs, c, actions, info
 
     def set_pool(self, pool: GenePool) -> None:
         """Go on with ``pool``: new weights, ages, zones, deaths or keyed block (a learner's update between
@@ -104,7 +114,11 @@ class Rollout:
 
     def advance(self, actions: torch.Tensor) -> State:
         """Step the world and every cache with ``actions [B]``."""
+        if self.loop_guard is not None:
+            self.loop_guard.mark(self.state)
         self.state, self.seen = step(self.world, self.state, actions)
+        if self.loop_guard is not None:
+            self.loop_guard.update(self.seen)
         self.lower.update(self.seen)
         if self.upper is not None:
             self.upper.update(self.seen)
@@ -113,24 +127,31 @@ class Rollout:
 
 
 def rollout_pool(world: World, pset, pool: GenePool, fusion: str = "vote", record: bool = False, dense: bool = False,
-                 stats: dict | None = None):
-    """Run a fixed pool to the end of every episode.
+                 stats: dict | None = None, guard: bool = True):
+    """Run a fixed pool to the end of every episode, with the loop guard unless ``guard=False``
+    (:class:`~torchnav.policy.guard.LoopGuard`: an evaluated policy arrives wherever pi_0 does).
 
     Returns ``(state, trajectory)`` with ``trajectory [T + 1, B, 3]`` (row, col, heading) if ``record``.
     ``stats`` (a dict, optional) receives ``"deviations" [B] int64``: each robot's steps on which the
-    pool's action differed from pi_0's (0 = the robot followed pi_0 exactly).
+    (guarded) pool's action differed from pi_0's (0 = the robot followed pi_0 exactly), and
+    ``"fallbacks" [B] int64``: its steps at a repeated state, where the guard took pi_0's action (0
+    without the guard).
     """
-    ro = Rollout(world, pset, pool, fusion, dense)
+    ro = Rollout(world, pset, pool, fusion, dense, guard=guard)
     traj = [torch.cat([ro.state.pos, ro.state.heading[:, None]], 1)] if record else None
     dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)
+    fell = torch.zeros_like(dev)
     while not bool(ro.state.done.all()):
         obs, _, actions, _ = ro.decide()
         dev += ((actions != obs.naive.to(actions.device)) & ~ro.state.done.to(actions.device)).to(dev.device)
+        if ro.fell_back is not None:
+            fell += ro.fell_back.to(fell.device)
         ro.advance(actions)
         if record:
             traj.append(torch.cat([ro.state.pos, ro.state.heading[:, None]], 1))
     if stats is not None:
         stats["deviations"] = dev
+        stats["fallbacks"] = fell
     return ro.state, (torch.stack(traj) if record else None)
 
 
@@ -141,7 +162,7 @@ def pool_major(domains: list, P: int) -> list:
 
 
 def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion: str = "vote", device="cpu",
-                   record: bool = False) -> list[dict]:
+                   record: bool = False, guard: bool = True) -> list[dict]:
     """Run every pool of ``pool`` (``P`` pools, fixed: no learning) once on every domain.
 
     Maps up to the predicate set's ``H x W`` are padded to it; for a larger map the pools are
@@ -149,8 +170,9 @@ def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion:
     (:func:`~torchnav.policy.genes.transfer_pool`, built by ``pset``'s preset and radius). Returns one
     ``{"summary", "domains"}`` dict per pool (``torchnav.world.metrics`` records), plus
     ``"trajectory" [T + 1, D, 3]`` with ``record``. Each domain record also has ``"deviations"``, the
-    steps on which the pool's action differed from pi_0's, and each pool ``"deviation_rate"``, their
-    share of all its steps.
+    steps on which the pool's action differed from pi_0's, and ``"fallbacks"``, the steps on which the
+    loop guard took pi_0's action at a repeated state (``guard``, on by default; see
+    :func:`rollout_pool`), and each pool ``"deviation_rate"``, the deviations' share of all its steps.
     """
     P, D = pool.shape[0], len(domains)
     shape = common_shape(domains, at_least=(pset.H, pset.W))
@@ -159,10 +181,11 @@ def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion:
         pool, pset = transfer_pool(pool, pset.names, bigger), bigger
     world = make_world(pool_major(domains, P), env_config or EnvConfig(), device, shape=shape)
     stats: dict = {}
-    state, traj = rollout_pool(world, pset, pool.to(world.device), fusion, record=record, stats=stats)
+    state, traj = rollout_pool(world, pset, pool.to(world.device), fusion, record=record, stats=stats, guard=guard)
     res = domain_results(world, state)
-    for r, n in zip(res, stats["deviations"].tolist()):
+    for r, n, f in zip(res, stats["deviations"].tolist(), stats["fallbacks"].tolist()):
         r["deviations"] = int(n)
+        r["fallbacks"] = int(f)
     out = []
     for p in range(P):
         r = res[p * D : (p + 1) * D]
