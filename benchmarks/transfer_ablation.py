@@ -80,7 +80,10 @@ def main():
     naive_res = domain_results(world, naive_rollout(world)[0])
     naive = costs_of(naive_res)
     t1 = time.perf_counter()
-    planner_res = domain_results(world, prior_rollout(world, fam.model, fam.lam, fam.refresh)[0])
+    stats: dict = {}
+    planner_res = domain_results(world, prior_rollout(world, fam.model, fam.lam, fam.refresh, stats=stats)[0])
+    for r, d, f in zip(planner_res, stats["deviations"].tolist(), stats["fallbacks"].tolist()):
+        r["deviations"], r["fallbacks"] = int(d), int(f)
     t2 = time.perf_counter()
     planner = costs_of(planner_res)
     rows = [row("naive", naive_res, naive, None, t1 - t0)]

@@ -478,3 +478,31 @@ def test_eval_of_an_older_checkpoint_names_the_version(tmp_path):
     (tmp_path / "old").mkdir()
     torch.save({"format": CKPT_FORMAT, "version": 1}, tmp_path / "old" / "checkpoint.pt")
     assert_one_line_error(run("eval", str(tmp_path / "old"), ok=False), "older torchnav")
+
+
+def test_transfer_run_trains_its_prior_and_eval_shows_the_learned_planner(tmp_path):
+    """A tiny configs/transfer.toml run: the prior is trained first (said on the terminal), eval shows the
+    pools and the learned planner alone next to pi_0, naive --prior evaluates the planner on any maps,
+    and a run without a prior is refused by --prior in one line."""
+    small = ["generations=1", "frozen_every=1", "paths_every=0", "train_domains.n=2", "heldout_domains.n=2",
+             "prior.domains.n=3", "prior.epochs=1", "prior.channels=4"]
+    small += [f"{t}.{k}=40" for t in ("train_domains", "heldout_domains", "prior.domains") for k in ("height", "width")]
+    args = ["train", "--config", "transfer", "--name", "tr"] + [x for o in small for x in ("--set", o)]
+    r = run(*args, cwd=tmp_path)
+    assert "training the occupancy prior on 3 floors" in r.stdout and "prior ready" in r.stdout
+    r = run("eval", "runs/tr", "--heldout", cwd=tmp_path)
+    assert "the learned planner pi_L alone" in r.stdout and "pool supervised" in r.stdout
+    r = run("eval", "runs/tr", "--heldout", "--json", cwd=tmp_path)
+    pools = {p["name"]: p for p in json.loads(r.stdout)["pools"]}
+    assert {"supervised", "retrospective", "learned planner"} <= set(pools)
+    assert all(d["success"] for d in pools["learned planner"]["domains"])
+    r = run("naive", "--prior", "runs/tr", "--n", "2", "--seed", "1", "--json", cwd=tmp_path)
+    costs = [d["cost"] for d in json.loads(r.stdout)["domains"]]
+    assert len(costs) == 2
+    r = run("naive", "--prior", "runs/tr", "--unknown-cost", "2", cwd=tmp_path, ok=False)
+    assert r.returncode == 2 and "--prior" in r.stderr
+    r = run("train", "--config", "quick", "--name", "plain", "--set", "generations=1", "--set", "train_domains.n=1",
+            "--set", "heldout_domains.n=0", "--set", "train_domains.height=40", "--set", "train_domains.width=40",
+            cwd=tmp_path)
+    r = run("naive", "--prior", "runs/plain", "--n", "1", cwd=tmp_path, ok=False)
+    assert r.returncode == 2 and "no learned prior" in r.stderr

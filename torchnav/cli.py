@@ -150,8 +150,12 @@ def _planner_results(chunks, total, config, device, family):
     with _bar(total, "learned planner", "map") as bar:
         for doms in chunks:
             world = make_world(doms, config, device)
-            state, _ = prior_rollout(world, family.model, family.lam, family.refresh)
-            results += domain_results(world, state)
+            stats: dict = {}
+            state, _ = prior_rollout(world, family.model, family.lam, family.refresh, stats=stats)
+            rows = domain_results(world, state)
+            for r, d, f in zip(rows, stats["deviations"].tolist(), stats["fallbacks"].tolist()):
+                r["deviations"], r["fallbacks"] = int(d), int(f)
+            results += rows
             bar.update(len(doms))
     return results
 
@@ -383,8 +387,10 @@ def _eval_run(args, target: Path) -> int:
     fam = pset.family("prior")
     if fam is not None:  # the learned heuristic alone, beside the pools that use it
         planner = _planner_results([domains], len(domains), run.cfg.env, args.device, fam)
+        rate = sum(r["deviations"] for r in planner) / max(1, sum(r["length"] for r in planner))
         pools.append({"name": "learned planner", "potential": None, "kind": "planner", "best": False,
-                      "generation": run.generation, "domains": planner, "summary": summarize(planner)})
+                      "generation": run.generation, "domains": planner, "summary": summarize(planner),
+                      "deviation_rate": rate})
     _print_pools(args, pools, naive, run.cfg.env.cap_factor, lambda pl: (
         f"the learned planner pi_L alone (unknown cells cost 1 + {fam.lam:g} q)" if pl.get("kind") == "planner" else
         f"pool {pl['name']} ({pl['potential']}), {'best frozen pool, after ' if pl['best'] else ''}{what} {pl['generation']}"))

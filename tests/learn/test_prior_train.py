@@ -35,7 +35,7 @@ def tiny_run(tmp_path, name="t", **over):
         "train_domains": {"n": 2, "seed": 0, "start": 50, **SMALL}, "heldout_domains": {"n": 2, "seed": 1, **SMALL},
         "prior": {"channels": 4, "every": 5, "epochs": 1, "batch": 8, "domains": {"n": 3, "seed": 0, **SMALL}},
         "learn": {"capacity": 8, "active_size": 8, "n_new": 1, "n_mutate": 1, "n_crossover": 0, "n_action_mutate": 0,
-                  "keep_seeds": True, "gene_families": ["prior", "naive", "obstacle"]},
+                  "keep_seeds": True, "gene_families": ["prior", "naive", "obstacle"], "loop_guard": True},
         "pools": [{"name": "supervised", "potential": "supervised", "seed_prior": True}],
     }
     for k, v in over.items():
@@ -163,3 +163,40 @@ def test_an_unseen_change_of_the_floor_changes_nothing():
     w2 = make_world([edited], EnvConfig())
     s2, t2 = prior_rollout(w2, model, lam=10.0, refresh=4, record=True)
     assert torch.equal(traj, t2) and int(state.steps[0]) == int(s2.steps[0])
+
+
+def test_learning_episodes_run_the_guarded_policy_when_asked(tmp_path):
+    """learn.loop_guard puts the policy's loop guard in the learning episodes: a pool that only turns
+    left would spin until the step cap; guarded, its learning episode ends at the goal."""
+    from dataclasses import replace
+
+    from torchnav.learn.episode import LearningEpisode, learning_episode
+    from torchnav.policy.genes import empty_pool
+
+    cfg = tiny_run(tmp_path)
+    tr = Trainer(cfg, None, log=False)
+    tr.fit_prior()
+    P, G, n = tr.pool.shape
+    spin = empty_pool(P, G, tr.pset.spec())
+    alpha = spin.alpha.clone()
+    alpha[:, 0, tr.pset.index("heading[north]")] = 1.0
+    alpha[:, 1, tr.pset.index("heading[east]")] = 1.0
+    alpha[:, 2, tr.pset.index("heading[south]")] = 1.0
+    alpha[:, 3, tr.pset.index("heading[west]")] = 1.0
+    alive = torch.zeros(P, G, dtype=torch.bool)
+    alive[:, :4] = True
+    spin = replace(spin, alpha=alpha, action=torch.ones(P, G, dtype=torch.int64), weight=torch.ones(P, G),
+                   alive=alive, active=alive.clone(), age=torch.full((P, G), 1000))
+    for guard in (False, True):
+        c = dataclasses.replace(cfg, learn=dataclasses.replace(cfg.learn, loop_guard=guard, n_new=0, n_mutate=0,
+                                                               keep_seeds=False, beta=0.0))
+        ep = LearningEpisode(tr.world, tr.pset, spin, None, c, 0)
+        assert ep.rollout.guard is guard
+        res = learning_episode(tr.world, tr.pset, spin, None, c, 0)
+        assert bool(res.state.success.all()) is guard
+
+
+def test_loop_guard_option_is_checked():
+    with pytest.raises(ConfigError) as e:
+        from_dict({"learn": {"loop_guard": "yes"}})
+    assert e.value.field == "learn.loop_guard"

@@ -206,7 +206,7 @@ class LearningEpisode:
         self.pool = self._zoned(self.pool)
         if self.pool.keyed is not None and self.ledger is None:  # a keyed pool fresh from a file or a test
             self.ledger = CoverLedger.empty(P, self.pool.K, dev)
-        self.rollout = Rollout(self.world, self.pset, self.pool, lc.fusion, views=self.views)
+        self.rollout = Rollout(self.world, self.pset, self.pool, lc.fusion, views=self.views, guard=lc.loop_guard)
         R = self.R = self.rollout.R
         self.potentials = [s.potential for s in self.cfg.pools]
         self.covers = [lc.covers(pot) and self.pool.keyed is not None for pot in self.potentials]

@@ -32,8 +32,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from torchnav.errors import ConfigError
+from torchnav.policy.guard import LoopGuard
 from torchnav.world import kernels
 from torchnav.world.env import reset, step
+from torchnav.world.planning import MemoryField
 
 __all__ = ["OccupancyPrior", "PriorPlanner", "PriorView", "prior_features", "prior_rollout"]
 
@@ -189,17 +191,37 @@ class PriorPlanner:
         return view
 
 
-def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int = 8, record: bool = False):
-    """Run the learned planner alone on every robot of ``world`` until all are done.
+def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int = 8, record: bool = False,
+                  guard: bool = True, stats: dict | None = None):
+    """Run the learned planner alone on every robot of ``world`` until all are done, with the policy's
+    loop guard (:class:`~torchnav.policy.guard.LoopGuard`; ``guard=False`` without: ``q`` changes at each
+    refresh, so the plan can, rarely, send the robot back to a state it left with the same memory).
 
     Returns ``(state, trajectory)`` like :func:`torchnav.world.planning.naive_rollout`:
     ``trajectory [T + 1, B, 3] int64`` rows ``(row, col, heading)`` when ``record``, else None.
+    ``stats`` (a dict, optional) receives ``"deviations" [B]`` (steps where pi_L's action differed from
+    pi_0's) and ``"fallbacks" [B]`` (steps where the guard took pi_0's), as for a gene pool.
     """
-    state, _ = reset(world)
+    state, seen = reset(world)
     planner = PriorPlanner(model, world, lam, refresh)
+    lower = MemoryField(world, state, "free")
+    lg = LoopGuard(*world.occupied.shape, world.device) if guard else None
+    dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)
+    fell = torch.zeros_like(dev)
     traj = [torch.cat([state.pos, state.heading[:, None]], dim=1)] if record else None
     while not bool(state.done.all()):
-        state, _ = step(world, state, planner.view(state).action)
+        naive = lower.naive_actions(state)
+        a = planner.view(state).action
+        if lg is not None:
+            a, fb = lg.apply(state, a, naive)
+            fell += fb.to(fell.device)
+        dev += ((a != naive) & ~state.done).to(dev.device)
+        state, seen = step(world, state, a)
+        lower.update(seen)
+        if lg is not None:
+            lg.update(seen)
         if record:
             traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
+    if stats is not None:
+        stats["deviations"], stats["fallbacks"] = dev, fell
     return state, (torch.stack(traj) if record else None)
