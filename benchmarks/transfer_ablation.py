@@ -4,7 +4,8 @@ On a finished ``configs/transfer.toml`` run (``torchnav train --config transfer`
 floors (200 office floors of seed 1, never used in training), paired against ``pi_0`` and against the
 learned planner alone:
 
-* ``naive``, ``planner`` (``pi_L`` alone), and every final pool of the run;
+* ``naive``, ``planner`` (``pi_L`` alone), the planner with the other price rule (``prior.price``:
+  absolute or excess occupancy), and every final pool of the run;
 * ``weights randomised``: each pool with every gene weight drawn log-uniform in [0.02, 100] (seeded);
 * ``learned predicates removed``: each pool with the ``prior`` family's columns of every alpha zeroed
   (the planner seeds then never vote; the pool falls back on pi_0 and the heuristic genes);
@@ -66,6 +67,8 @@ def main():
     ap.add_argument("--n", type=int, default=None, help="held-out floors (default: the run's own, 200)")
     ap.add_argument("--retrain", action="store_true", help="also train the credit-off and GA-off variants")
     ap.add_argument("--seed", type=int, default=0, help="the randomised weights' seed")
+    ap.add_argument("--real", nargs="*", default=[], help="map files or folders: also the real-map rows "
+                    "(naive, the planner with both prices, the pools), each map evaluated as given")
     args = ap.parse_args()
     torch.set_num_threads(int(os.environ.get("TORCHNAV_THREADS", "2")))
 
@@ -86,8 +89,13 @@ def main():
         r["deviations"], r["fallbacks"] = int(d), int(f)
     t2 = time.perf_counter()
     planner = costs_of(planner_res)
+    t3 = time.perf_counter()
+    alt = "excess" if fam.price == "absolute" else "absolute"
+    alt_res = domain_results(world, prior_rollout(world, fam.model, fam.lam, fam.refresh, price=alt)[0])
+    t4 = time.perf_counter()
     rows = [row("naive", naive_res, naive, None, t1 - t0)]
     rows.append(row("planner", planner_res, naive, None, t2 - t1))
+    rows.append(row(f"planner ({alt} price)", alt_res, naive, planner, t4 - t3))
     rows += pools_rows("", pset, run.pool, doms, cfg, naive, planner)
 
     g = torch.Generator().manual_seed(args.seed)
@@ -119,7 +127,30 @@ def main():
             for r in pools_rows(f" / {tag}", pset, tr.pool, doms, cfg, naive, planner):
                 r["train_seconds"] = round(train_s, 1)
                 rows.append(r)
-    print(json.dumps({"run": str(Path(args.run)), "heldout": {"n": len(doms), "seed": held.seed}, "rows": rows}, indent=2))
+    real_rows = []
+    if args.real:
+        from torchnav.world.maps import load_many
+
+        maps = load_many(args.real)
+        nres, pres = [], {"absolute": [], "excess": []}
+        for d in maps:  # one at a time: each as given (its own size)
+            w1 = make_world([d], cfg.env)
+            nres += domain_results(w1, naive_rollout(w1)[0])
+            for price in pres:
+                pres[price] += domain_results(w1, prior_rollout(w1, fam.model, fam.lam, fam.refresh, price=price)[0])
+        nc = costs_of(nres)
+        real_rows.append(row("naive", nres, nc, None))
+        for price, res in pres.items():
+            real_rows.append(row(f"planner ({price} price)", res, nc, None))
+        every = [nres, pres["absolute"], pres["excess"]]
+        for spec, r in zip(cfg.pools, evaluate_pools(pset, run.pool, maps, cfg.env, cfg.learn.fusion)):
+            real_rows.append(row(spec.name, r["domains"], nc, None))
+            every.append(r["domains"])
+        for r, res in zip(real_rows, every):
+            r["worst_ratio_to_naive"] = max(a["cost"] / b["cost"] for a, b in zip(res, nres))
+            r["per_map"] = {a["name"]: round(a["cost"], 3) for a in res}
+    print(json.dumps({"run": str(Path(args.run)), "heldout": {"n": len(doms), "seed": held.seed}, "rows": rows,
+                      "real": real_rows}, indent=2))
 
 
 if __name__ == "__main__":

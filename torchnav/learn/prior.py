@@ -44,6 +44,8 @@ class PriorConfig:
         lam: the planner's price of predicted occupancy: an unknown cell costs ``1 + lam * q``.
         refresh: the planner re-runs the network every ``refresh`` steps.
         reach: cells along each direction that the ``prior.occupied[...]`` predicates average.
+        price: how the planner prices an unknown cell from ``q`` (:data:`torchnav.policy.prior.PRICES`):
+            ``"absolute"`` ``1 + lam * q``, ``"excess"`` ``1 + lam * max(0, q - qbar)``.
         load: a run folder or checkpoint whose trained prior to reuse instead of training one (its
             ``[prior]`` network settings must match); "" trains.
     """
@@ -59,6 +61,7 @@ class PriorConfig:
     lam: float = 10.0
     refresh: int = 8
     reach: int = 5
+    price: str = "absolute"
     load: str = ""
 
     def __post_init__(self):
@@ -72,6 +75,8 @@ class PriorConfig:
             raise ConfigError("lr", f"must be a number in (0, 1), got {self.lr!r}")
         if isinstance(self.lam, bool) or not isinstance(self.lam, (int, float)) or not 0 <= self.lam < 1e6:
             raise ConfigError("lam", f"must be a number >= 0, got {self.lam!r}")
+        if self.price not in ("absolute", "excess"):
+            raise ConfigError("price", f"must be 'absolute' or 'excess', got {self.price!r}")
 
 
 @dataclass

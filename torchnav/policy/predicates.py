@@ -548,11 +548,12 @@ class Prior(Family):
     family_name = "prior"
     needs_prior = True
 
-    def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5):
+    def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5, price: str = "absolute"):
         super().__init__()
         from torchnav.policy.prior import OccupancyPrior, _check_planner
 
-        _check_planner(lam, refresh)
+        _check_planner(lam, refresh, price)
+        self.price = price
         if isinstance(reach, bool) or not isinstance(reach, int) or reach < 1:
             raise ConfigError("prior.reach", f"must be an integer >= 1, got {reach!r}")
         self.model = OccupancyPrior(channels)
@@ -563,7 +564,7 @@ class Prior(Family):
         """A :class:`~torchnav.policy.prior.PriorPlanner` for the robots of ``world``."""
         from torchnav.policy.prior import PriorPlanner
 
-        return PriorPlanner(self.model, world, self.lam, self.refresh)
+        return PriorPlanner(self.model, world, self.lam, self.refresh, self.price)
 
     def forward(self, obs: Observation) -> torch.Tensor:
         """``[B, 6] float32``."""
@@ -587,8 +588,11 @@ class Prior(Family):
         return torch.cat([act, 2.0 * torch.stack(cols, 1) - 1.0], 1)
 
     def spec(self):
-        return {"family": self.family_name, "channels": self.model.channels, "lam": self.lam,
-                "refresh": self.refresh, "reach": self.reach}
+        out = {"family": self.family_name, "channels": self.model.channels, "lam": self.lam,
+               "refresh": self.refresh, "reach": self.reach}
+        if self.price != "absolute":  # recorded only when set: specs saved before the option stay valid
+            out["price"] = self.price
+        return out
 
 
 # --------------------------------------------------------------------------------------------------
@@ -790,7 +794,7 @@ def prior_settings(spec: dict) -> dict | None:
     predicate set's ``spec``, or None when it has no learned family."""
     for fam in spec.get("families", []):
         if fam.get("family") == "prior":
-            return {k: fam[k] for k in ("channels", "lam", "refresh", "reach")}
+            return {k: fam[k] for k in ("channels", "lam", "refresh", "reach", "price") if k in fam}
     return None
 
 

@@ -128,9 +128,18 @@ class PriorView:
         return PriorView(action=self.action[idx], q=self.q[idx])
 
 
-def _check_planner(lam, refresh):
+#: how the planner prices an unknown cell from ``q``: ``"absolute"`` ``1 + lam * q``; ``"excess"``
+#: ``1 + lam * max(0, q - qbar)``, ``qbar`` the mean ``q`` over the robot's unknown cells (only cells the
+#: prior finds more likely walls than the rest of the unknown space cost more: on a kind of map it has
+#: not learned, where its ``q`` is flat, the planner stays near ``pi_0``)
+PRICES = ("absolute", "excess")
+
+
+def _check_planner(lam, refresh, price="absolute"):
     if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0 <= lam < 1e6:
         raise ConfigError("prior.lam", f"must be a number >= 0, got {lam!r}")
+    if price not in PRICES:
+        raise ConfigError("prior.price", f"must be one of {list(PRICES)}, got {price!r}")
     if isinstance(refresh, bool) or not isinstance(refresh, int) or refresh < 1:
         raise ConfigError("prior.refresh", f"must be an integer >= 1, got {refresh!r}")
 
@@ -142,9 +151,9 @@ class PriorPlanner:
     ``refresh`` calls, the first included) and plans on the current memory.
     """
 
-    def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 8):
-        _check_planner(lam, refresh)
-        self.model, self.world, self.lam, self.refresh = model, world, float(lam), int(refresh)
+    def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 8, price: str = "absolute"):
+        _check_planner(lam, refresh, price)
+        self.model, self.world, self.lam, self.refresh, self.price = model, world, float(lam), int(refresh), price
         self.goals = np.ascontiguousarray(world.goal.cpu().numpy().astype(np.int64))
         self.t = 0
         self.q = None
@@ -166,10 +175,16 @@ class PriorPlanner:
             self._cost = np.empty(tuple(state.memory.shape), dtype=np.int32)
         if len(live):
             w = self.world
-            q = self.model.occupancy(state.memory[live], w.goal[live], w.size[live])
+            mem = state.memory[live]
+            q = self.model.occupancy(mem, w.goal[live], w.size[live])
             self.q = self.q.index_copy(0, live, q)
             u = kernels.UNIT
-            cost = (u + torch.round(u * self.lam * q)).to(torch.int32).cpu().numpy()
+            price = q
+            if self.price == "excess":
+                unk = mem == 0
+                qbar = (q * unk).sum((1, 2)) / unk.sum((1, 2)).clamp(min=1)
+                price = (q - qbar[:, None, None]).clamp(min=0)
+            cost = (u + torch.round(u * self.lam * price)).to(torch.int32).cpu().numpy()
             self._cost[live.cpu().numpy()] = cost
         self.model.train(was)
 
@@ -192,7 +207,7 @@ class PriorPlanner:
 
 
 def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int = 8, record: bool = False,
-                  guard: bool = True, stats: dict | None = None):
+                  guard: bool = True, stats: dict | None = None, price: str = "absolute"):
     """Run the learned planner alone on every robot of ``world`` until all are done, with the policy's
     loop guard (:class:`~torchnav.policy.guard.LoopGuard`; ``guard=False`` without: ``q`` changes at each
     refresh, so the plan can, rarely, send the robot back to a state it left with the same memory).
@@ -203,7 +218,7 @@ def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int 
     pi_0's) and ``"fallbacks" [B]`` (steps where the guard took pi_0's), as for a gene pool.
     """
     state, seen = reset(world)
-    planner = PriorPlanner(model, world, lam, refresh)
+    planner = PriorPlanner(model, world, lam, refresh, price)
     lower = MemoryField(world, state, "free")
     lg = LoopGuard(*world.occupied.shape, world.device) if guard else None
     dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)
