@@ -23,7 +23,21 @@ TINY = {
                                    "train_domains.width=30", "heldout_domains.height=30", "heldout_domains.width=30")
                        for x in ("--set", o)]],
     "gym_throughput.py": ["--num-envs", "2", "--steps", "3", "--n", "2", "--size", "30"],
+    "transfer_ablation.py": None,  # needs a finished transfer run: trained at a tiny size in the test
 }
+
+
+def _tiny_transfer_run(tmp_path) -> list[str]:
+    """Train a tiny configs/transfer.toml run into ``tmp_path`` and return the ablation's arguments."""
+    small = ["generations=1", "frozen_every=0", "paths_every=0", "train_domains.n=2", "heldout_domains.n=2",
+             "prior.domains.n=2", "prior.epochs=1", "prior.channels=4"]
+    small += [f"{t}.{k}=30" for t in ("train_domains", "heldout_domains", "prior.domains") for k in ("height", "width")]
+    cmd = [sys.executable, "-m", "torchnav", "train", "--config", "transfer", "--name", "t"]
+    p = subprocess.run(cmd + [x for o in small for x in ("--set", o)], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=600, env=dict(os.environ))
+    assert p.returncode == 0, p.stderr[-2000:]
+    (tmp_path / "tiny.txt").write_text("S....\n.##..\n....G\n")
+    return ["--run", str(tmp_path / "runs" / "t"), "--retrain", "--real", str(tmp_path / "tiny.txt")]
 
 
 def test_every_benchmark_is_listed():
@@ -31,8 +45,9 @@ def test_every_benchmark_is_listed():
 
 
 @pytest.mark.parametrize("script", sorted(TINY))
-def test_benchmark_runs_and_prints_json(script):
-    p = subprocess.run([sys.executable, str(REPO / "benchmarks" / script), *TINY[script]], cwd=REPO,
+def test_benchmark_runs_and_prints_json(script, tmp_path):
+    args = TINY[script] if TINY[script] is not None else _tiny_transfer_run(tmp_path)
+    p = subprocess.run([sys.executable, str(REPO / "benchmarks" / script), *args], cwd=REPO,
                        capture_output=True, text=True, timeout=600, env=dict(os.environ))
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout)
