@@ -18,7 +18,6 @@ from torchnav.policy.genes import GenePool, joint, transfer_pool
 from torchnav.policy.guard import LoopGuard
 from torchnav.policy.keys import origin_fingerprint, state_codes, view_hash_map
 from torchnav.policy.observation import make_observation
-from torchnav.policy.predicates import predicate_set
 from torchnav.world.env import EnvConfig, State, World, make_world, reset, step
 from torchnav.world.metrics import domain_results, summarize
 from torchnav.world.planning import MemoryField
