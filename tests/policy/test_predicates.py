@@ -465,7 +465,8 @@ def test_presets_compose_as_documented():
     assert fams("paper") == ["vision", "position", "heading", "goal", "naive", "deadend", "distance", "obstacle"]
     assert fams("paper+predictive") == fams("paper") + ["predictive"]
     assert fams("ego") == ["ego", "heading", "naive", "deadend", "distance", "obstacle"]
-    assert set(PRESETS) == {"B0", "heuristic", "paper", "paper+predictive", "ego"}
+    assert fams("transfer") == ["heading", "naive", "prior", "deadend", "distance", "obstacle"]
+    assert set(PRESETS) == {"B0", "heuristic", "paper", "paper+predictive", "ego", "transfer"}
     ps = predicate_set("paper", H, Wd)
     assert ps.n == H * Wd + (Wd + H) + 4 + (Wd + H) + 3 + 1 + 1 + 3
     assert ps.slices["vision"] == slice(0, H * Wd)
