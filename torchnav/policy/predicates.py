@@ -68,6 +68,7 @@ from torch import nn
 from torchnav.errors import ConfigError
 from torchnav.policy import predicate_kernels
 from torchnav.policy.observation import Observation
+from torchnav.policy.prior import OccupancyPrior, PriorPlanner, check_planner
 from torchnav.world.headings import ACTIONS, DC, DR, HEADINGS, heading_steps, left_of, right_of
 
 __all__ = [
@@ -550,9 +551,7 @@ class Prior(Family):
 
     def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5, price: str = "absolute"):
         super().__init__()
-        from torchnav.policy.prior import OccupancyPrior, _check_planner
-
-        _check_planner(lam, refresh, price)
+        check_planner(lam, refresh, price)
         self.price = price
         if isinstance(reach, bool) or not isinstance(reach, int) or reach < 1:
             raise ConfigError("prior.reach", f"must be an integer >= 1, got {reach!r}")
@@ -562,8 +561,6 @@ class Prior(Family):
 
     def planner(self, world):
         """A :class:`~torchnav.policy.prior.PriorPlanner` for the robots of ``world``."""
-        from torchnav.policy.prior import PriorPlanner
-
         return PriorPlanner(self.model, world, self.lam, self.refresh, self.price)
 
     def forward(self, obs: Observation) -> torch.Tensor:

@@ -135,7 +135,7 @@ class PriorView:
 PRICES = ("absolute", "excess")
 
 
-def _check_planner(lam, refresh, price="absolute"):
+def check_planner(lam, refresh, price="absolute"):
     if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0 <= lam < 1e6:
         raise ConfigError("prior.lam", f"must be a number >= 0, got {lam!r}")
     if price not in PRICES:
@@ -152,7 +152,7 @@ class PriorPlanner:
     """
 
     def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 8, price: str = "absolute"):
-        _check_planner(lam, refresh, price)
+        check_planner(lam, refresh, price)
         self.model, self.world, self.lam, self.refresh, self.price = model, world, float(lam), int(refresh), price
         self.goals = np.ascontiguousarray(world.goal.cpu().numpy().astype(np.int64))
         self.t = 0
