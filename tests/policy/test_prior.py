@@ -235,3 +235,22 @@ def test_transfer_preset_has_no_floor_specific_predicates():
     pset = predicate_set("transfer", 100, 100, prior={"channels": 4, "lam": 10.0, "refresh": 4, "reach": 5})
     assert list(pset.slices) == ["heading", "naive", "prior", "deadend", "distance", "obstacle"]
     assert pset.n == 4 + 3 + 6 + 1 + 1 + 3
+
+
+def test_a_padded_domain_gets_the_same_prior_and_path_as_alone():
+    """A domain's q inside its own grid, and pi_L's path, do not depend on the batch it is padded into
+    (odd sizes included: the network upsamples by exactly 2 and crops)."""
+    model = _model(3)
+    small = office(1, seed=6, height=37, width=45)[0]
+    big = office(1, seed=6, height=60, width=64, start=1)[0]
+    alone = make_world([small], EnvConfig())
+    batch = make_world([small, big], EnvConfig())
+    s1, _ = reset(alone)
+    s2, _ = reset(batch)
+    q1 = model.occupancy(s1.memory, alone.goal, alone.size)[0]
+    q2 = model.occupancy(s2.memory, batch.goal, batch.size)[0, :37, :45]
+    assert torch.allclose(q1, q2, atol=1e-5)
+    _, t1 = prior_rollout(alone, model, lam=10.0, refresh=4, record=True)
+    _, t2 = prior_rollout(batch, model, lam=10.0, refresh=4, record=True)
+    n = t1.shape[0]
+    assert torch.equal(t1[:, 0], t2[:n, 0]) and bool((t2[n:, 0] == t2[n - 1, 0]).all())

@@ -46,7 +46,8 @@ FEATURES = ("free", "occupied", "unknown", "row", "goal_drow", "goal_dcol")
 def prior_features(memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
     """``[B, 6, H, W] float32`` the network's input (:data:`FEATURES`): the three memory states as
     indicator maps, each cell's row as a share of its domain's height, and the goal's row and column
-    offset from the cell as shares of the domain's height and width. Only what the robot knows."""
+    offset from the cell as shares of the domain's height and width; 0 outside each domain (its
+    padding). Only what the robot knows."""
     B, H, W = memory.shape
     dev = memory.device
     if size is None:
@@ -59,7 +60,11 @@ def prior_features(memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor 
     row = (r / hs).expand(B, H, W)
     dr = ((g[:, 0, None, None] - r) / hs).expand(B, H, W)
     dc = ((g[:, 1, None, None] - c) / ws).expand(B, H, W)
-    return torch.stack([(memory == -1).float(), (memory == 1).float(), (memory == 0).float(), row, dr, dc], 1)
+    x = torch.stack([(memory == -1).float(), (memory == 1).float(), (memory == 0).float(), row, dr, dc], 1)
+    # outside each domain's own grid (its padding in a batch) every channel is 0, as the convolutions'
+    # own zero padding is at the edge of an unpadded map: a domain's q does not depend on its batch
+    inside = (r < hs) & (c < ws)
+    return x * inside[:, None].to(x.dtype)
 
 
 class OccupancyPrior(nn.Module):
@@ -91,16 +96,31 @@ class OccupancyPrior(nn.Module):
         self.out = nn.Conv2d(8, 1, 1)
 
     def forward(self, memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
-        """``[B, H, W] float32`` logits for ``memory [B, H, W] int8``, ``goal [B, 2]``, ``size [B, 2]``."""
+        """``[B, H, W] float32`` logits for ``memory [B, H, W] int8``, ``goal [B, 2]``, ``size [B, 2]``.
+
+        Every layer's output is zeroed outside each domain's own grid (at that layer's resolution), as
+        the convolutions' zero padding is at the edge of an unpadded map, so a domain padded into a
+        bigger batch gets the same logits on its own cells as alone (tested)."""
         x = prior_features(memory, goal, size)
-        H, W = x.shape[-2:]
-        a = F.relu(self.enc1(x))
-        z = F.relu(self.enc2(a))
+        B, _, H, W = x.shape
+        if size is None:
+            size = torch.tensor([[H, W]], device=x.device).expand(B, 2)
+        size = size.to(x.device)
+        half, quarter = (size + 1) // 2, (size + 3) // 4  # the stride-2 outputs' own extent
+
+        def inside(t, extent):
+            r = torch.arange(t.shape[-2], device=t.device)[None, :, None] < extent[:, 0, None, None]
+            c = torch.arange(t.shape[-1], device=t.device)[None, None, :] < extent[:, 1, None, None]
+            return t * (r & c)[:, None].to(t.dtype)
+
+        a = inside(F.relu(self.enc1(x)), half)
+        z = inside(F.relu(self.enc2(a)), quarter)
         for conv in self.mid:
-            z = F.relu(conv(z)) + z
-        z = F.interpolate(z, size=a.shape[-2:], mode="nearest")
-        z = F.relu(self.dec(torch.cat([z, a], 1)))
-        z = F.interpolate(z, size=(H, W), mode="nearest")
+            z = inside(F.relu(conv(z)) + z, quarter)
+        # upsampling by exactly 2, then cropped: every cell reads the same coarse cell at any map size
+        z = inside(F.interpolate(z, scale_factor=2, mode="nearest")[..., : a.shape[-2], : a.shape[-1]], half)
+        z = inside(F.relu(self.dec(torch.cat([z, a], 1))), half)
+        z = F.interpolate(z, scale_factor=2, mode="nearest")[..., :H, :W]
         z = F.relu(self.head(torch.cat([z, x], 1)))
         return self.out(z)[:, 0]
 
