@@ -43,7 +43,7 @@ Presets (:data:`PRESETS`; the family order is part of the gene layout and never 
   experiment model with the allocentric vision/position/goal blocks replaced by an egocentric window
   (its size does not depend on the map size).
 * ``"transfer"``: heading, naive, prior, deadend, distance, obstacle: only predicates that mean the
-  same on any floor (no absolute cells), with the learned family (rules that transfer, issue 17).
+  same on any floor (no absolute cells), with the learned family (rules that transfer to unseen floors).
 
 ``radius`` (default 5, the paper's vision radius) is the ``r`` of the obstacle and dead-end
 predicates and sets the egocentric window.
