@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import heapq
-
 import numpy as np
 import pytest
 import torch
@@ -11,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import random_domain
+from world.reference import py_cheapest_action
 from torchnav.errors import ConfigError
 from torchnav.policy.observation import make_observation
 from torchnav.policy.predicates import Prior, predicate_set
@@ -30,31 +29,11 @@ def _model(seed=0, channels=8):
 
 
 def _py_weighted_action(mem, cost, goal, r, c, h):
-    """Plain-Python reference of pi_L's search: a dict Dijkstra from the goal states backwards with
-    integer costs (a turn and a known free cell UNIT, an unknown cell ``cost[r][c]``), then the first
-    action of a cheapest path, ties forward, left, right."""
+    """Plain-Python reference of pi_L's search: integer costs, a turn and a known free cell UNIT, an
+    unknown cell ``cost[r][c]`` (:func:`reference.py_cheapest_action`)."""
     U = kernels.UNIT
-    H, W = len(mem), len(mem[0])
-    enter = lambda rr, cc: U if (mem[rr][cc] == -1 or (rr, cc) == tuple(goal)) else cost[rr][cc]  # noqa: E731
-    dist = {(goal[0], goal[1], g): 0 for g in range(4)}
-    heap = [(0, goal[0], goal[1], g) for g in range(4)]
-    while heap:
-        d, rr, cc, hh = heapq.heappop(heap)
-        if d > dist[(rr, cc, hh)]:
-            continue
-        preds = [((rr, cc, (hh + 1) % 4), U), ((rr, cc, (hh + 3) % 4), U)]
-        pr, pc = rr - DR[hh], cc - DC[hh]
-        if 0 <= pr < H and 0 <= pc < W and mem[pr][pc] != 1:
-            preds.append(((pr, pc, hh), enter(rr, cc)))
-        for s, w in preds:
-            if d + w < dist.get(s, float("inf")):
-                dist[s] = d + w
-                heapq.heappush(heap, (d + w, *s))
-    inf = float("inf")
-    tr, tc = r + DR[h], c + DC[h]
-    fwd = enter(tr, tc) + dist.get((tr, tc, h), inf) if 0 <= tr < H and 0 <= tc < W and mem[tr][tc] != 1 else inf
-    opts = [fwd, U + dist.get((r, c, (h + 3) % 4), inf), U + dist.get((r, c, (h + 1) % 4), inf)]
-    return min(range(3), key=lambda a: (opts[a], a))
+    return py_cheapest_action(mem, goal, r, c, h,
+                              lambda rr, cc: U if (mem[rr][cc] == -1 or (rr, cc) == tuple(goal)) else cost[rr][cc], turn=U)
 
 
 # ------------------------------------------------------------------------------------------ kernel
@@ -68,7 +47,7 @@ def test_weighted_field_with_unit_costs_is_unit_times_the_bfs_field(rng):
         g = world.goal[b].tolist()
         dist = np.empty((12, 14, 4), np.int32)
         cost = np.full((12, 14), kernels.UNIT, np.int32)
-        kernels.weighted_field(mem[b], cost, g[0], g[1], dist, np.empty(kernels.UNIT + 1, np.int32),
+        kernels.weighted_field(mem[b], cost, kernels.UNIT, g[0], g[1], dist, np.empty(kernels.UNIT + 1, np.int32),
                                np.empty(3 * n + 8, np.int32), np.empty(3 * n + 8, np.int32))
         ref = MemoryField(make_world([doms[b]], EnvConfig()), reset(make_world([doms[b]], EnvConfig()))[0]).dist[0]
         fin = ref < kernels.INF
@@ -85,7 +64,8 @@ def test_weighted_actions_match_a_plain_dijkstra(seed):
         state, _ = step(world, state, torch.from_numpy(rng.integers(0, 3, 3)))
     cost = (kernels.UNIT + rng.integers(0, 9 * kernels.UNIT, size=(3, 9, 11))).astype(np.int32)
     out = np.zeros(3, np.int64)
-    kernels.weighted_actions(np.ascontiguousarray(state.memory.numpy()), cost, state.pos.numpy(), state.heading.numpy(),
+    kernels.weighted_actions(np.ascontiguousarray(state.memory.numpy()), cost, cost.reshape(3, -1).max(1),
+                             state.pos.numpy(), state.heading.numpy(),
                              world.goal.numpy(), np.ones(3, bool), 2, out)
     for b in range(3):
         r, c = state.pos[b].tolist()

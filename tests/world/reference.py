@@ -61,3 +61,34 @@ def wavefront_distance(occupied: torch.Tensor, goal: torch.Tensor, max_iters: in
             break
         d = new
     return d.permute(0, 2, 3, 1).contiguous().to(torch.int32)
+
+
+def py_cheapest_action(mem, goal, r, c, h, enter, turn=1.0) -> int:
+    """Plain-Python reference of a memory-map planner (pi_0's rule with priced cells): a dict Dijkstra
+    from the goal states backwards in which a turn costs ``turn`` and moving forward into cell
+    ``(rr, cc)`` costs ``enter(rr, cc)`` (known obstacles cannot be entered), then the first action of
+    a cheapest path from ``(r, c, h)``, ties forward, left, right. ``mem`` is a list of rows
+    (``-1 free / 0 unknown / +1 occupied``)."""
+    import heapq
+
+    dr, dc = (-1, 0, 1, 0), (0, 1, 0, -1)
+    H, W = len(mem), len(mem[0])
+    dist = {(goal[0], goal[1], g): 0 for g in range(4)}
+    heap = [(0, goal[0], goal[1], g) for g in range(4)]
+    while heap:
+        d, rr, cc, hh = heapq.heappop(heap)
+        if d > dist[(rr, cc, hh)]:
+            continue
+        preds = [((rr, cc, (hh + 1) % 4), turn), ((rr, cc, (hh + 3) % 4), turn)]
+        pr, pc = rr - dr[hh], cc - dc[hh]
+        if 0 <= pr < H and 0 <= pc < W and mem[pr][pc] != 1:
+            preds.append(((pr, pc, hh), enter(rr, cc)))
+        for s, w in preds:
+            if d + w < dist.get(s, float("inf")):
+                dist[s] = d + w
+                heapq.heappush(heap, (d + w, *s))
+    inf = float("inf")
+    tr, tc = r + dr[h], c + dc[h]
+    fwd = enter(tr, tc) + dist.get((tr, tc, h), inf) if 0 <= tr < H and 0 <= tc < W and mem[tr][tc] != 1 else inf
+    opts = [fwd, turn + dist.get((r, c, (h + 3) % 4), inf), turn + dist.get((r, c, (h + 1) % 4), inf)]
+    return min(range(3), key=lambda a: (opts[a], a))

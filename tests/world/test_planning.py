@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import BIG, py_dist_array, random_domain
-from reference import state_distance, wavefront_distance
+from reference import py_cheapest_action, state_distance, wavefront_distance
 from torchnav.world import kernels
 from torchnav.world.domain import make_domain
 from torchnav.world.env import EnvConfig, make_world, reset, step
@@ -284,36 +284,9 @@ def test_fused_engine_respects_the_cap(rng):
 
 
 def _py_cautious_action(mem, goal, r, c, h, k):
-    """Plain-Python reference of the cautious planner: a dict Dijkstra from the goal states backwards,
-    then the first action of a cheapest path (ties forward, left, right)."""
-    import heapq
-
-    H, W = len(mem), len(mem[0])
-    dist = {(goal[0], goal[1], g): 0.0 for g in range(4)}
-    heap = [(0.0, goal[0], goal[1], g) for g in range(4)]
-    cost = lambda rr, cc: 1.0 if (mem[rr][cc] == -1 or (rr, cc) == tuple(goal)) else k  # noqa: E731
-    while heap:
-        d, rr, cc, hh = heapq.heappop(heap)
-        if d > dist[(rr, cc, hh)]:
-            continue
-        preds = [((rr, cc, (hh + 1) % 4), 1.0), ((rr, cc, (hh + 3) % 4), 1.0)]
-        pr, pc = rr - [-1, 0, 1, 0][hh], cc - [0, 1, 0, -1][hh]
-        if 0 <= pr < H and 0 <= pc < W and mem[pr][pc] != 1:
-            preds.append(((pr, pc, hh), cost(rr, cc)))
-        for s, w in preds:
-            if d + w < dist.get(s, float("inf")):
-                dist[s] = d + w
-                heapq.heappush(heap, (d + w, *s))
-    inf = float("inf")
-    opts = []
-    tr, tc = r + [-1, 0, 1, 0][h], c + [0, 1, 0, -1][h]
-    if 0 <= tr < H and 0 <= tc < W and mem[tr][tc] != 1:
-        opts.append(cost(tr, tc) + dist.get((tr, tc, h), inf))
-    else:
-        opts.append(inf)
-    opts.append(1.0 + dist.get((r, c, (h + 3) % 4), inf))
-    opts.append(1.0 + dist.get((r, c, (h + 1) % 4), inf))
-    return min(range(3), key=lambda a: (opts[a], a))
+    """Plain-Python reference of the cautious planner: known free cells and the goal cost 1, unknown
+    cells ``k`` (:func:`reference.py_cheapest_action`)."""
+    return py_cheapest_action(mem, goal, r, c, h, lambda rr, cc: 1.0 if (mem[rr][cc] == -1 or (rr, cc) == tuple(goal)) else k)
 
 
 def test_cautious_planner_with_unit_cost_is_pi0():

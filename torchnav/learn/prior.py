@@ -162,9 +162,9 @@ def train_prior(cfg: PriorConfig, env: EnvConfig = EnvConfig(), device="cpu", lo
     :func:`fit_prior` on everything collected. Deterministic for a given ``cfg.seed``.
     ``progress(round)`` (optional) is called as each round starts."""
     gen = torch.Generator().manual_seed(cfg.seed)
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(cfg.seed)
+    with torch.random.fork_rng(devices=[]):  # the layers' default initialisation leaves the global RNG as it was
         model = OccupancyPrior(cfg.channels)
+    model.reset_parameters(torch.Generator().manual_seed(cfg.seed))
     model.to(device)
     world = make_world(cfg.domains.load(), env, device)
     data: list[Snapshots] = []

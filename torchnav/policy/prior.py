@@ -23,6 +23,7 @@ Shapes: ``memory [B, H, W] int8`` (``-1 free / 0 unknown / +1 occupied``), ``goa
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numba
@@ -94,6 +95,18 @@ class OccupancyPrior(nn.Module):
         self.dec = nn.Conv2d(c + 16, 16, 3, padding=1)
         self.head = nn.Conv2d(16 + n_in, 8, 1)
         self.out = nn.Conv2d(8, 1, 1)
+
+    @torch.no_grad()
+    def reset_parameters(self, generator: torch.Generator) -> None:
+        """Draw every weight from ``generator``: each convolution, in the order they were built, as
+        ``nn.Conv2d`` initialises itself (Kaiming-uniform weights with ``a = sqrt(5)``, biases uniform in
+        ``+-1 / sqrt(fan_in)``), so a seed fixes the network without the global RNG."""
+        for m in self.modules():
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_uniform_(m.weight, a=math.sqrt(5), generator=generator)
+                fan_in = m.weight[0].numel()
+                bound = 1.0 / math.sqrt(fan_in)
+                m.bias.uniform_(-bound, bound, generator=generator)
 
     def forward(self, memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
         """``[B, H, W] float32`` logits for ``memory [B, H, W] int8``, ``goal [B, 2]``, ``size [B, 2]``.
@@ -193,6 +206,7 @@ class PriorPlanner:
         if self.q is None:
             self.q = torch.zeros(state.memory.shape, dtype=torch.float32, device=state.memory.device)
             self._cost = np.empty(tuple(state.memory.shape), dtype=np.int32)
+            self._maxc = np.full(state.memory.shape[0], kernels.UNIT, dtype=np.int32)
         if len(live):
             w = self.world
             mem = state.memory[live]
@@ -205,7 +219,9 @@ class PriorPlanner:
                 qbar = (q * unk).sum((1, 2)) / unk.sum((1, 2)).clamp(min=1)
                 price = (q - qbar[:, None, None]).clamp(min=0)
             cost = (u + torch.round(u * self.lam * price)).to(torch.int32).cpu().numpy()
-            self._cost[live.cpu().numpy()] = cost
+            rows = live.cpu().numpy()
+            self._cost[rows] = cost
+            self._maxc[rows] = cost.reshape(len(rows), -1).max(1)
         self.model.train(was)
 
     def view(self, state) -> PriorView:
@@ -218,7 +234,7 @@ class PriorPlanner:
             self._refresh(state)
         self.t += 1
         out = np.zeros(self.world.batch_size, dtype=np.int64)
-        kernels.weighted_actions(np.ascontiguousarray(state.memory.cpu().numpy()), self._cost,
+        kernels.weighted_actions(np.ascontiguousarray(state.memory.cpu().numpy()), self._cost, self._maxc,
                                  np.ascontiguousarray(state.pos.cpu().numpy()), np.ascontiguousarray(state.heading.cpu().numpy()),
                                  self.goals, np.ascontiguousarray((~state.done).cpu().numpy()), self._chunks, out)
         view = PriorView(action=torch.from_numpy(out).to(state.pos.device), q=self.q)

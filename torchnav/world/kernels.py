@@ -653,16 +653,27 @@ def cautious_actions(mem, pos, heading, goals, live, unknown_cost, out):
 UNIT = 16
 
 
+@njit(inline="always", **_OPTS)
+def _push(node, nxt, head, ne, s, bucket):
+    """Put state ``s`` on the front of ``bucket``'s list (entry ``ne``); returns the next free entry."""
+    node[ne] = s
+    nxt[ne] = head[bucket]
+    head[bucket] = ne
+    return ne + 1
+
+
 @njit(**_OPTS)
-def weighted_field(mem, cost, goal_r, goal_c, dist, head, nxt, node, stop=-1):
+def weighted_field(mem, cost, maxc, goal_r, goal_c, dist, head, nxt, node, stop=-1):
     """Cheapest state cost to the goal cell on a memory map, written into ``dist [H, W, 4] int32``.
 
     ``mem [H, W] int8`` is ``-1 free / 0 unknown / +1 occupied``; ``cost [H, W] int32`` is what
-    entering each cell costs while it is unknown (at least :data:`UNIT`). A turn and a forward into
-    a known free cell (or the goal cell) cost :data:`UNIT`; known occupied cells cannot be entered.
-    Dial's algorithm (buckets of equal cost, ``max(cost) + 1`` of them, reused round-robin) from the
-    goal states backwards. Scratch: ``head [>= max(cost) + 1] int32``, ``nxt``, ``node [>= 4 H W * 4]
-    int32``. With ``cost == UNIT`` everywhere this is ``UNIT`` times the freespace field of pi_0.
+    entering each cell costs while it is unknown (at least :data:`UNIT`), ``maxc`` at least its
+    largest value (the bucket count is ``maxc + 1``: any count above the largest step cost gives the
+    same field). A turn and a forward into a known free cell (or the goal cell) cost :data:`UNIT`;
+    known occupied cells cannot be entered. Dial's algorithm (buckets of equal cost, reused
+    round-robin) from the goal states backwards. Scratch: ``head [>= maxc + 1] int32``, ``nxt``,
+    ``node [>= 3 H W * 4 + 4] int32``. With ``cost == UNIT`` everywhere this is ``UNIT`` times the
+    freespace field of pi_0.
 
     ``stop`` (a state index ``(r * W + c) * 4 + h``, or -1): return as soon as that state is settled.
     Every state cheaper than it is then exact, which is all :func:`weighted_action` needs from it
@@ -671,22 +682,13 @@ def weighted_field(mem, cost, goal_r, goal_c, dist, head, nxt, node, stop=-1):
     """
     H, W = mem.shape
     dist[:] = INF
-    maxc = UNIT
-    for r in range(H):
-        for c in range(W):
-            if mem[r, c] == 0 and cost[r, c] > maxc:
-                maxc = cost[r, c]
-    K = maxc + 1
+    K = max(maxc, UNIT) + 1
     head[:K] = -1
     ne = 0
     pending = 0
     for h in range(4):
-        s = (goal_r * W + goal_c) * 4 + h
         dist[goal_r, goal_c, h] = 0
-        node[ne] = s
-        nxt[ne] = head[0]
-        head[0] = ne
-        ne += 1
+        ne = _push(node, nxt, head, ne, (goal_r * W + goal_c) * 4 + h, 0)
         pending += 1
     d = 0
     while pending > 0:
@@ -708,11 +710,7 @@ def weighted_field(mem, cost, goal_r, goal_c, dist, head, nxt, node, stop=-1):
             for hp in (right_of_jit(h), left_of_jit(h)):  # (r, c, hp) turns into (r, c, h)
                 if nd < dist[r, c, hp]:
                     dist[r, c, hp] = nd
-                    bb = nd % K
-                    node[ne] = (r * W + c) * 4 + hp
-                    nxt[ne] = head[bb]
-                    head[bb] = ne
-                    ne += 1
+                    ne = _push(node, nxt, head, ne, (r * W + c) * 4 + hp, nd % K)
                     pending += 1
             pr = r - DR_NP[h]
             pc = c - DC_NP[h]  # (pr, pc, h) moves forward into (r, c)
@@ -721,11 +719,7 @@ def weighted_field(mem, cost, goal_r, goal_c, dist, head, nxt, node, stop=-1):
                 nd = d + w
                 if nd < dist[pr, pc, h]:
                     dist[pr, pc, h] = nd
-                    bb = nd % K
-                    node[ne] = (pr * W + pc) * 4 + h
-                    nxt[ne] = head[bb]
-                    head[bb] = ne
-                    ne += 1
+                    ne = _push(node, nxt, head, ne, (pr * W + pc) * 4 + h, nd % K)
                     pending += 1
         d += 1
 
@@ -752,9 +746,10 @@ def weighted_action(mem, cost, dist, r, c, h, goal_r, goal_c):
 
 
 @njit(parallel=True, **_OPTS)
-def weighted_actions(mem, cost, pos, heading, goals, live, n_chunks, out):
+def weighted_actions(mem, cost, maxc, pos, heading, goals, live, n_chunks, out):
     """Batched: ``out [B] int64`` the weighted planner's action for every ``live [B] bool`` robot,
-    replanning from scratch on ``mem [B, H, W] int8`` with ``cost [B, H, W] int32`` (see
+    replanning from scratch on ``mem [B, H, W] int8`` with ``cost [B, H, W] int32`` and ``maxc [B]``
+    its per-robot maximum (computed once when the costs change, not per step; see
     :func:`weighted_field`; each search stops when the robot's own state is settled). Robots in
     ``n_chunks`` parallel chunks, each with its own scratch."""
     B, H, W = mem.shape
@@ -768,13 +763,9 @@ def weighted_actions(mem, cost, pos, heading, goals, live, n_chunks, out):
         for b in range(ch * per, min(B, (ch + 1) * per)):
             if not live[b]:
                 continue
-            mc = UNIT
-            for r in range(H):
-                for c in range(W):
-                    if cost[b, r, c] > mc:
-                        mc = cost[b, r, c]
-            if mc + 1 > head.shape[0]:
-                head = np.empty(mc + 1, dtype=np.int32)
+            if maxc[b] + 1 > head.shape[0]:
+                head = np.empty(maxc[b] + 1, dtype=np.int32)
             r0, c0, h0 = pos[b, 0], pos[b, 1], heading[b]
-            weighted_field(mem[b], cost[b], goals[b, 0], goals[b, 1], dist, head, nxt, node, (r0 * W + c0) * 4 + h0)
+            weighted_field(mem[b], cost[b], maxc[b], goals[b, 0], goals[b, 1], dist, head, nxt, node,
+                           (r0 * W + c0) * 4 + h0)
             out[b] = weighted_action(mem[b], cost[b], dist, r0, c0, h0, goals[b, 0], goals[b, 1])
