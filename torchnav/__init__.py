@@ -16,6 +16,8 @@ Layers (each imports only its own layer and the ones above it in this list, with
   gymnasium, it registers the ids once gymnasium is imported)
 * :mod:`torchnav.learn`   run configs, credit, selection and genetic operators, trainer, tuner, runs
 * :mod:`torchnav.baselines`  the other learners (PPO, DAgger, EvoTorch, XCSF) on the same task
+* :mod:`torchnav.sweep`   sweeps over seeds and settings on Ray Tune (the ``[sweep]`` extra; only
+  ``torchnav sweep`` imports Ray, and only its runner module)
 * :mod:`torchnav.cli`     the ``torchnav`` command (and this package face, which loads the names below)
 
 The common names are importable from here (``from torchnav import office, make_world, Trainer``);

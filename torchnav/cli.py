@@ -1,5 +1,5 @@
 """The ``torchnav`` command line: ``naive``, ``maps``, ``render``, ``eval``, ``genes``, ``train``,
-``tune``, ``figures``.
+``tune``, ``sweep``, ``figures``.
 
 Map arguments are files or folders, or, without them, the built-in office set (``--n``, ``--seed``).
 ``--config`` takes a run file shipped in the package by name (``paper``, the default of ``train``;
@@ -452,23 +452,25 @@ def cmd_genes(args) -> int:
 # --------------------------------------------------------------------------------------------------
 # train, tune, figures
 # --------------------------------------------------------------------------------------------------
-def _builtin_configs() -> dict[str, Path]:
-    """The run files shipped inside the package (``torchnav/configs/NAME.toml``), by name."""
-    return {f.stem: f for f in sorted((Path(__file__).resolve().parent / "configs").glob("*.toml"))}
+def _builtin_configs(kind: str = "run") -> dict[str, Path]:
+    """The files shipped inside the package (``torchnav/configs/NAME.toml``), by name: the run files
+    (``kind="run"``), or the sweep files (``kind="sweep"``, named ``sweep*.toml``)."""
+    files = sorted((Path(__file__).resolve().parent / "configs").glob("*.toml"))
+    return {f.stem: f for f in files if f.stem.startswith("sweep") == (kind == "sweep")}
 
 
-def _config_file(arg: str | None, default: str) -> Path:
-    """The run file ``--config`` names: none, the built-in ``default``; a built-in name (``paper``,
+def _config_file(arg: str | None, default: str, kind: str = "run") -> Path:
+    """The file ``--config`` names: none, the built-in ``default``; a built-in name (``paper``,
     ``quick``, ...), the packaged file; anything else, a path."""
     from torchnav.errors import ConfigError
 
-    builtin = _builtin_configs()
+    builtin = _builtin_configs(kind)
     if arg is None or arg in builtin:
         return builtin[arg or default]
     path = Path(arg)
     if path.suffix != ".toml" and "/" not in arg and os.sep not in arg and not path.exists():
-        raise ConfigError("--config", f"unknown config {arg!r} (expected a TOML file or a built-in name: "
-                          f"{', '.join(builtin)})")
+        raise ConfigError("--config", f"unknown {'sweep ' if kind == 'sweep' else ''}config {arg!r} (expected a TOML "
+                          f"file or a built-in name: {', '.join(builtin)})")
     return path
 
 
@@ -632,6 +634,86 @@ def cmd_figures(args) -> int:
     return 0
 
 
+def _sweep_base(arg: str, sweep_file: Path) -> Path:
+    """A sweep file's ``base``: a built-in run file by name, else a path relative to the sweep file."""
+    builtin = _builtin_configs()
+    return builtin[arg] if arg in builtin else sweep_file.parent / arg
+
+
+def _sweep_table(plan: dict, records: list) -> tuple[list, str]:
+    from torchnav.sweep.table import format_table, rows
+
+    settings = [(s["label"], s["values"]) for s in plan["settings"]]
+    pools = [p["name"] for p in plan["trials"][0]["config"]["pools"]]
+    table = rows(records, settings, pools)
+    done = sum(r["status"] == "finished" for r in records)
+    reps = len(plan["trials"]) // max(1, len(settings))
+    title = (f"sweep {plan['name']}: {len(settings)} setting(s) x {reps} seed(s), {done} of {len(records)} trials "
+             f"finished; final pools, mean and 95% interval over seeds")
+    return table, format_table(table, records, title)
+
+
+def cmd_sweep(args) -> int:
+    from torchnav.errors import ConfigError
+    from torchnav.files import atomic_write_json, atomic_write_text
+    from torchnav.learn.runs import check_run_dir, check_run_name, prepare_run_dir
+
+    if args.report is not None:
+        for flag, val in (("--config", args.config), ("--resume", args.resume), ("--overwrite", args.overwrite),
+                          ("--address", args.address), ("--cpus", args.cpus), ("--name", args.name)):
+            if val:
+                raise ConfigError(flag, "cannot be combined with --report (it prints a finished sweep's table)")
+        from torchnav.sweep.runner import read_plan, sweep_records
+        from torchnav.sweep.table import to_json
+
+        sweep_dir = Path(args.report)
+        plan = read_plan(sweep_dir)
+        records = sweep_records(sweep_dir)
+        table, text = _sweep_table(plan, records)
+        print(json.dumps(to_json(table, records, plan["name"]), indent=2) if args.json else text)
+        return 0 if all(r["status"] == "finished" for r in records) else 1
+    from torchnav.sweep.spec import load_sweep
+
+    spec = load_sweep(_config_file(args.config, "sweep", kind="sweep"), base_resolver=_sweep_base)
+    if args.address is not None and args.cpus is not None:
+        raise ConfigError("--cpus", "is for a local Ray; a cluster (--address) has its own CPUs")
+    if args.cpus is not None and args.cpus < 1:
+        raise ConfigError("--cpus", f"must be >= 1, got {args.cpus}")
+    name = check_run_name(args.name if args.name is not None else spec.name, "--name" if args.name else "name")
+    sweep_dir = _check_out(Path(args.runs) / name, "--runs", folder=True)
+    check_run_dir(sweep_dir, args.resume, args.overwrite)
+    plan = spec.to_dict() | {"name": name}
+    from torchnav.sweep.runner import PLAN, RESULTS, import_ray, read_plan, run_sweep
+    from torchnav.sweep.table import to_csv, to_json
+
+    if args.resume:
+        saved = read_plan(sweep_dir)
+        if [(t["name"], t["config"]) for t in saved["trials"]] != [(t["name"], t["config"]) for t in plan["trials"]]:
+            raise ConfigError("--resume", f"the sweep file gives other trials than the sweep in {sweep_dir} "
+                              "(resume needs the same sweep file and base config)")
+    import_ray()  # the missing extra is named before anything is written
+    prepare_run_dir(sweep_dir, args.resume, args.overwrite)
+    atomic_write_json(plan, sweep_dir / PLAN)
+    where = args.address or f"a local Ray ({args.cpus or os.cpu_count()} CPUs)"
+    print(f"sweep {name}: {len(plan['trials'])} trials on {where}, {plan['cpus_per_trial']:g} CPU(s) each; "
+          f"runs in {sweep_dir}/ (TensorBoard: tensorboard --logdir {sweep_dir})", flush=True)
+    try:
+        records = run_sweep(plan, sweep_dir, address=args.address, cpus=args.cpus, resume=args.resume)
+    except KeyboardInterrupt:
+        argv = [a for a in args.argv if a != "--overwrite"]
+        import shlex
+
+        print("torchnav: interrupted; finished trials are kept; continue with: "
+              + shlex.join(["torchnav", *argv, *([] if "--resume" in argv else ["--resume"])]), file=sys.stderr)
+        return 130
+    table, text = _sweep_table(plan, records)
+    atomic_write_text(to_csv(table), sweep_dir / f"{RESULTS}.csv")
+    atomic_write_json(to_json(table, records, name), sweep_dir / f"{RESULTS}.json")
+    print(json.dumps(to_json(table, records, name), indent=2) if args.json else text)
+    print(f"table in {sweep_dir}/{RESULTS}.csv and {RESULTS}.json; again with: torchnav sweep --report {sweep_dir}")
+    return 0 if all(r["status"] == "finished" for r in records) else 1
+
+
 # --------------------------------------------------------------------------------------------------
 # the parser
 # --------------------------------------------------------------------------------------------------
@@ -734,6 +816,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing run")
     p.add_argument("--device", default=None, help="torch device (overrides the config)")
     p.set_defaults(func=cmd_tune)
+
+    sweeps = list(_builtin_configs("sweep"))
+    p = sub.add_parser("sweep", help="train a run file over settings and seeds on Ray Tune (the [sweep] extra); "
+                                     "a table over seeds")
+    p.add_argument("--config", default=None, metavar="NAME|FILE",
+                   help=f"a sweep file: a built-in one by name ({', '.join(sweeps)}; default sweep) or a path")
+    p.add_argument("--name", default=None, help="sweep name, a folder inside --runs (default: the sweep file's name)")
+    p.add_argument("--runs", default="runs", help="folder of runs (default runs/); each trial is runs/NAME/TRIAL/")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="an existing Ray cluster: auto, or ray://HOST:PORT (default: start a local Ray on this machine)")
+    p.add_argument("--cpus", type=int, default=None, help="CPUs of the local Ray (default: all cores)")
+    p.add_argument("--resume", action="store_true", help="finish an interrupted sweep: only the trials not finished run")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing sweep folder")
+    p.add_argument("--report", default=None, metavar="RUN", help="print the table of a sweep folder (runs nothing)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("figures", help="draw the paper's figures (PNG) from a finished run")
     p.add_argument("run", help="a run folder (runs/NAME) or its checkpoint.pt")

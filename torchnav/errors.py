@@ -16,8 +16,12 @@ class MapFormatError(TorchnavError):
     def __init__(self, source: str, message: str, line: int | None = None):
         self.source = str(source)
         self.line = line
+        self.message = message
         where = self.source if line is None else f"{self.source}:{line}"
         super().__init__(f"{where}: {message}")
+
+    def __reduce__(self):  # picklable (a Ray worker's error reaches the driver whole)
+        return type(self), (self.source, self.message, self.line)
 
 
 class ConfigError(TorchnavError):
@@ -26,5 +30,9 @@ class ConfigError(TorchnavError):
     def __init__(self, field: str, message: str, source: str | None = None):
         self.field = field
         self.source = source
+        self.message = message
         where = f"{source}: " if source else ""
         super().__init__(f"{where}{field}: {message}")
+
+    def __reduce__(self):  # picklable, as MapFormatError
+        return type(self), (self.field, self.message, self.source)

@@ -430,27 +430,38 @@ def parse_value(text: str):
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
     """Apply ``key=value`` overrides (dotted keys into tables, e.g. ``learn.beta=2``) to ``data``."""
-    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    pairs = []
     for item in overrides:
         if "=" not in item:
             raise ConfigError(item, "override must look like key=value (e.g. learn.beta=2)", "--set")
         key, text = item.split("=", 1)
-        key = key.strip()
+        pairs.append((key.strip(), parse_value(text)))
+    return apply_values(data, pairs)
+
+
+def apply_values(data: dict, pairs, source: str = "--set") -> dict:
+    """A copy of ``data`` with each ``(key, value)`` of ``pairs`` set: ``key`` is ``'key'``,
+    ``'table.key'`` or ``'learn.cover.key'`` / ``'prior.domains.key'`` (the keys ``--set`` takes; pools
+    are set in the TOML file), ``value`` a TOML value. The caller's dicts are never written; a bad key
+    raises :class:`ConfigError` naming it and ``source``. The values are checked later, by
+    :func:`from_dict`."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for key, value in pairs:
         parts = key.split(".")
-        if len(parts) == 1:
-            out[key] = parse_value(text)
-        elif 2 <= len(parts) <= 3 and parts[0] != "pools":
+        if len(parts) == 1 and key:
+            out[key] = value
+        elif 2 <= len(parts) <= 3 and parts[0] != "pools" and all(parts):
             table = out
             for i, part in enumerate(parts[:-1]):
                 sub = table.get(part)
                 if not isinstance(sub, (dict, type(None))):
-                    raise ConfigError(key, f"{'.'.join(parts[: i + 1])} is not a table", "--set")
+                    raise ConfigError(key, f"{'.'.join(parts[: i + 1])} is not a table", source)
                 table[part] = dict(sub or {})  # a copy: the caller's dict is never written
                 table = table[part]
-            table[parts[-1]] = parse_value(text)
+            table[parts[-1]] = value
         else:
             raise ConfigError(key, "expected 'key', 'table.key' or 'learn.cover.key' / 'prior.domains.key' (pools are set in "
-                              "the TOML file)", "--set")
+                              "the TOML file)", source)
     return out
 
 

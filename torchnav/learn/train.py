@@ -109,6 +109,9 @@ class Trainer:
         self._views = None  # keys.view_hash_map of self.world, computed on first use
         # the learned family's network: trained (or loaded from prior.load) before the first generation
         self.prior_ready = self.pset.family("prior") is None
+        # the config as a TensorBoard HParams session (``runs/<name>/hparams``); a sweep trial writes
+        # its own, with its final costs, instead
+        self.log_hparams = True
 
     # ---------------------------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:
@@ -196,7 +199,7 @@ class Trainer:
         if self._logger is None and self._log:
             self._logger = RunLogger(self.run_dir, purge_step=self.generation if self.generation else None)
             if self.generation == 0:
-                self._logger.log_config(to_dict(self.cfg))
+                self._logger.log_config(to_dict(self.cfg), hparams=self.log_hparams)
         return self._logger
 
     def train_generation(self) -> dict:

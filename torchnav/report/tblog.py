@@ -35,9 +35,10 @@ class RunLogger:
         self.run_dir = Path(run_dir)
         self.writer = SummaryWriter(log_dir=str(self.run_dir), purge_step=purge_step)
 
-    def log_config(self, d: dict) -> None:
+    def log_config(self, d: dict, hparams: bool = True) -> None:
         """The run's configuration ``d`` (a plain dict, e.g. ``learn.config.to_dict(cfg)``): a text
-        table, the hparams plugin's table and ``config.json`` beside the events."""
+        table, the hparams plugin's table (unless ``hparams`` is False) and ``config.json`` beside the
+        events."""
         flat = {}
         for k, v in d.items():
             if isinstance(v, dict):
@@ -50,7 +51,8 @@ class RunLogger:
         table = "| key | value |\n|---|---|\n" + "\n".join(f"| {k} | {json.dumps(v)} |" for k, v in flat.items())
         self.writer.add_text("config", table, 0)
         hp = {k: (v if isinstance(v, (int, float, str, bool)) else json.dumps(v)) for k, v in flat.items()}
-        self.writer.add_hparams(hp, {"hparam/final_mean_cost": 0.0}, run_name="hparams")
+        if hparams:
+            self.writer.add_hparams(hp, {"hparam/final_mean_cost": 0.0}, run_name="hparams")
         atomic_write_json(d, self.run_dir / "config.json")
 
     def log_generation(self, m: dict, pool, names, pool_names, domain_names) -> None:

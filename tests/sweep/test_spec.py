@@ -1,0 +1,185 @@
+"""Sweep files and the results table: parsing, the trials they expand to, every refusal, the 95%
+interval. None of this needs Ray."""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from conftest import REPO
+from torchnav.cli import _sweep_base, main
+from torchnav.errors import ConfigError
+from torchnav.learn.config import from_dict, load_config
+from torchnav.sweep.spec import load_sweep
+from torchnav.sweep.table import T975, mean_ci, rows, t975, to_csv
+
+CONFIGS = REPO / "torchnav" / "configs"
+
+
+def write(tmp_path, text, name="s.toml"):
+    f = tmp_path / name
+    f.write_text(text)
+    return f
+
+
+def test_the_shipped_sweep_expands_to_its_trials_setting_major():
+    spec = load_sweep(CONFIGS / "sweep.toml", base_resolver=_sweep_base)
+    assert spec.name == "sweep" and len(spec.settings) == 2 and spec.replicates == 5
+    assert [t.name for t in spec.trials[:2]] == ["learn.cover.chain=1__rep0", "learn.cover.chain=1__rep1"]
+    t = spec.trials[7]  # setting 1 (chain = 8), replicate 2
+    assert (t.setting, t.replicate, t.values, t.seeds) == ("learn.cover.chain=8", 2, {"learn.cover.chain": 8},
+                                                          {"seed": 2, "train_domains.seed": 3})
+    # each trial's config is the base file with the trial's values, exactly as --set would give it
+    want = load_config(CONFIGS / "paper.toml", ["learn.cover.chain=8", "seed=2", "train_domains.seed=3",
+                                                 f'name="{t.name}"'])
+    assert from_dict(t.config) == want
+
+
+def test_dotted_and_quoted_keys_fixed_overrides_and_a_seedless_sweep(tmp_path):
+    f = write(tmp_path, 'base = "quick"\nset = ["generations=3"]\n[grid]\nlearn.beta = [1.0, 2.0]\n'
+                        '"learn.w0" = [0.1]\n')
+    spec = load_sweep(f, base_resolver=_sweep_base)
+    assert spec.name == "s" and [t.name for t in spec.trials] == ["learn.beta=1.0,learn.w0=0.1__rep0",
+                                                                 "learn.beta=2.0,learn.w0=0.1__rep0"]
+    cfg = from_dict(spec.trials[1].config)
+    assert (cfg.generations, cfg.learn.beta, cfg.learn.w0) == (3, 2.0, 0.1)
+    only_seeds = load_sweep(write(tmp_path, 'base = "quick"\n[seeds]\nseed = [4, 5, 6]\n', "o.toml"), _sweep_base)
+    assert [(t.name, from_dict(t.config).seed) for t in only_seeds.trials] == [
+        ("base__rep0", 4), ("base__rep1", 5), ("base__rep2", 6)]
+
+
+def test_a_random_search_is_drawn_from_its_seed_within_its_bounds(tmp_path):
+    text = ('base = "quick"\n[random]\nsamples = 6\nseed = 3\n"learn.beta" = { loguniform = [0.5, 20.0] }\n'
+            '"learn.w0" = { uniform = [0.1, 0.3] }\n"learn.min_life" = { randint = [10, 12] }\n'
+            '"learn.fusion" = { choice = ["vote", "max"] }\n')
+    a = load_sweep(write(tmp_path, text), _sweep_base)
+    b = load_sweep(write(tmp_path, text, "b.toml"), _sweep_base)
+    assert [t.values for t in a.trials] == [t.values for t in b.trials]  # the same seed, the same draw
+    c = load_sweep(write(tmp_path, text.replace("seed = 3", "seed = 4"), "c.toml"), _sweep_base)
+    assert [t.values for t in a.trials] != [t.values for t in c.trials]
+    assert [t.setting for t in a.trials] == [f"sample{i:02d}" for i in range(6)]
+    for t in a.trials:
+        v = t.values
+        assert 0.5 <= v["learn.beta"] <= 20 and 0.1 <= v["learn.w0"] <= 0.3
+        assert v["learn.min_life"] in (10, 11, 12) and v["learn.fusion"] in ("vote", "max")
+        assert from_dict(t.config).learn.beta == v["learn.beta"]
+
+
+@pytest.mark.parametrize("text, field, says", [
+    ('base = "quick"\n[grid]\n"learn.nope" = [1]\n', "learn.nope", "unknown key"),
+    ('base = "quick"\n[grid]\n"learn.beta" = ["high", 2.0]\n', "learn.beta", "expected float, got str"),
+    ('base = "quick"\n[grid]\n', "grid", "is empty"),
+    ('base = "quick"\n[grid]\n"learn.beta" = []\n', "grid.learn.beta", "empty list"),
+    ('base = "quick"\n[grid]\n"learn.beta" = 2.0\n', "grid.learn.beta", "expected a list"),
+    ('base = "quick"\ngird = 1\n', "gird", "unknown key"),
+    ('[grid]\n"learn.beta" = [1.0]\n', "base", "expected the run file"),
+    ('base = "quick"\n[seeds]\nseed = [0, 1]\n"train_domains.seed" = [0]\n', "seeds", "different lengths"),
+    ('base = "quick"\n[grid]\n"pools.name" = ["a"]\n', "pools.name", "pools are set in the TOML file"),
+    ('base = "quick"\n[random]\nsamples = 2\nseed = 0\n"learn.beta" = { normal = [0, 1] }\n', "random.learn.beta",
+     "expected one of"),
+    ('base = "quick"\n[random]\nsamples = 0\nseed = 0\n"learn.beta" = { uniform = [0, 1] }\n', "random.samples",
+     "integer >= 1"),
+    ('base = "quick"\n[random]\nsamples = 1\nseed = 0\n"learn.beta" = { loguniform = [0, 1] }\n',
+     "random.learn.beta.loguniform", "low > 0"),
+    ('base = "quick"\ncpus_per_trial = 0\n', "cpus_per_trial", "number > 0"),
+    ('base = "quick"\n[grid]\n"train_domains.paths" = [["no/such/maps"]]\n', "train_domains.paths",
+     "no such file or folder"),
+    ('base = "quick"\n[grid]\n"learn.beta" = [1.0]\n[random]\nsamples = 1\nseed = 0\n', "random", "not both"),
+])
+def test_a_bad_sweep_file_is_refused_naming_the_file_and_the_key(tmp_path, text, field, says):
+    f = write(tmp_path, text)
+    with pytest.raises(ConfigError) as e:
+        load_sweep(f, base_resolver=_sweep_base)
+    assert e.value.field == field and says in str(e.value) and str(f) in str(e.value)
+
+
+def test_the_cli_refuses_a_bad_sweep_in_one_line_with_status_2_before_any_trial(tmp_path, capsys):
+    f = write(tmp_path, 'base = "quick"\n[grid]\n"learn.beta" = ["high"]\n')
+    runs = tmp_path / "runs"
+    assert main(["sweep", "--config", str(f), "--runs", str(runs)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "learn.beta" in err and str(f) in err
+    assert not runs.exists()  # nothing was written, no Ray was started
+
+
+def test_without_ray_the_sweep_names_the_extra_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now raises ImportError
+    runs = tmp_path / "runs"
+    assert main(["sweep", "--config", "sweep-tiny", "--runs", str(runs)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and '.[sweep]' in err
+    assert not runs.exists()
+
+
+def test_nothing_outside_the_sweep_runner_imports_ray():
+    for path in (REPO / "torchnav").rglob("*.py"):
+        tree = ast.parse(path.read_text(), str(path))
+        names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        names |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        if path != REPO / "torchnav" / "sweep" / "runner.py":
+            assert "ray" not in names, f"{path} imports ray"
+    code = ("import sys, torchnav, torchnav.cli, torchnav.sweep, torchnav.sweep.spec, torchnav.sweep.table; "
+            "from torchnav import Trainer; print('ray' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_t_quantiles_match_scipy():
+    scipy_stats = pytest.importorskip("scipy.stats")
+    for df, t in T975.items():
+        assert t == pytest.approx(scipy_stats.t.ppf(0.975, df), abs=6e-5)
+    assert t975(35) == T975[30] and t975(500) == T975[120]
+
+
+def test_the_interval_by_hand():
+    mean, half = mean_ci([1.0, 2.0, 3.0])  # s = 1, t_{0.975, 2} = 4.3027
+    assert mean == 2.0 and half == pytest.approx(4.3027 / math.sqrt(3))
+    assert mean_ci([5.0])[0] == 5.0 and math.isnan(mean_ci([5.0])[1])
+    assert all(math.isnan(x) for x in mean_ci([]))
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(0.5, 10.0), min_size=2, max_size=30))
+def test_the_interval_holds_the_mean_and_shrinks_with_the_spread(xs):
+    mean, half = mean_ci(xs)
+    assert min(xs) - 1e-9 <= mean <= max(xs) + 1e-9 and half >= 0
+    m2, h2 = mean_ci([mean + (x - mean) / 2 for x in xs])  # half the spread: half the interval
+    assert m2 == pytest.approx(mean) and h2 == pytest.approx(half / 2, abs=1e-9)
+
+
+def _rec(setting, rep, cost, held=None, status="finished"):
+    pools = {"a": {"train": {"mean_cost": cost, "success_rate": 1.0},
+                   "heldout": None if held is None else {"mean_cost": held, "success_rate": 0.5}}}
+    return {"trial": f"{setting}__rep{rep}", "setting": setting, "replicate": rep, "status": status, "attempts": 1,
+            "wall_s": 10.0 + rep, "generations": 1, "error": None if status == "finished" else "boom",
+            "pools": pools if status == "finished" else {}}
+
+
+def test_rows_pool_and_average_the_finished_trials_of_each_setting():
+    recs = [_rec("x=1", 0, 1.0, 2.0), _rec("x=1", 1, 3.0, 4.0), _rec("x=2", 0, 5.0), _rec("x=2", 1, 0, status="failed")]
+    table = rows(recs, [("x=1", {"x": 1}), ("x=2", {"x": 2})], ["a"])
+    r1, r2 = table
+    assert (r1["n"], r1["failed"], r1["train_cost"], r1["heldout_cost"], r1["heldout_success"]) == (2, 0, 2.0, 3.0, 0.5)
+    assert r1["train_cost_ci95"] == pytest.approx(12.7062 * math.sqrt(2) / math.sqrt(2))
+    assert (r2["n"], r2["failed"], r2["train_cost"]) == (1, 1, 5.0) and math.isnan(r2["heldout_cost"])
+    lines = to_csv(table).splitlines()
+    assert lines[0].split(",")[:4] == ["setting", "x", "pool", "n"] and lines[2].startswith("x=2,2,a,1,1,5.0,,")
+    json.dumps(table, allow_nan=True)
+
+
+def test_errors_survive_pickling_whole():
+    """A trial's error travels from a Ray worker to the driver by pickle."""
+    import pickle
+
+    from torchnav.errors import MapFormatError
+
+    for e in (MapFormatError("a.map", "height is not a number", 2), ConfigError("learn.beta", "expected float", "s.toml"),
+              ConfigError("x", "bad")):
+        back = pickle.loads(pickle.dumps(e))
+        assert type(back) is type(e) and str(back) == str(e) and vars(back) == vars(e)

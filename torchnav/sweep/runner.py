@@ -1,0 +1,257 @@
+"""Running a sweep on Ray Tune: every trial a normal training run in ``runs/<sweep>/<trial>/``.
+
+The only module of torchnav that imports Ray (the ``[sweep]`` extra), and only inside its functions,
+so that ``torchnav sweep`` can check a sweep file, and say which extra is missing, without it.
+
+What Ray does here, and what is left to it: the scheduling (one trial per ``cpus_per_trial`` CPUs of a
+local Ray, or of a cluster given by ``address``), the retry of a crashed trial or a killed worker
+(``max_failures``), the experiment's state (``runs/<sweep>/ray/``, which ``--resume`` restores after
+the driver died) and the collection of each trial's reported result (the table's only source). What a
+trial adds: it continues from its own ``checkpoint.pt`` when one is there (a retried or resumed trial
+goes on from its last finished generation, with the results of an uninterrupted run), and it reports
+its final pools' evaluation (:func:`torchnav.sweep.table` documents the record).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import time
+import traceback
+from pathlib import Path
+
+from torchnav.errors import ConfigError
+from torchnav.files import atomic_write_json
+
+TUNE_DIR = "ray"  # runs/<sweep>/ray/: Ray Tune's experiment state
+PLAN = "sweep.json"  # runs/<sweep>/sweep.json: the sweep's trials, as checked before the start
+RESULTS = "results"  # runs/<sweep>/results.csv and results.json
+ATTEMPT = "attempt.json"  # runs/<sweep>/<trial>/attempt.json: how many times the trial started, its pid
+
+
+def import_ray():
+    """``(ray, ray.tune)``, or a ConfigError naming the extra that brings them."""
+    try:
+        import ray
+        from ray import tune
+    except ImportError:
+        raise ConfigError("sweep", "needs Ray Tune, which is not installed: pip install -e \".[sweep]\" "
+                          "(from a source tree) or pip install \"torchnav[sweep]\"") from None
+    return ray, tune
+
+
+# ---------------------------------------------------------------------------------------------- trial
+def _start_attempt(run_dir: Path) -> int:
+    """Count this start of a trial in ``attempt.json``; a trial without a checkpoint starts afresh."""
+    from torchnav.learn.runs import CHECKPOINT, prepare_run_dir
+
+    f = run_dir / ATTEMPT
+    try:
+        n = int(json.loads(f.read_text())["attempt"]) if f.exists() else 0
+    except (OSError, ValueError, KeyError, TypeError):
+        n = 0
+    if not (run_dir / CHECKPOINT).exists():
+        prepare_run_dir(run_dir, resume=False, overwrite=True)  # nothing finished: no half-written events kept
+    atomic_write_json({"attempt": n + 1, "pid": os.getpid()}, f)
+    return n + 1
+
+
+def _write_hparams(run_dir: Path, trial: dict, record: dict) -> None:
+    """TensorBoard's HParams view of the sweep: the trial's setting and seeds, and its final costs."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    hp = {k: (v if isinstance(v, (int, float, str, bool)) else json.dumps(v))
+          for k, v in {**trial["values"], **trial["seeds"], "setting": trial["setting"]}.items()}
+    metrics = {"sweep/wall_s": record["wall_s"]}
+    for pool, r in record["pools"].items():
+        for split in ("train", "heldout"):
+            if r.get(split):
+                metrics[f"sweep/{split}_cost/{pool}"] = r[split]["mean_cost"]
+                metrics[f"sweep/{split}_success/{pool}"] = r[split]["success_rate"]
+    shutil.rmtree(run_dir / "hparams", ignore_errors=True)  # a rerun replaces its session
+    hdir = run_dir / "hparams"
+    with SummaryWriter(log_dir=str(hdir)) as w:
+        w.add_hparams(hp, metrics, run_name=".")
+
+
+def _finished_record(run_dir: Path) -> dict | None:
+    """The record of a trial that already finished (its ``result.json``), else None."""
+    try:
+        rec = json.loads((run_dir / "result.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return rec if isinstance(rec, dict) and rec.get("status") == "finished" else None
+
+
+def run_trial(config: dict, plan: dict) -> None:
+    """Ray Tune's trainable: train the trial ``config["trial"]`` of ``plan`` (:data:`PLAN`'s content plus
+    ``dir``, the sweep folder), report each generation, then its final record."""
+    import torch
+    from ray import tune
+
+    from torchnav.learn.config import from_dict
+    from torchnav.learn.runs import CHECKPOINT
+    from torchnav.learn.train import Trainer
+    from torchnav.world.metrics import summarize
+
+    t0 = time.perf_counter()
+    trial = plan["trials"][config["trial"]]
+    run_dir = Path(plan["dir"]) / trial["name"]
+    done = _finished_record(run_dir)
+    if done is not None:  # finished before the driver died: report its record, run nothing
+        tune.report({"generation": done["generations"], "finished": True, "record": done})
+        return
+    torch.set_num_threads(max(1, int(plan["cpus_per_trial"])))
+    attempt = _start_attempt(run_dir)
+    cfg = from_dict(trial["config"], source=str(run_dir))
+    tr = Trainer.resume(run_dir, cfg) if (run_dir / CHECKPOINT).exists() else Trainer(cfg, run_dir)
+    tr.log_hparams = False  # the sweep writes the trial's HParams session, with its results, at the end
+    tr.train(callback=lambda m: tune.report({"generation": m["generation"] + 1, "finished": False}))
+    pools = {}
+    train = tr.evaluate(tr.train_domains)
+    held = tr.evaluate(tr.heldout_domains) if tr.heldout_domains else None
+    for spec in cfg.pools:
+        pools[spec.name] = {"train": summarize(train[spec.name]["domains"]),
+                            "heldout": summarize(held[spec.name]["domains"]) if held else None}
+    record = {"trial": trial["name"], "setting": trial["setting"], "replicate": trial["replicate"],
+              "status": "finished", "attempts": attempt, "wall_s": time.perf_counter() - t0,
+              "generations": tr.generation, "error": None, "pools": pools}
+    _write_hparams(run_dir, trial, record)
+    atomic_write_json(record, run_dir / "result.json")
+    tune.report({"generation": tr.generation, "finished": True, "record": record})
+
+
+def _trial_name(trial) -> str:
+    return trial.config["trial"]
+
+
+# --------------------------------------------------------------------------------------------- driver
+def _attempts(run_dir: Path) -> int:
+    try:
+        return int(json.loads((run_dir / ATTEMPT).read_text())["attempt"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
+def _error_line(err) -> str:
+    """The last line of a trial's exception (Ray wraps it with the worker's traceback)."""
+    text = "".join(traceback.format_exception_only(type(err), err)) if isinstance(err, BaseException) else str(err)
+    lines = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
+    return lines[-1] if lines else type(err).__name__
+
+
+def _records(grid, plan: dict, sweep_dir: Path) -> list[dict]:
+    """One record per trial of ``plan``, in its order, from Tune's results ``grid``."""
+    got = {}
+    for res in grid:
+        name = (res.config or {}).get("trial")
+        if name is None:
+            continue
+        rec = (res.metrics or {}).get("record")
+        if res.error is None and rec is not None:
+            got[name] = rec
+        else:
+            t = plan["trials"][name]
+            got[name] = {"trial": name, "setting": t["setting"], "replicate": t["replicate"], "status": "failed",
+                         "attempts": _attempts(sweep_dir / name), "wall_s": None, "generations": None,
+                         "error": _error_line(res.error) if res.error is not None else "did not finish", "pools": {}}
+    out = []
+    for name, t in plan["trials"].items():
+        out.append(got.get(name) or {"trial": name, "setting": t["setting"], "replicate": t["replicate"],
+                                     "status": "missing", "attempts": _attempts(sweep_dir / name), "wall_s": None,
+                                     "generations": None, "error": "not run yet (torchnav sweep --resume)", "pools": {}})
+    return out
+
+
+def _quiet_env() -> None:
+    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")  # no CSV/JSON/TBX loggers of Tune's own
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's older, quiet output at verbose = 0
+    os.environ.setdefault("RAY_CHDIR_TO_TRIAL_DIR", "0")  # trials run in the driver's working folder
+    os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "100")
+
+
+def run_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int | None = None,
+              resume: bool = False, echo=print) -> list[dict]:
+    """Run (or, with ``resume``, finish) the sweep ``plan`` (:data:`PLAN`'s content) in ``sweep_dir``.
+
+    ``address``: an existing Ray cluster (``auto``, ``ray://host:port``); None starts a local Ray with
+    ``cpus`` CPUs (None: all). Returns one record per trial, in the plan's order. A trial that crashes
+    is retried ``max_failures`` times, then recorded as failed; the others go on.
+    """
+    _quiet_env()
+    ray, tune = import_ray()
+    from ray.tune import Callback
+
+    class Echo(Callback):
+        def on_trial_result(self, iteration, trials, trial, result, **info):
+            if result.get("finished"):
+                rec = result["record"]
+                costs = "  ".join(f"{p} {r['train']['mean_cost']:.3f}" + (f" h{r['heldout']['mean_cost']:.3f}"
+                                                                         if r.get("heldout") else "")
+                                  for p, r in rec["pools"].items())
+                echo(f"trial {rec['trial']} finished in {rec['wall_s']:.0f} s: C {costs}")
+
+        def on_trial_recover(self, iteration, trials, trial, **info):
+            echo(f"trial {_trial_name(trial)} crashed; retrying it from its last checkpoint")
+
+        def on_trial_error(self, iteration, trials, trial, **info):
+            echo(f"trial {_trial_name(trial)} failed (no retry left)")
+
+    payload = {**plan, "dir": str(sweep_dir.resolve()),
+               "trials": {t["name"]: t for t in plan["trials"]}}
+    trainable = tune.with_resources(tune.with_parameters(run_trial, plan=payload), {"cpu": plan["cpus_per_trial"]})
+    started = not ray.is_initialized()
+    if started:
+        kw = {"num_cpus": cpus} if address is None else {}
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
+                 configure_logging=True, runtime_env={"env_vars": {"OMP_WAIT_POLICY": "PASSIVE",
+                                                                   "RAY_CHDIR_TO_TRIAL_DIR": "0"}}, **kw)
+    try:
+        path = sweep_dir.resolve() / TUNE_DIR
+        if resume and tune.Tuner.can_restore(str(path)):
+            tuner = tune.Tuner.restore(str(path), trainable, resume_unfinished=True, resume_errored=True)
+        else:
+            tuner = tune.Tuner(
+                trainable,
+                param_space={"trial": tune.grid_search([t["name"] for t in plan["trials"]])},
+                tune_config=tune.TuneConfig(trial_name_creator=_trial_name, trial_dirname_creator=_trial_name),
+                run_config=tune.RunConfig(name=TUNE_DIR, storage_path=str(sweep_dir.resolve()), verbose=0,
+                                          failure_config=tune.FailureConfig(max_failures=plan["max_failures"]),
+                                          callbacks=[Echo()]))
+        grid = tuner.fit()
+        return _records(grid, payload, sweep_dir)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def sweep_records(sweep_dir: Path) -> list[dict]:
+    """The records of a sweep folder's trials, from Ray Tune's saved state (nothing runs)."""
+    _quiet_env()
+    ray, tune = import_ray()
+    plan = read_plan(sweep_dir)
+    path = sweep_dir.resolve() / TUNE_DIR
+    if not tune.Tuner.can_restore(str(path)):
+        raise ConfigError("--report", f"{sweep_dir} has no Ray Tune state in {TUNE_DIR}/ (the sweep never started)")
+    payload = {**plan, "dir": str(sweep_dir.resolve()), "trials": {t["name"]: t for t in plan["trials"]}}
+    trainable = tune.with_resources(tune.with_parameters(run_trial, plan=payload), {"cpu": plan["cpus_per_trial"]})
+    grid = tune.Tuner.restore(str(path), trainable).get_results()
+    return _records(grid, payload, sweep_dir)
+
+
+def read_plan(sweep_dir: Path) -> dict:
+    """``runs/<sweep>/sweep.json``, or a ConfigError saying what is missing."""
+    f = Path(sweep_dir) / PLAN
+    try:
+        return json.loads(f.read_text())
+    except FileNotFoundError:
+        raise ConfigError("sweep", f"{sweep_dir} is not a sweep folder (no {PLAN}; expected runs/NAME of torchnav "
+                          "sweep)") from None
+    except (OSError, json.JSONDecodeError) as e:
+        raise ConfigError("sweep", f"cannot read {f}: {e}") from None
+
+
+__all__ = ["ATTEMPT", "PLAN", "RESULTS", "TUNE_DIR", "import_ray", "read_plan", "run_sweep", "run_trial",
+           "sweep_records"]
