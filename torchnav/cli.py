@@ -453,10 +453,10 @@ def cmd_genes(args) -> int:
 # train, tune, figures
 # --------------------------------------------------------------------------------------------------
 def _builtin_configs(kind: str = "run") -> dict[str, Path]:
-    """The files shipped inside the package (``torchnav/configs/NAME.toml``), by name: the run files
-    (``kind="run"``), or the sweep files (``kind="sweep"``, named ``sweep*.toml``)."""
-    files = sorted((Path(__file__).resolve().parent / "configs").glob("*.toml"))
-    return {f.stem: f for f in files if f.stem.startswith("sweep") == (kind == "sweep")}
+    """The run files (or, ``kind="sweep"``, the sweep files) shipped in the package, by name."""
+    from torchnav.learn.config import builtin_configs
+
+    return builtin_configs(kind)
 
 
 def _config_file(arg: str | None, default: str, kind: str = "run") -> Path:
@@ -634,12 +634,6 @@ def cmd_figures(args) -> int:
     return 0
 
 
-def _sweep_base(arg: str, sweep_file: Path) -> Path:
-    """A sweep file's ``base``: a built-in run file by name, else a path relative to the sweep file."""
-    builtin = _builtin_configs()
-    return builtin[arg] if arg in builtin else sweep_file.parent / arg
-
-
 def _sweep_table(plan: dict, records: list) -> tuple[list, str]:
     from torchnav.sweep.table import format_table, rows
 
@@ -674,7 +668,7 @@ def cmd_sweep(args) -> int:
         return 0 if all(r["status"] == "finished" for r in records) else 1
     from torchnav.sweep.spec import load_sweep
 
-    spec = load_sweep(_config_file(args.config, "sweep", kind="sweep"), base_resolver=_sweep_base)
+    spec = load_sweep(_config_file(args.config, "sweep", kind="sweep"))
     if args.address is not None and args.cpus is not None:
         raise ConfigError("--cpus", "is for a local Ray; a cluster (--address) has its own CPUs")
     if args.cpus is not None and args.cpus < 1:

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from conftest import REPO
-from torchnav.cli import _sweep_base, main
+from torchnav.cli import main
 from torchnav.errors import ConfigError
 from torchnav.learn.config import from_dict, load_config
 from torchnav.sweep.spec import load_sweep
@@ -29,7 +29,7 @@ def write(tmp_path, text, name="s.toml"):
 
 
 def test_the_shipped_sweep_expands_to_its_trials_setting_major():
-    spec = load_sweep(CONFIGS / "sweep.toml", base_resolver=_sweep_base)
+    spec = load_sweep(CONFIGS / "sweep.toml")
     assert spec.name == "sweep" and len(spec.settings) == 2 and spec.replicates == 5
     assert [t.name for t in spec.trials[:2]] == ["learn.cover.chain=1__rep0", "learn.cover.chain=1__rep1"]
     t = spec.trials[7]  # setting 1 (chain = 8), replicate 2
@@ -44,12 +44,12 @@ def test_the_shipped_sweep_expands_to_its_trials_setting_major():
 def test_dotted_and_quoted_keys_fixed_overrides_and_a_seedless_sweep(tmp_path):
     f = write(tmp_path, 'base = "quick"\nset = ["generations=3"]\n[grid]\nlearn.beta = [1.0, 2.0]\n'
                         '"learn.w0" = [0.1]\n')
-    spec = load_sweep(f, base_resolver=_sweep_base)
+    spec = load_sweep(f)
     assert spec.name == "s" and [t.name for t in spec.trials] == ["learn.beta=1.0,learn.w0=0.1__rep0",
                                                                  "learn.beta=2.0,learn.w0=0.1__rep0"]
     cfg = from_dict(spec.trials[1].config)
     assert (cfg.generations, cfg.learn.beta, cfg.learn.w0) == (3, 2.0, 0.1)
-    only_seeds = load_sweep(write(tmp_path, 'base = "quick"\n[seeds]\nseed = [4, 5, 6]\n', "o.toml"), _sweep_base)
+    only_seeds = load_sweep(write(tmp_path, 'base = "quick"\n[seeds]\nseed = [4, 5, 6]\n', "o.toml"))
     assert [(t.name, from_dict(t.config).seed) for t in only_seeds.trials] == [
         ("base__rep0", 4), ("base__rep1", 5), ("base__rep2", 6)]
 
@@ -58,10 +58,10 @@ def test_a_random_search_is_drawn_from_its_seed_within_its_bounds(tmp_path):
     text = ('base = "quick"\n[random]\nsamples = 6\nseed = 3\n"learn.beta" = { loguniform = [0.5, 20.0] }\n'
             '"learn.w0" = { uniform = [0.1, 0.3] }\n"learn.min_life" = { randint = [10, 12] }\n'
             '"learn.fusion" = { choice = ["vote", "max"] }\n')
-    a = load_sweep(write(tmp_path, text), _sweep_base)
-    b = load_sweep(write(tmp_path, text, "b.toml"), _sweep_base)
+    a = load_sweep(write(tmp_path, text))
+    b = load_sweep(write(tmp_path, text, "b.toml"))
     assert [t.values for t in a.trials] == [t.values for t in b.trials]  # the same seed, the same draw
-    c = load_sweep(write(tmp_path, text.replace("seed = 3", "seed = 4"), "c.toml"), _sweep_base)
+    c = load_sweep(write(tmp_path, text.replace("seed = 3", "seed = 4"), "c.toml"))
     assert [t.values for t in a.trials] != [t.values for t in c.trials]
     assert [t.setting for t in a.trials] == [f"sample{i:02d}" for i in range(6)]
     for t in a.trials:
@@ -95,7 +95,7 @@ def test_a_random_search_is_drawn_from_its_seed_within_its_bounds(tmp_path):
 def test_a_bad_sweep_file_is_refused_naming_the_file_and_the_key(tmp_path, text, field, says):
     f = write(tmp_path, text)
     with pytest.raises(ConfigError) as e:
-        load_sweep(f, base_resolver=_sweep_base)
+        load_sweep(f)
     assert e.value.field == field and says in str(e.value) and str(f) in str(e.value)
 
 

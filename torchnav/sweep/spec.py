@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from torchnav.errors import ConfigError
-from torchnav.learn.config import apply_values, from_dict, parse_value, read_run_file, to_dict
+from torchnav.learn.config import apply_values, builtin_configs, from_dict, parse_value, read_run_file, to_dict
 from torchnav.learn.runs import check_run_name
 
 #: the keys of a sweep file's top level
@@ -245,12 +245,17 @@ def _absolute(cfg: dict, trial: str, source: str) -> dict:
     return cfg
 
 
-def load_sweep(path, base_resolver=None) -> SweepSpec:
-    """Read and check a sweep file, and build every trial's config.
+def base_file(arg: str, sweep_file) -> Path:
+    """A sweep file's ``base``: a built-in run file by name (``paper``, ``quick``, ...), else a path
+    relative to the sweep file."""
+    builtin = builtin_configs()
+    return builtin[arg] if arg in builtin else Path(sweep_file).parent / arg
 
-    ``base_resolver(name_or_path, sweep_file) -> Path`` finds the ``base`` run file (the CLI's resolves
-    built-in names); by default ``base`` is a path relative to the sweep file. Raises
-    :class:`ConfigError` naming the file and the key on the first problem; starts nothing.
+
+def load_sweep(path) -> SweepSpec:
+    """Read and check a sweep file, and build every trial's config (``base`` as :func:`base_file`
+    finds it). Raises :class:`ConfigError` naming the file and the key on the first problem; starts
+    nothing.
     """
     path = Path(path)
     source = str(path)
@@ -263,7 +268,7 @@ def load_sweep(path, base_resolver=None) -> SweepSpec:
     if not isinstance(base_arg, str) or not base_arg:
         raise ConfigError("base", f"expected the run file every trial trains (a built-in name such as \"paper\" or a "
                           f"path), got {base_arg!r}", source)
-    base = base_resolver(base_arg, path) if base_resolver else (path.parent / base_arg)
+    base = base_file(base_arg, path)
     overrides = data.get("set", [])
     if not isinstance(overrides, list) or not all(isinstance(s, str) and "=" in s for s in overrides):
         raise ConfigError("set", f"expected a list of \"key=value\" strings (as --set takes), got {overrides!r}", source)
@@ -306,4 +311,4 @@ def load_sweep(path, base_resolver=None) -> SweepSpec:
     return SweepSpec(name, path, Path(base), settings, seeds, trials, float(cpus), retries, tuple(overrides))
 
 
-__all__ = ["DISTRIBUTIONS", "SweepSpec", "TOP_KEYS", "Trial", "flatten", "load_sweep", "value_label"]
+__all__ = ["DISTRIBUTIONS", "SweepSpec", "TOP_KEYS", "Trial", "base_file", "flatten", "load_sweep", "value_label"]
