@@ -103,7 +103,8 @@ def run_trial(config: dict, plan: dict) -> None:
     if done is not None:  # finished before the driver died: report its record, run nothing
         tune.report({"generation": done["generations"], "finished": True, "record": done})
         return
-    torch.set_num_threads(max(1, int(plan["cpus_per_trial"])))
+    threads = max(1, int(plan["cpus_per_trial"]))
+    torch.set_num_threads(threads)  # and numba's kernels (NUMBA_NUM_THREADS, below): one trial per CPU share
     attempt = _start_attempt(run_dir)
     cfg = from_dict(trial["config"], source=str(run_dir))
     tr = Trainer.resume(run_dir, cfg) if (run_dir / CHECKPOINT).exists() else Trainer(cfg, run_dir)
@@ -172,6 +173,14 @@ def _quiet_env() -> None:
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "100")
 
 
+def _worker_env(plan: dict) -> dict:
+    """The environment of Ray's workers: numba's and OpenMP's threads sized to a trial's CPUs (numba
+    otherwise starts one thread per core in every trial: measured, 2 trials on 2 cores ran 1.7x slower
+    per generation than one alone), idle OpenMP threads asleep, trials in the driver's folder."""
+    n = str(max(1, int(plan["cpus_per_trial"])))
+    return {"OMP_WAIT_POLICY": "PASSIVE", "RAY_CHDIR_TO_TRIAL_DIR": "0", "NUMBA_NUM_THREADS": n, "OMP_NUM_THREADS": n}
+
+
 def run_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int | None = None,
               resume: bool = False, echo=print) -> list[dict]:
     """Run (or, with ``resume``, finish) the sweep ``plan`` (:data:`PLAN`'s content) in ``sweep_dir``.
@@ -206,8 +215,7 @@ def run_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int
     if started:
         kw = {"num_cpus": cpus} if address is None else {}
         ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
-                 configure_logging=True, runtime_env={"env_vars": {"OMP_WAIT_POLICY": "PASSIVE",
-                                                                   "RAY_CHDIR_TO_TRIAL_DIR": "0"}}, **kw)
+                 configure_logging=True, runtime_env={"env_vars": _worker_env(plan)}, **kw)
     try:
         path = sweep_dir.resolve() / TUNE_DIR
         if resume and tune.Tuner.can_restore(str(path)):
