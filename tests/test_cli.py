@@ -506,3 +506,20 @@ def test_transfer_run_trains_its_prior_and_eval_shows_the_learned_planner(tmp_pa
             cwd=tmp_path)
     r = run("naive", "--prior", "runs/plain", "--n", "1", cwd=tmp_path, ok=False)
     assert r.returncode == 2 and "no learned prior" in r.stderr
+
+
+def test_help_imports_neither_torch_nor_numba():
+    """``torchnav --help`` and every command's ``--help`` start without torch (and numba): a fraction of
+    a second instead of torch's import (benchmarks/startup.py times it)."""
+    import subprocess
+    import sys
+
+    from torchnav.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    code = ("import sys\nfrom torchnav.cli import main\nfor argv in {argvs!r}:\n    try:\n        main(argv)\n"
+            "    except SystemExit:\n        pass\nprint(sorted(m for m in ('torch', 'numba', 'numpy') if m in sys.modules))")
+    argvs = [["--help"], ["--version"]] + [[c, "--help"] for c in sub.choices]
+    out = subprocess.run([sys.executable, "-c", code.format(argvs=argvs)], capture_output=True, text=True, cwd=REPO,
+                         check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"

@@ -46,7 +46,9 @@ small machines torch's default OpenMP settings then spend milliseconds per op wa
 on 2 cores: 6-33x slower steps). So importing torchnav:
 
 * gives torch one intra-op thread (``TORCHNAV_TORCH_THREADS=N`` before the import chooses ``N``,
-  ``TORCHNAV_TORCH_THREADS=keep`` leaves torch's setting alone);
+  ``TORCHNAV_TORCH_THREADS=keep`` leaves torch's setting alone): at once if torch is imported
+  already, else right after torch's first import (``import torchnav`` does not import torch, so that
+  ``torchnav --help`` starts in a fraction of a second);
 * runs numba's parallel kernels on numba's own ``workqueue`` threads, not OpenMP: numba's OpenMP
   layer resets the process-wide OpenMP thread count, which silently gave torch its threads back
   (measured: a short training 9x slower when torch had been imported before torchnav). A
@@ -64,6 +66,59 @@ import os
 import sys
 
 
+def _torch_threads() -> int | None:
+    """The intra-op threads torch gets (``TORCHNAV_TORCH_THREADS``, default 1; None for ``keep``)."""
+    want = os.environ.get("TORCHNAV_TORCH_THREADS", "1").strip().lower()
+    if want == "keep":
+        return None
+    try:
+        n = int(want)
+    except ValueError:
+        raise ValueError(f"TORCHNAV_TORCH_THREADS must be a positive integer or 'keep', got {want!r}") from None
+    if n < 1:
+        raise ValueError(f"TORCHNAV_TORCH_THREADS must be a positive integer or 'keep', got {want!r}")
+    return n
+
+
+def _set_torch_threads(torch) -> None:
+    n = _torch_threads()
+    if n is not None and torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+
+
+class _AfterImport(importlib.abc.MetaPathFinder):
+    """A one-shot import hook: right after the module ``name`` is imported (by anyone), call
+    ``then(module)``. torchnav uses it to set torch's threads when torch is first imported, so that
+    ``import torchnav`` (and ``torchnav --help``) does not import torch itself, and to register the
+    gymnasium ids when gymnasium is imported."""
+
+    def __init__(self, name: str, then):
+        self.name, self.then = name, then
+
+    def find_spec(self, name, path=None, target=None):
+        if name != self.name:
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)  # the finders after this one
+        if spec is not None and spec.loader is not None:
+            exec_module, then = spec.loader.exec_module, self.then
+
+            def exec_then(module):
+                exec_module(module)
+                then(module)
+
+            spec.loader.exec_module = exec_then  # this spec's own loader object only
+        return spec
+
+
+def _after_import(name: str, then) -> None:
+    """``then(module)`` now if ``name`` is imported already, else right after its first import."""
+    if name in sys.modules:
+        then(sys.modules[name])
+    elif importlib.util.find_spec(name) is not None:
+        sys.meta_path.insert(0, _AfterImport(name, then))
+
+
 def _configure_threads() -> None:
     if "torch" not in sys.modules:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -71,19 +126,8 @@ def _configure_threads() -> None:
         os.environ["NUMBA_THREADING_LAYER"] = "workqueue"
         if "numba" in sys.modules:  # imported already: the layer is chosen at the first parallel launch
             sys.modules["numba"].config.THREADING_LAYER = "workqueue"
-    import torch  # local: the environment settings above must come before torch is first imported
-
-    want = os.environ.get("TORCHNAV_TORCH_THREADS", "1").strip().lower()
-    if want == "keep":
-        return
-    try:
-        n = int(want)
-    except ValueError:
-        raise ValueError(f"TORCHNAV_TORCH_THREADS must be a positive integer or 'keep', got {want!r}") from None
-    if n < 1:
-        raise ValueError(f"TORCHNAV_TORCH_THREADS must be a positive integer or 'keep', got {want!r}")
-    if torch.get_num_threads() != n:
-        torch.set_num_threads(n)
+    _torch_threads()  # a bad TORCHNAV_TORCH_THREADS fails at import, not at torch's first import
+    _after_import("torch", _set_torch_threads)
 
 
 _configure_threads()
@@ -128,35 +172,11 @@ _PUBLIC = {
 __all__ = ["ConfigError", "MapFormatError", "TorchnavError", "__version__", *sorted(_PUBLIC)]
 
 
-class _RegisterAfterGymnasium(importlib.abc.MetaPathFinder):
-    """A one-shot import hook: right after gymnasium's own import, import :mod:`torchnav.envs`, which
-    registers torchnav's ids. So ``gymnasium.make("torchnav/Office-v0")`` works after ``import torchnav``
-    in either import order, and torchnav itself never imports gymnasium."""
-
-    def find_spec(self, name, path=None, target=None):
-        if name != "gymnasium":
-            return None
-        sys.meta_path.remove(self)
-        spec = importlib.util.find_spec(name)  # the finders after this one
-        if spec is not None and spec.loader is not None:
-            exec_module = spec.loader.exec_module
-
-            def exec_then_register(module):
-                exec_module(module)
-                importlib.import_module("torchnav.envs")
-
-            spec.loader.exec_module = exec_then_register  # this spec's own loader object only
-        return spec
-
-
 def _register_gym() -> None:
     """Register the gymnasium ids (``torchnav/Office-v0``, ``torchnav/Map-v0``) now if gymnasium is
     imported already (as in ``gymnasium.make("torchnav:torchnav/Office-v0")``), else as soon as it is
-    imported; nothing where it is not installed."""
-    if "gymnasium" in sys.modules:
-        importlib.import_module("torchnav.envs")
-    elif importlib.util.find_spec("gymnasium") is not None:
-        sys.meta_path.insert(0, _RegisterAfterGymnasium())
+    imported; nothing where it is not installed. torchnav itself never imports gymnasium."""
+    _after_import("gymnasium", lambda _: importlib.import_module("torchnav.envs"))
 
 
 _register_gym()

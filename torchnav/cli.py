@@ -454,7 +454,7 @@ def cmd_genes(args) -> int:
 # --------------------------------------------------------------------------------------------------
 def _builtin_configs(kind: str = "run") -> dict[str, Path]:
     """The run files (or, ``kind="sweep"``, the sweep files) shipped in the package, by name."""
-    from torchnav.learn.config import builtin_configs
+    from torchnav.files import builtin_configs
 
     return builtin_configs(kind)
 

@@ -15,9 +15,17 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
-import torch
-
 from torchnav.errors import ConfigError
+
+#: the run files and sweep files shipped inside the package (package data)
+CONFIGS = Path(__file__).resolve().parent / "configs"
+
+
+def builtin_configs(kind: str = "run") -> dict[str, Path]:
+    """The files shipped in :data:`CONFIGS` (``torchnav/configs/NAME.toml``), by name: the run files
+    (``kind="run"``: ``paper``, ``quick``, ...), or the sweep files (``kind="sweep"``, named
+    ``sweep*.toml``)."""
+    return {f.stem: f for f in sorted(CONFIGS.glob("*.toml")) if f.stem.startswith("sweep") == (kind == "sweep")}
 
 
 def _atomic_write(path, write: Callable, mode: str) -> Path:
@@ -40,6 +48,8 @@ def _atomic_write(path, write: Callable, mode: str) -> Path:
 
 def atomic_save(obj, path) -> Path:
     """``torch.save`` to a temporary file in the same folder, then rename: a crash never leaves half a file."""
+    import torch  # local: the CLI's parser and --help load this module without torch
+
     return _atomic_write(path, lambda f: torch.save(obj, f), "wb")
 
 
@@ -65,6 +75,8 @@ def read_torch_file(path, what: str, fmt) -> dict:
         raise ConfigError(what, f"no such {what} file: {path}")
     if not path.is_file():
         raise ConfigError(what, f"{path} is not a file (expected a torchnav {what} file)")
+    import torch
+
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except Exception:  # truncated, not a torch file at all, or a pickle with foreign objects

@@ -490,14 +490,6 @@ def read_run_file(path) -> dict:
     return data
 
 
-def builtin_configs(kind: str = "run") -> dict[str, Path]:
-    """The files shipped inside the package (``torchnav/configs/NAME.toml``), by name: the run files
-    (``kind="run"``: ``paper``, ``quick``, ...), or the sweep files (``kind="sweep"``, named
-    ``sweep*.toml``)."""
-    files = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.toml"))
-    return {f.stem: f for f in files if f.stem.startswith("sweep") == (kind == "sweep")}
-
-
 def load_config(path, overrides: list[str] = ()) -> TrainConfig:
     """Read a TOML run file (:func:`read_run_file`), apply ``--set`` overrides, validate."""
     data = apply_overrides(read_run_file(path), list(overrides))

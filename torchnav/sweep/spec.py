@@ -42,7 +42,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from torchnav.errors import ConfigError
-from torchnav.learn.config import apply_values, builtin_configs, from_dict, parse_value, read_run_file, to_dict
+from torchnav.files import builtin_configs
+from torchnav.learn.config import apply_values, from_dict, parse_value, read_run_file, to_dict
 from torchnav.learn.runs import check_run_name
 
 #: the keys of a sweep file's top level
