@@ -165,9 +165,9 @@ def test_rows_pool_and_average_the_finished_trials_of_each_setting():
     recs = [_rec("x=1", 0, 1.0, 2.0), _rec("x=1", 1, 3.0, 4.0), _rec("x=2", 0, 5.0), _rec("x=2", 1, 0, status="failed")]
     table = rows(recs, [("x=1", {"x": 1}), ("x=2", {"x": 2})], ["a"])
     r1, r2 = table
-    assert (r1["n"], r1["failed"], r1["train_cost"], r1["heldout_cost"], r1["heldout_success"]) == (2, 0, 2.0, 3.0, 0.5)
+    assert (r1["n"], r1["not_finished"], r1["train_cost"], r1["heldout_cost"], r1["heldout_success"]) == (2, 0, 2.0, 3.0, 0.5)
     assert r1["train_cost_ci95"] == pytest.approx(12.7062 * math.sqrt(2) / math.sqrt(2))
-    assert (r2["n"], r2["failed"], r2["train_cost"]) == (1, 1, 5.0) and math.isnan(r2["heldout_cost"])
+    assert (r2["n"], r2["not_finished"], r2["train_cost"]) == (1, 1, 5.0) and math.isnan(r2["heldout_cost"])
     lines = to_csv(table).splitlines()
     assert lines[0].split(",")[:4] == ["setting", "x", "pool", "n"] and lines[2].startswith("x=2,2,a,1,1,5.0,,")
     json.dumps(table, allow_nan=True)

@@ -152,17 +152,16 @@ def _records(grid, plan: dict, sweep_dir: Path) -> list[dict]:
         rec = (res.metrics or {}).get("record")
         if res.error is None and rec is not None:
             got[name] = rec
-        else:
-            t = plan["trials"][name]
-            got[name] = {"trial": name, "setting": t["setting"], "replicate": t["replicate"], "status": "failed",
-                         "attempts": _attempts(sweep_dir / name), "wall_s": None, "generations": None,
-                         "error": _error_line(res.error) if res.error is not None else "did not finish", "pools": {}}
-    out = []
-    for name, t in plan["trials"].items():
-        out.append(got.get(name) or {"trial": name, "setting": t["setting"], "replicate": t["replicate"],
-                                     "status": "missing", "attempts": _attempts(sweep_dir / name), "wall_s": None,
-                                     "generations": None, "error": "not run yet (torchnav sweep --resume)", "pools": {}})
-    return out
+        elif res.error is not None:
+            got[name] = _unfinished(name, plan, sweep_dir, "failed", _error_line(res.error))
+    return [got.get(name) or _unfinished(name, plan, sweep_dir, "unfinished", "not finished (torchnav sweep --resume)")
+            for name in plan["trials"]]
+
+
+def _unfinished(name: str, plan: dict, sweep_dir: Path, status: str, error: str) -> dict:
+    t = plan["trials"][name]
+    return {"trial": name, "setting": t["setting"], "replicate": t["replicate"], "status": status,
+            "attempts": _attempts(sweep_dir / name), "wall_s": None, "generations": None, "error": error, "pools": {}}
 
 
 def _quiet_env() -> None:

@@ -4,7 +4,7 @@ as CSV and JSON. Nothing here imports Ray.
 
 A trial's record (what each trial reports, :func:`torchnav.sweep.runner.run_trial`)::
 
-    {"trial": name, "setting": label, "replicate": k, "status": "finished" | "failed",
+    {"trial": name, "setting": label, "replicate": k, "status": "finished" | "failed" | "unfinished",
      "attempts": n, "wall_s": seconds, "generations": G, "error": None | "one line",
      "pools": {pool: {"train": summary, "heldout": summary | None}}}
 
@@ -55,7 +55,7 @@ def rows(records: list[dict], settings: list[tuple[str, dict]], pools: list[str]
         done = [r for r in mine if r["status"] == "finished"]
         for pool in pools:
             got = [r["pools"][pool] for r in done if pool in r["pools"]]
-            row = {"setting": label, "values": values, "pool": pool, "n": len(got), "failed": len(mine) - len(done)}
+            row = {"setting": label, "values": values, "pool": pool, "n": len(got), "not_finished": len(mine) - len(done)}
             for split in ("train", "heldout"):
                 have = [g[split] for g in got if g.get(split)]
                 row[f"{split}_cost"], row[f"{split}_cost_ci95"] = mean_ci([h["mean_cost"] for h in have])
@@ -78,7 +78,7 @@ def _pct(x: float) -> str:
 def format_table(table: list[dict], records: list[dict], title: str) -> str:
     """The table as text, then one line per failed trial."""
     head = ["setting", "pool", "n", "train C (95% CI)", "held-out C (95% CI)", "success train/held-out", "wall s"]
-    body = [[r["setting"], r["pool"], str(r["n"]) + (f" ({r['failed']} failed)" if r["failed"] else ""),
+    body = [[r["setting"], r["pool"], str(r["n"]) + (f" ({r['not_finished']} not finished)" if r["not_finished"] else ""),
              _pm(r["train_cost"], r["train_cost_ci95"]), _pm(r["heldout_cost"], r["heldout_cost_ci95"]),
              f"{_pct(r['train_success'])} / {_pct(r['heldout_success'])}", _pm(r["wall_s"], r["wall_s_ci95"], 0)]
             for r in table]
@@ -87,14 +87,14 @@ def format_table(table: list[dict], records: list[dict], title: str) -> str:
     text = [title, line(head), line(["-" * w for w in widths]), *map(line, body)]
     for r in records:
         if r["status"] != "finished":
-            text.append(f"failed: {r['trial']} after {r['attempts']} attempt(s): {r['error']}")
+            text.append(f"{r['status']}: {r['trial']} after {r['attempts']} attempt(s): {r['error']}")
     return "\n".join(text)
 
 
 def to_csv(table: list[dict]) -> str:
     """The table as CSV (the setting's values as one column per key)."""
     keys = sorted({k for r in table for k in r["values"]})
-    cols = ["setting", *keys, "pool", "n", "failed", "train_cost", "train_cost_ci95", "heldout_cost",
+    cols = ["setting", *keys, "pool", "n", "not_finished", "train_cost", "train_cost_ci95", "heldout_cost",
             "heldout_cost_ci95", "train_success", "heldout_success", "wall_s", "wall_s_ci95"]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
