@@ -174,8 +174,8 @@ def _quiet_env() -> None:
 
 def _worker_env(plan: dict) -> dict:
     """The environment of Ray's workers: numba's and OpenMP's threads sized to a trial's CPUs (numba
-    otherwise starts one thread per core in every trial: measured, 2 trials on 2 cores ran 1.7x slower
-    per generation than one alone), idle OpenMP threads asleep, trials in the driver's folder."""
+    otherwise starts one thread per core of the node in every trial), idle OpenMP threads asleep,
+    trials in the driver's folder."""
     n = str(max(1, int(plan["cpus_per_trial"])))
     return {"OMP_WAIT_POLICY": "PASSIVE", "RAY_CHDIR_TO_TRIAL_DIR": "0", "NUMBA_NUM_THREADS": n, "OMP_NUM_THREADS": n}
 
