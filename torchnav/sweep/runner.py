@@ -153,17 +153,16 @@ def _records(grid, plan: dict, sweep_dir: Path) -> list[dict]:
         rec = (res.metrics or {}).get("record")
         if res.error is None and rec is not None:
             got[name] = rec
-        else:
-            t = plan["trials"][name]
-            got[name] = {"trial": name, "setting": t["setting"], "replicate": t["replicate"], "status": "failed",
-                         "attempts": _attempts(sweep_dir / name), "wall_s": None, "generations": None,
-                         "error": _error_line(res.error) if res.error is not None else "did not finish", "pools": {}}
-    out = []
-    for name, t in plan["trials"].items():
-        out.append(got.get(name) or {"trial": name, "setting": t["setting"], "replicate": t["replicate"],
-                                     "status": "missing", "attempts": _attempts(sweep_dir / name), "wall_s": None,
-                                     "generations": None, "error": "not run yet (torchnav sweep --resume)", "pools": {}})
-    return out
+        elif res.error is not None:
+            got[name] = _unfinished(name, plan, sweep_dir, "failed", _error_line(res.error))
+    return [got.get(name) or _unfinished(name, plan, sweep_dir, "unfinished", "not finished (torchnav sweep --resume)")
+            for name in plan["trials"]]
+
+
+def _unfinished(name: str, plan: dict, sweep_dir: Path, status: str, error: str) -> dict:
+    t = plan["trials"][name]
+    return {"trial": name, "setting": t["setting"], "replicate": t["replicate"], "status": status,
+            "attempts": _attempts(sweep_dir / name), "wall_s": None, "generations": None, "error": error, "pools": {}}
 
 
 def _quiet_env() -> None:
@@ -175,8 +174,8 @@ def _quiet_env() -> None:
 
 def _worker_env(plan: dict) -> dict:
     """The environment of Ray's workers: numba's and OpenMP's threads sized to a trial's CPUs (numba
-    otherwise starts one thread per core in every trial: measured, 2 trials on 2 cores ran 1.7x slower
-    per generation than one alone), idle OpenMP threads asleep, trials in the driver's folder."""
+    otherwise starts one thread per core of the node in every trial), idle OpenMP threads asleep,
+    trials in the driver's folder."""
     n = str(max(1, int(plan["cpus_per_trial"])))
     return {"OMP_WAIT_POLICY": "PASSIVE", "RAY_CHDIR_TO_TRIAL_DIR": "0", "NUMBA_NUM_THREADS": n, "OMP_NUM_THREADS": n}
 
