@@ -96,6 +96,8 @@ def main() -> None:
     ap.add_argument("--paper", action="store_true", help="the 2 x 5 paper sweep and its one-by-one check")
     ap.add_argument("--check", default=None, metavar="DIR",
                     help="only the one-by-one check of a finished paper sweep folder (e.g. runs/sweep)")
+    ap.add_argument("--tiny-config", default="sweep-tiny", metavar="NAME|FILE",
+                    help="the sweep file of --tiny (default sweep-tiny, the tests' 2 x 2 sweep)")
     ap.add_argument("--cpus", type=int, default=2, help="CPUs of the local Ray (default 2)")
     ap.add_argument("--jobs", type=int, default=1, help="one-by-one trainings run at a time (default 1)")
     ap.add_argument("--keep", default=None, help="keep the runs in this folder (default: a temporary one)")
@@ -104,7 +106,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(args.keep or tmp)
         if args.tiny or not (args.paper or args.check):
-            wall, res = sweep("sweep-tiny", base / "tiny", args.cpus)
+            wall, res = sweep(args.tiny_config, base / "tiny", args.cpus)
             out["tiny"] = {"trials": len(res["trials"]), "wall_s": round(wall, 1), "target_s": 60,
                            "finished": sum(r["status"] == "finished" for r in res["trials"])}
         if args.paper or args.check:

@@ -24,7 +24,17 @@ TINY = {
                        for x in ("--set", o)]],
     "gym_throughput.py": ["--num-envs", "2", "--steps", "3", "--n", "2", "--size", "30"],
     "transfer_ablation.py": None,  # needs a finished transfer run: trained at a tiny size in the test
+    "startup.py": ["--repeat", "1"],
+    "sweep.py": None,  # needs Ray: a one-trial sweep, written in the test
 }
+
+
+def _one_trial_sweep(tmp_path) -> list[str]:
+    pytest.importorskip("ray", reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
+    f = tmp_path / "one.toml"
+    f.write_text('base = "quick"\nset = ["generations=1", "train_domains.n=1", "heldout_domains.n=0", "eval_every=0", '
+                 '"frozen_every=0", "paths_every=0", "train_domains.height=30", "train_domains.width=30"]\n')
+    return ["--tiny", "--tiny-config", str(f), "--cpus", "1"]
 
 
 def _tiny_transfer_run(tmp_path) -> list[str]:
@@ -46,7 +56,10 @@ def test_every_benchmark_is_listed():
 
 @pytest.mark.parametrize("script", sorted(TINY))
 def test_benchmark_runs_and_prints_json(script, tmp_path):
-    args = TINY[script] if TINY[script] is not None else _tiny_transfer_run(tmp_path)
+    if TINY[script] is not None:
+        args = TINY[script]
+    else:
+        args = _one_trial_sweep(tmp_path) if script == "sweep.py" else _tiny_transfer_run(tmp_path)
     p = subprocess.run([sys.executable, str(REPO / "benchmarks" / script), *args], cwd=REPO,
                        capture_output=True, text=True, timeout=600, env=dict(os.environ))
     assert p.returncode == 0, p.stderr[-2000:]
