@@ -703,8 +703,11 @@ def cmd_sweep(args) -> int:
     table, text = _sweep_table(plan, records)
     atomic_write_text(to_csv(table), sweep_dir / f"{RESULTS}.csv")
     atomic_write_json(to_json(table, records, name), sweep_dir / f"{RESULTS}.json")
-    print(json.dumps(to_json(table, records, name), indent=2) if args.json else text)
-    print(f"table in {sweep_dir}/{RESULTS}.csv and {RESULTS}.json; again with: torchnav sweep --report {sweep_dir}")
+    if args.json:  # stdout is one JSON object
+        print(json.dumps(to_json(table, records, name), indent=2))
+    else:
+        print(text)
+        print(f"table in {sweep_dir}/{RESULTS}.csv and {RESULTS}.json; again with: torchnav sweep --report {sweep_dir}")
     return 0 if all(r["status"] == "finished" for r in records) else 1
 
 
