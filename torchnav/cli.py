@@ -689,10 +689,12 @@ def cmd_sweep(args) -> int:
     prepare_run_dir(sweep_dir, args.resume, args.overwrite)
     atomic_write_json(plan, sweep_dir / PLAN)
     where = args.address or f"a local Ray ({args.cpus or os.cpu_count()} CPUs)"
-    print(f"sweep {name}: {len(plan['trials'])} trials on {where}, {plan['cpus_per_trial']:g} CPU(s) each; "
-          f"runs in {sweep_dir}/ (TensorBoard: tensorboard --logdir {sweep_dir})", flush=True)
+    out = sys.stderr if args.json else sys.stdout  # with --json, stdout holds only the JSON
+    echo = lambda line: print(line, file=out, flush=True)  # noqa: E731
+    echo(f"sweep {name}: {len(plan['trials'])} trials on {where}, {plan['cpus_per_trial']:g} CPU(s) each; "
+         f"runs in {sweep_dir}/ (TensorBoard: tensorboard --logdir {sweep_dir})")
     try:
-        records = run_sweep(plan, sweep_dir, address=args.address, cpus=args.cpus, resume=args.resume)
+        records = run_sweep(plan, sweep_dir, address=args.address, cpus=args.cpus, resume=args.resume, echo=echo)
     except KeyboardInterrupt:
         argv = [a for a in args.argv if a != "--overwrite"]
         import shlex
