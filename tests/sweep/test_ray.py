@@ -125,6 +125,9 @@ def test_the_report_prints_the_same_table_without_running_anything(resumed):
     keep = lambda text: [ln for ln in text.splitlines() if ln.startswith(("sweep sweep-tiny: 2", "setting", "learn."))]  # noqa: E731
     table = keep(resumed["log"])
     assert len(table) == 2 + 6 and keep(out.stdout) == table
+    js = subprocess.run([sys.executable, "-m", "torchnav", "sweep", "--report", str(resumed["sweep"]), "--json"],
+                        capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert json.loads(js.stdout) == json.loads((resumed["sweep"] / "results.json").read_text())
     assert not list(resumed["sweep"].glob("*/attempt.json.tmp*"))
 
 
