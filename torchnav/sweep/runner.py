@@ -212,8 +212,9 @@ def run_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int
     trainable = tune.with_resources(tune.with_parameters(run_trial, plan=payload), {"cpu": plan["cpus_per_trial"]})
     started = not ray.is_initialized()
     if started:
+        # address "local": always a new local Ray of this sweep's own, even beside another one
         kw = {"num_cpus": cpus} if address is None else {}
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
+        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
                  configure_logging=True, runtime_env={"env_vars": _worker_env(plan)}, **kw)
     try:
         path = sweep_dir.resolve() / TUNE_DIR
