@@ -647,6 +647,27 @@ def _sweep_table(plan: dict, records: list) -> tuple[list, str]:
     return table, format_table(table, records, title)
 
 
+def _sweep_lock(sweep_dir: Path):
+    """An exclusive lock on ``runs/.NAME.sweep-lock`` (beside the sweep folder, which ``--overwrite``
+    removes): a second driver on the same sweep (a ``--resume`` while the first still runs) is refused
+    instead of running the same trials twice. Where ``fcntl`` is missing (Windows), no lock."""
+    from torchnav.errors import ConfigError
+
+    try:
+        import fcntl
+    except ImportError:
+        return None
+    sweep_dir.parent.mkdir(parents=True, exist_ok=True)
+    f = open(sweep_dir.parent / f".{sweep_dir.name}.sweep-lock", "w")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        raise ConfigError("--name", f"another torchnav sweep is running in {sweep_dir} (wait for it, or stop it "
+                          "before --resume)") from None
+    return f
+
+
 def cmd_sweep(args) -> int:
     from torchnav.errors import ConfigError
     from torchnav.files import atomic_write_json, atomic_write_text
@@ -655,7 +676,7 @@ def cmd_sweep(args) -> int:
     if args.report is not None:
         for flag, val in (("--config", args.config), ("--resume", args.resume), ("--overwrite", args.overwrite),
                           ("--address", args.address), ("--cpus", args.cpus), ("--name", args.name)):
-            if val:
+            if val not in (None, False):
                 raise ConfigError(flag, "cannot be combined with --report (it prints a finished sweep's table)")
         from torchnav.sweep.runner import read_plan, sweep_records
         from torchnav.sweep.table import to_json
@@ -673,6 +694,9 @@ def cmd_sweep(args) -> int:
         raise ConfigError("--cpus", "is for a local Ray; a cluster (--address) has its own CPUs")
     if args.cpus is not None and args.cpus < 1:
         raise ConfigError("--cpus", f"must be >= 1, got {args.cpus}")
+    if args.address is None and spec.cpus_per_trial > (args.cpus or os.cpu_count() or 1):
+        raise ConfigError("cpus_per_trial", f"is {spec.cpus_per_trial:g}, more than the local Ray's "
+                          f"{args.cpus or os.cpu_count()} CPUs (--cpus): no trial could start", str(spec.source))
     name = check_run_name(args.name if args.name is not None else spec.name, "--name" if args.name else "name")
     sweep_dir = _check_out(Path(args.runs) / name, "--runs", folder=True)
     check_run_dir(sweep_dir, args.resume, args.overwrite)
@@ -686,6 +710,7 @@ def cmd_sweep(args) -> int:
             raise ConfigError("--resume", f"the sweep file gives other trials than the sweep in {sweep_dir} "
                               "(resume needs the same sweep file and base config)")
     import_ray()  # the missing extra is named before anything is written
+    lock = _sweep_lock(sweep_dir)  # held until this process ends
     prepare_run_dir(sweep_dir, args.resume, args.overwrite)
     atomic_write_json(plan, sweep_dir / PLAN)
     where = args.address or f"a local Ray ({args.cpus or os.cpu_count()} CPUs)"
@@ -696,12 +721,16 @@ def cmd_sweep(args) -> int:
     try:
         records = run_sweep(plan, sweep_dir, address=args.address, cpus=args.cpus, resume=args.resume, echo=echo)
     except KeyboardInterrupt:
+        if lock is not None:
+            lock.close()
         argv = [a for a in args.argv if a != "--overwrite"]
         import shlex
 
         print("torchnav: interrupted; finished trials are kept; continue with: "
               + shlex.join(["torchnav", *argv, *([] if "--resume" in argv else ["--resume"])]), file=sys.stderr)
         return 130
+    if lock is not None:
+        lock.close()
     table, text = _sweep_table(plan, records)
     atomic_write_text(to_csv(table), sweep_dir / f"{RESULTS}.csv")
     atomic_write_json(to_json(table, records, name), sweep_dir / f"{RESULTS}.json")

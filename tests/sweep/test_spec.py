@@ -91,6 +91,13 @@ def test_a_random_search_is_drawn_from_its_seed_within_its_bounds(tmp_path):
     ('base = "quick"\n[grid]\n"train_domains.paths" = [["no/such/maps"]]\n', "train_domains.paths",
      "no such file or folder"),
     ('base = "quick"\n[grid]\n"learn.beta" = [1.0]\n[random]\nsamples = 1\nseed = 0\n', "random", "not both"),
+    ('base = "quick"\n[seeds]\nseed = [0, 1]\n[grid]\nseed = [5, 6]\n', "seeds.seed", "also a key of the grid"),
+    ('base = "quick"\n[grid]\nname = ["a", "b"]\n', "grid.name", "set by the sweep"),
+    ('base = "quick"\nset = ["name=x"]\n', "set.name", "set by the sweep"),
+    ('base = "nope.toml"\n', "base", "no such run file"),
+    ('name = 5\nbase = "quick"\n', "name", "expected a folder name"),
+    ('name = "../up"\nbase = "quick"\n', "name", "plain folder name"),
+    ('base = "quick"\n[grid]\n"learn.beta" = [1.0]\nlearn.beta = [2.0]\n', "grid.learn.beta", "given twice"),
 ])
 def test_a_bad_sweep_file_is_refused_naming_the_file_and_the_key(tmp_path, text, field, says):
     f = write(tmp_path, text)
@@ -183,3 +190,20 @@ def test_errors_survive_pickling_whole():
               ConfigError("x", "bad")):
         back = pickle.loads(pickle.dumps(e))
         assert type(back) is type(e) and str(back) == str(e) and vars(back) == vars(e)
+
+
+def test_too_few_cpus_and_a_second_driver_are_refused_before_any_trial(tmp_path, capsys):
+    pytest.importorskip("ray", reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
+    from torchnav.cli import _sweep_lock
+
+    f = write(tmp_path, 'base = "quick"\ncpus_per_trial = 3\n')
+    runs = tmp_path / "runs"
+    assert main(["sweep", "--config", str(f), "--runs", str(runs), "--cpus", "2"]) == 2
+    assert "cpus_per_trial" in capsys.readouterr().err and not runs.exists()
+    held = _sweep_lock(runs / "sweep-tiny")  # as a running driver holds it
+    try:
+        assert main(["sweep", "--config", "sweep-tiny", "--runs", str(runs), "--cpus", "2"]) == 2
+        assert "another torchnav sweep is running" in capsys.readouterr().err
+        assert not (runs / "sweep-tiny").exists()
+    finally:
+        held.close()

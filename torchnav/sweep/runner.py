@@ -144,9 +144,11 @@ def _error_line(err) -> str:
 
 
 def _records(grid, plan: dict, sweep_dir: Path) -> list[dict]:
-    """One record per trial of ``plan``, in its order, from Tune's results ``grid``."""
+    """One record per trial of ``plan``, in its order, from Tune's results ``grid`` (None: no Tune state
+    saved yet); a trial Tune has not recorded as finished but whose ``result.json`` is there (it finished
+    after Tune's last save) is finished."""
     got = {}
-    for res in grid:
+    for res in grid or ():
         name = (res.config or {}).get("trial")
         if name is None:
             continue
@@ -155,8 +157,13 @@ def _records(grid, plan: dict, sweep_dir: Path) -> list[dict]:
             got[name] = rec
         elif res.error is not None:
             got[name] = _unfinished(name, plan, sweep_dir, "failed", _error_line(res.error))
-    return [got.get(name) or _unfinished(name, plan, sweep_dir, "unfinished", "not finished (torchnav sweep --resume)")
-            for name in plan["trials"]]
+    out = []
+    for name in plan["trials"]:
+        rec = got.get(name)
+        if rec is None or rec["status"] != "finished":
+            rec = _finished_record(sweep_dir / name) or rec
+        out.append(rec or _unfinished(name, plan, sweep_dir, "unfinished", "not finished (torchnav sweep --resume)"))
+    return out
 
 
 def _unfinished(name: str, plan: dict, sweep_dir: Path, status: str, error: str) -> dict:
@@ -170,6 +177,8 @@ def _quiet_env() -> None:
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's older, quiet output at verbose = 0
     os.environ.setdefault("RAY_CHDIR_TO_TRIAL_DIR", "0")  # trials run in the driver's working folder
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "100")
+    # Ctrl-C reaches torchnav (exit 130 and the resume command) instead of Tune's own graceful stop
+    os.environ.setdefault("TUNE_DISABLE_SIGINT_HANDLER", "1")
 
 
 def _worker_env(plan: dict) -> dict:
@@ -241,11 +250,11 @@ def sweep_records(sweep_dir: Path) -> list[dict]:
     ray, tune = import_ray()
     plan = read_plan(sweep_dir)
     path = sweep_dir.resolve() / TUNE_DIR
-    if not tune.Tuner.can_restore(str(path)):
-        raise ConfigError("--report", f"{sweep_dir} has no Ray Tune state in {TUNE_DIR}/ (the sweep never started)")
     payload = {**plan, "dir": str(sweep_dir.resolve()), "trials": {t["name"]: t for t in plan["trials"]}}
-    trainable = tune.with_resources(tune.with_parameters(run_trial, plan=payload), {"cpu": plan["cpus_per_trial"]})
-    grid = tune.Tuner.restore(str(path), trainable).get_results()
+    grid = None
+    if tune.Tuner.can_restore(str(path)):  # else the driver died before Tune's first save
+        trainable = tune.with_resources(tune.with_parameters(run_trial, plan=payload), {"cpu": plan["cpus_per_trial"]})
+        grid = tune.Tuner.restore(str(path), trainable).get_results()
     return _records(grid, payload, sweep_dir)
 
 

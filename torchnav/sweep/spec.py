@@ -116,16 +116,18 @@ class SweepSpec:
                 "trials": [t.to_dict() for t in self.trials]}
 
 
-def flatten(table: dict, prefix: str = "", leaf=lambda v: False) -> dict:
+def flatten(table: dict, prefix: str = "", leaf=lambda v: False, where: str = "", source: str | None = None) -> dict:
     """``{"learn": {"beta": [1]}}`` -> ``{"learn.beta": [1]}`` (TOML's dotted keys); a dict for which
-    ``leaf(dict)`` holds is a value, not a table."""
+    ``leaf(dict)`` holds is a value, not a table. A key given twice (``"learn.beta"`` beside
+    ``learn.beta``) raises ConfigError naming ``where`` + the key and ``source``."""
     out = {}
     for k, v in table.items():
         key = f"{prefix}{k}"
-        if isinstance(v, dict) and not leaf(v):
-            out.update(flatten(v, f"{key}.", leaf))
-        else:
-            out[key] = v
+        items = flatten(v, f"{key}.", leaf, where, source) if isinstance(v, dict) and not leaf(v) else {key: v}
+        for kk, vv in items.items():
+            if kk in out:
+                raise ConfigError(f"{where}{kk}", "is given twice (as a quoted and a dotted key?)", source)
+            out[kk] = vv
     return out
 
 
@@ -146,7 +148,7 @@ def _safe(label: str) -> str:
 def _grid(table, source: str) -> list:
     if not isinstance(table, dict):
         raise ConfigError("grid", f"expected a table [grid] of key = [values], got {type(table).__name__}", source)
-    keys = flatten(table)
+    keys = flatten(table, where="grid.", source=source)
     if not keys:
         raise ConfigError("grid", "is empty (expected at least one key = [values], e.g. \"learn.beta\" = [2.0, 10.0])",
                           source)
@@ -196,7 +198,8 @@ def _random(table, source: str) -> list:
         raise ConfigError("random.seed", f"expected an integer (the draw's seed), got {seed!r}", source)
     is_dist = lambda d: len(d) == 1 and next(iter(d)) in DISTRIBUTIONS  # noqa: E731
     # a one-key table of a non-table is a distribution (a known one or not); others are TOML's dotted keys
-    keys = flatten(table, leaf=lambda d: len(d) == 1 and not isinstance(next(iter(d.values())), dict))
+    keys = flatten(table, leaf=lambda d: len(d) == 1 and not isinstance(next(iter(d.values())), dict), where="random.",
+                   source=source)
     if not keys:
         raise ConfigError("random", "draws nothing (expected at least one key = { uniform = [lo, hi] }, ...)", source)
     for k, v in keys.items():
@@ -213,7 +216,7 @@ def _seeds(table, source: str) -> dict:
         return {}
     if not isinstance(table, dict):
         raise ConfigError("seeds", f"expected a table [seeds] of key = [values], got {type(table).__name__}", source)
-    keys = flatten(table)
+    keys = flatten(table, where="seeds.", source=source)
     lengths = set()
     for k, v in keys.items():
         if not isinstance(v, list) or not v:
@@ -264,12 +267,21 @@ def load_sweep(path) -> SweepSpec:
     for k in data:
         if k not in TOP_KEYS:
             raise ConfigError(k, f"unknown key (expected one of {list(TOP_KEYS)})", source)
-    name = check_run_name(data.get("name", path.stem.removesuffix(".sweep")), "name")
+    name = data.get("name", path.stem)
+    if not isinstance(name, str):
+        raise ConfigError("name", f"expected a folder name (a string), got {type(name).__name__} {name!r}", source)
+    try:
+        check_run_name(name, "name")
+    except ConfigError as e:
+        raise ConfigError("name", e.message, source) from None
     base_arg = data.get("base")
     if not isinstance(base_arg, str) or not base_arg:
         raise ConfigError("base", f"expected the run file every trial trains (a built-in name such as \"paper\" or a "
                           f"path), got {base_arg!r}", source)
     base = base_file(base_arg, path)
+    if not base.is_file():
+        raise ConfigError("base", f"no such run file {base} (expected a built-in name: {', '.join(builtin_configs())}; "
+                          "or a path relative to the sweep file)", source)
     overrides = data.get("set", [])
     if not isinstance(overrides, list) or not all(isinstance(s, str) and "=" in s for s in overrides):
         raise ConfigError("set", f"expected a list of \"key=value\" strings (as --set takes), got {overrides!r}", source)
@@ -289,6 +301,15 @@ def load_sweep(path) -> SweepSpec:
         settings = [("base", {})]
     seeds = _seeds(data.get("seeds"), source)
     n_rep = len(next(iter(seeds.values()))) if seeds else 1
+    swept = {k for _, values in settings for k in values}
+    both = sorted(swept & set(seeds))
+    if both:
+        raise ConfigError(f"seeds.{both[0]}", "is also a key of the grid or random search (a trial takes one value: "
+                          "give it in one place)", source)
+    fixed_keys = {s.split("=", 1)[0].strip() for s in overrides}
+    if "name" in swept | set(seeds) | fixed_keys:
+        where = ("random" if "random" in data else "grid") if "name" in swept else "seeds" if "name" in seeds else "set"
+        raise ConfigError(f"{where}.name", "a trial's name is its folder, set by the sweep (<setting>__rep<k>)", source)
 
     base_data = read_run_file(base)
     from_dict(base_data, source=str(base))  # the base file's own errors name the base file

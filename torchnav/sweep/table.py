@@ -18,7 +18,7 @@ import csv
 import io
 import math
 
-#: two-sided 95% quantiles t_{0.975, df} of Student's t (df 1-30, then 40, 60, 120; tests/test_sweep.py
+#: two-sided 95% quantiles t_{0.975, df} of Student's t (df 1-30, then 40, 60, 120; tests/sweep/test_spec.py
 #: checks them against scipy); between table rows the next smaller df is used (a slightly wider interval)
 T975 = {1: 12.7062, 2: 4.3027, 3: 3.1824, 4: 2.7764, 5: 2.5706, 6: 2.4469, 7: 2.3646, 8: 2.3060, 9: 2.2622,
         10: 2.2281, 11: 2.2010, 12: 2.1788, 13: 2.1604, 14: 2.1448, 15: 2.1314, 16: 2.1199, 17: 2.1098,
