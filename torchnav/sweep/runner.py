@@ -245,7 +245,8 @@ def run_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int
 
 
 def sweep_records(sweep_dir: Path) -> list[dict]:
-    """The records of a sweep folder's trials, from Ray Tune's saved state (nothing runs)."""
+    """The records of a sweep folder's trials, from Ray Tune's saved state and, where that is older
+    than a trial's end, the trial's ``result.json`` (nothing runs)."""
     _quiet_env()
     ray, tune = import_ray()
     plan = read_plan(sweep_dir)
