@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+from torchnav.files import builtin_configs  # no torch: --help stays fast
+
 CHUNK = 128  # domains per naive batch: bounded memory, and progress for long sets
 
 WORLD_DEFAULTS = {"n": 20, "seed": 0, "vision": "paper", "radius": 5.0, "cap_factor": 10.0}
@@ -452,19 +454,12 @@ def cmd_genes(args) -> int:
 # --------------------------------------------------------------------------------------------------
 # train, tune, figures
 # --------------------------------------------------------------------------------------------------
-def _builtin_configs(kind: str = "run") -> dict[str, Path]:
-    """The run files (or, ``kind="sweep"``, the sweep files) shipped in the package, by name."""
-    from torchnav.files import builtin_configs
-
-    return builtin_configs(kind)
-
-
 def _config_file(arg: str | None, default: str, kind: str = "run") -> Path:
     """The file ``--config`` names: none, the built-in ``default``; a built-in name (``paper``,
     ``quick``, ...), the packaged file; anything else, a path."""
     from torchnav.errors import ConfigError
 
-    builtin = _builtin_configs(kind)
+    builtin = builtin_configs(kind)
     if arg is None or arg in builtin:
         return builtin[arg or default]
     path = Path(arg)
@@ -767,7 +762,7 @@ class _Version(argparse.Action):
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="torchnav", description="Evolving LCS navigation policies in partially observable grids.")
     ap.add_argument("--version", action=_Version, help="print torchnav's version (from the package metadata) and exit")
-    names = list(_builtin_configs())
+    names = list(builtin_configs())
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("naive", help="evaluate the naive freespace planner pi_0")
@@ -845,7 +840,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default=None, help="torch device (overrides the config)")
     p.set_defaults(func=cmd_tune)
 
-    sweeps = list(_builtin_configs("sweep"))
+    sweeps = list(builtin_configs("sweep"))
     p = sub.add_parser("sweep", help="train a run file over settings and seeds on Ray Tune (the [sweep] extra); "
                                      "a table over seeds")
     p.add_argument("--config", default=None, metavar="NAME|FILE",

@@ -47,14 +47,10 @@ def _start_attempt(run_dir: Path) -> int:
     """Count this start of a trial in ``attempt.json``; a trial without a checkpoint starts afresh."""
     from torchnav.learn.runs import CHECKPOINT, prepare_run_dir
 
-    f = run_dir / ATTEMPT
-    try:
-        n = int(json.loads(f.read_text())["attempt"]) if f.exists() else 0
-    except (OSError, ValueError, KeyError, TypeError):
-        n = 0
+    n = _attempts(run_dir)
     if not (run_dir / CHECKPOINT).exists():
         prepare_run_dir(run_dir, resume=False, overwrite=True)  # nothing finished: no half-written events kept
-    atomic_write_json({"attempt": n + 1, "pid": os.getpid()}, f)
+    atomic_write_json({"attempt": n + 1, "pid": os.getpid()}, run_dir / ATTEMPT)
     return n + 1
 
 
@@ -128,12 +124,22 @@ def _trial_name(trial) -> str:
     return trial.config["trial"]
 
 
-# --------------------------------------------------------------------------------------------- driver
 def _attempts(run_dir: Path) -> int:
+    """How many times the trial in ``run_dir`` has started (0 before its first start)."""
     try:
         return int(json.loads((run_dir / ATTEMPT).read_text())["attempt"])
     except (OSError, ValueError, KeyError, TypeError):
         return 0
+
+
+# --------------------------------------------------------------------------------------------- driver
+def _payload(plan: dict, sweep_dir: Path) -> dict:
+    """What every trial receives: the plan, its trials by name, and the sweep folder."""
+    return {**plan, "dir": str(sweep_dir.resolve()), "trials": {t["name"]: t for t in plan["trials"]}}
+
+
+def _trainable(tune, payload: dict):
+    return tune.with_resources(tune.with_parameters(run_trial, plan=payload), {"cpu": payload["cpus_per_trial"]})
 
 
 def _error_line(err) -> str:
@@ -216,9 +222,8 @@ def run_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int
         def on_trial_error(self, iteration, trials, trial, **info):
             echo(f"trial {_trial_name(trial)} failed (no retry left)")
 
-    payload = {**plan, "dir": str(sweep_dir.resolve()),
-               "trials": {t["name"]: t for t in plan["trials"]}}
-    trainable = tune.with_resources(tune.with_parameters(run_trial, plan=payload), {"cpu": plan["cpus_per_trial"]})
+    payload = _payload(plan, sweep_dir)
+    trainable = _trainable(tune, payload)
     started = not ray.is_initialized()
     if started:
         # address "local": always a new local Ray of this sweep's own, even beside another one
@@ -251,11 +256,10 @@ def sweep_records(sweep_dir: Path) -> list[dict]:
     ray, tune = import_ray()
     plan = read_plan(sweep_dir)
     path = sweep_dir.resolve() / TUNE_DIR
-    payload = {**plan, "dir": str(sweep_dir.resolve()), "trials": {t["name"]: t for t in plan["trials"]}}
+    payload = _payload(plan, sweep_dir)
     grid = None
     if tune.Tuner.can_restore(str(path)):  # else the driver died before Tune's first save
-        trainable = tune.with_resources(tune.with_parameters(run_trial, plan=payload), {"cpu": plan["cpus_per_trial"]})
-        grid = tune.Tuner.restore(str(path), trainable).get_results()
+        grid = tune.Tuner.restore(str(path), _trainable(tune, payload)).get_results()
     return _records(grid, payload, sweep_dir)
 
 

@@ -36,10 +36,11 @@ file and the key. Nothing here imports Ray.
 from __future__ import annotations
 
 import math
-import random
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from torchnav.errors import ConfigError
 from torchnav.files import builtin_configs
@@ -163,13 +164,13 @@ def _grid(table, source: str) -> list:
     return [(",".join(f"{k}={value_label(v)}" for k, v in c.items()), c) for c in combos]
 
 
-def _draw(key: str, dist: dict, rng: random.Random, source: str):
+def _draw(key: str, dist: dict, rng: np.random.Generator, source: str):
     (kind, arg), = dist.items()
     where = f"random.{key}.{kind}"
     if kind == "choice":
         if not isinstance(arg, list) or not arg:
             raise ConfigError(where, f"expected a non-empty list of values, got {arg!r}", source)
-        return arg[rng.randrange(len(arg))]
+        return arg[int(rng.integers(len(arg)))]
     if not (isinstance(arg, list) and len(arg) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
                                                              for x in arg)):
         raise ConfigError(where, f"expected [low, high], two numbers, got {arg!r}", source)
@@ -180,10 +181,10 @@ def _draw(key: str, dist: dict, rng: random.Random, source: str):
     if kind == "randint":
         if not all(isinstance(x, int) for x in arg):
             raise ConfigError(where, f"expected two integers, got {arg!r}", source)
-        return rng.randint(lo, hi)
+        return int(rng.integers(lo, hi, endpoint=True))
     if kind == "uniform":
-        return rng.uniform(lo, hi)
-    return math.exp(rng.uniform(math.log(lo), math.log(hi)))
+        return float(rng.uniform(lo, hi))
+    return math.exp(float(rng.uniform(math.log(lo), math.log(hi))))
 
 
 def _random(table, source: str) -> list:
@@ -206,7 +207,7 @@ def _random(table, source: str) -> list:
         if not (isinstance(v, dict) and is_dist(v)):
             raise ConfigError(f"random.{k}", f"expected one of {{ {' | '.join(f'{d} = [...]' for d in DISTRIBUTIONS)} }}, "
                               f"got {v!r}", source)
-    rng = random.Random(seed)
+    rng = np.random.default_rng(seed)  # the draw's own generator: the same seed, the same settings
     draws = [{k: _draw(k, d, rng, source) for k, d in keys.items()} for _ in range(samples)]
     return [(f"sample{i:02d}", d) for i, d in enumerate(draws)]
 
