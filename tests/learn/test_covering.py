@@ -356,19 +356,25 @@ def test_bad_covering_config(kwargs, field):
         LearnConfig(credit="counterfactual", fusion="max")
 
 
-def test_view_hash_map_gives_the_same_codes():
+def test_view_hash_map_and_code_tables_give_the_same_codes():
+    """The rollout's table lookup (keys.code_tables) and the view-hash map give the codes of the memory's
+    own hash, at every state of random walks, and a code is a pure function of the state."""
     from torchnav.world.env import step
-    from torchnav.policy.keys import view_hash_map
+    from torchnav.policy.keys import code_tables, codes_from_tables, view_hash_map
     from torchnav.world.office import office
 
     world = make_world(office(2, 0, height=40, width=40))
     state, _ = reset(world)
     fp = origin_fingerprint(world, state)
     views = view_hash_map(world)
+    tables = code_tables(views)
     g = torch.Generator().manual_seed(0)
     for _ in range(60):
         state, _ = step(world, state, torch.randint(0, 3, (2,), generator=g))
-        assert torch.equal(state_codes(world, state, fp), state_codes(world, state, fp, views=views))
+        want = state_codes(world, state, fp)
+        assert torch.equal(want, state_codes(world, state, fp, views=views))
+        assert torch.equal(want, codes_from_tables(tables, fp, state.pos, state.heading))
+        assert bool((want >= 0).all())
 
 
 def test_hindsight_chain_names_the_states_the_robot_will_reach():

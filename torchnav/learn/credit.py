@@ -29,9 +29,10 @@ def delta_cost(rho_s: torch.Tensor, rho_next: torch.Tensor, rho_start: torch.Ten
     return torch.where(ok, d, torch.zeros_like(d))
 
 
-def field_at(dist: torch.Tensor, pos: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
-    """``[B] int64`` ``dist [B, H, W, 4]`` at the states ``(pos [B, 2], heading [B])`` (on ``dist.device``)."""
-    b = torch.arange(pos.shape[0], device=dist.device)
+def field_at(dist: torch.Tensor, pos: torch.Tensor, heading: torch.Tensor, robots: torch.Tensor | None = None) -> torch.Tensor:
+    """``[N] int64`` ``dist [B, H, W, 4]`` at the states ``(pos [N, 2], heading [N])`` (on ``dist.device``);
+    state ``i`` is robot ``robots[i]``'s (``robots [N] int64``; default ``0 .. N-1``, one state per robot)."""
+    b = torch.arange(pos.shape[0], device=dist.device) if robots is None else robots.to(dist.device)
     p = pos.to(dist.device)
     return dist[b, p[:, 0], p[:, 1], heading.to(dist.device)].to(torch.int64)
 
@@ -94,10 +95,10 @@ def action_delta_cost(rho_s: torch.Tensor, rho3: torch.Tensor, rho_start: torch.
     return d
 
 
-def field_at3(dist: torch.Tensor, pos3: torch.Tensor, head3: torch.Tensor) -> torch.Tensor:
-    """``[B, 3] int64`` ``dist [B, H, W, 4]`` at the three successor states ``(pos3 [B, 3, 2],
-    head3 [B, 3])`` (one gather; :func:`field_at` per action)."""
-    b = torch.arange(pos3.shape[0], device=dist.device)[:, None]
+def field_at3(dist: torch.Tensor, pos3: torch.Tensor, head3: torch.Tensor, robots: torch.Tensor | None = None) -> torch.Tensor:
+    """``[N, 3] int64`` ``dist [B, H, W, 4]`` at the three successor states ``(pos3 [N, 3, 2],
+    head3 [N, 3])`` (one gather; :func:`field_at` per action); ``robots [N]`` as in :func:`field_at`."""
+    b = (torch.arange(pos3.shape[0], device=dist.device) if robots is None else robots.to(dist.device))[:, None]
     p = pos3.to(dist.device)
     return dist[b, p[..., 0], p[..., 1], head3.to(dist.device)].to(torch.int64)
 

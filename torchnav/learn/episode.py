@@ -322,15 +322,20 @@ class LearningEpisode:
             if pot == "supervised":
                 dc3 = action_delta_cost(succ.rho[sl], succ.rho3[sl], self.world.pstar[sl].to(succ.rho3.device),
                                         succ.blocked[sl], lc.blocked_cost)
-                due = [(shares[p], dc3.to(dev) * step.running[sl, None], taken[p])]
+                due = (shares[p][None], (dc3.to(dev) * step.running[sl, None])[None], taken[p][None])
             else:
                 due = self._settle_memory(p, step, succ, shares[p], taken[p])
-            for share, dc3, tk in due:
-                if lc.credit == "counterfactual":
-                    dw[p] += lc.beta * counterfactual_credit(share[None].double(), action_all[p : p + 1], dc3[None])[0]
-                else:
-                    r = lc.beta * dc3.gather(1, tk.to(dc3.device)[:, None])[:, 0]
-                    dw[p] += credit(share[None].double(), r[None])[0]
+            if due is None:
+                continue
+            share, dc3, tk = due  # [E, R, G + K], [E, R, 3], [E, R]: the E steps due, paid in this order
+            acc = dw[p]
+            if lc.credit == "counterfactual":
+                for e in range(share.shape[0]):
+                    acc += lc.beta * counterfactual_credit(share[e : e + 1].double(), action_all[p : p + 1], dc3[e : e + 1])[0]
+            else:
+                r = lc.beta * dc3.gather(2, tk.to(dc3.device)[..., None])[..., 0]  # [E, R]
+                for e in range(share.shape[0]):
+                    acc += credit(share[e : e + 1].double(), r[e : e + 1])[0]
         self.stats.credit_pos += dw.clamp(min=0).sum(-1)
         self.stats.credit_neg += dw.clamp(max=0).sum(-1)
         return dw
@@ -371,52 +376,69 @@ class LearningEpisode:
     def _zoned(self, pool: GenePool) -> GenePool:
         return with_zones(pool, self.cfg.learn.active_size, self.cfg.learn.min_life, self.keep)
 
-    def _settle_memory(self, p: int, step: Decision, succ: Successors, share, taken) -> list:
-        """A classical or retrospective pool's due steps, on the memory-map field of now:
-        ``[(share [R, G + K], dC [R, 3], taken [R]), ...]``; where a settled step had hindsight regret of
-        at least ``cover.min_regret``, a proposal (with its chain) is recorded."""
+    def _settle_memory(self, p: int, step: Decision, succ: Successors, share, taken):
+        """A classical or retrospective pool's due steps, settled together on the memory-map field of now:
+        ``(share [E, R, G + K], dC [E, R, 3], taken [E, R])`` for the ``E`` steps due (the one this step
+        displaces from the delay line, then those of robots that just finished, oldest first), or None.
+        Where a settled step had hindsight regret of at least ``cover.min_regret``, a proposal (with its
+        chain) is recorded."""
         lc, G, dev = self.cfg.learn, self.G, self.pool.device
         ro, sl, kg = self.rollout, self._slice(p), self.pool.keyed
         lower = ro.lower.dist_t[sl]
-        rho0 = field_at(lower, self.world.start[sl], self.world.start_heading[sl])
         entry = SettleStep(step.pos[sl], step.heading[sl], succ.pos[sl], succ.heading[sl], succ.blocked[sl], share,
                            taken, step.running[sl], step.codes[sl] if self.covers[p] else None,
                            kg.key[p] if kg is not None else None)
         buffer = self.buffers[p]
         due = buffer.push(entry)
         settled = ([due] if due is not None else []) + buffer.drain(ro.state.done[sl] & step.running[sl])
-        out = []
-        for en in settled:
-            r3 = field_at3(lower, en.pos3, en.head3)
-            dc3 = action_delta_cost(field_at(lower, en.pos, en.heading), r3, rho0, en.blocked, lc.blocked_cost)
-            valid = en.valid.to(dc3.device)
-            share = en.share
-            if en.keys is not None:  # a keyed slot reused since the step was taken: its new gene gets nothing
-                same = torch.cat([torch.ones(G, dtype=torch.bool, device=dev), kg.key[p] == en.keys])
-                share = share * same[None, :].to(share.dtype)
-            out.append((share, dc3.to(dev) * valid[:, None].to(dev), en.taken))
-            if self.covers[p]:
-                self._propose_in_hindsight(p, en, r3, lower)
-        return out
+        if not settled:
+            return None
+        E, R = len(settled), self.R
+        one = E == 1
 
-    def _propose_in_hindsight(self, p: int, en: SettleStep, r3: torch.Tensor, lower: torch.Tensor) -> None:
-        """Record proposals (chains along the settle-time field) where ``en``'s action wasted
-        ``cover.min_regret`` steps or more in hindsight."""
+        def joined(name):  # the settled steps' field, entry-major: [E * R, ...]
+            return getattr(settled[0], name) if one else torch.cat([getattr(en, name) for en in settled])
+
+        pos, heading, valid, taken = joined("pos"), joined("heading"), joined("valid"), joined("taken")
+        robots = None if one else torch.arange(R, device=lower.device).repeat(E)
+        rho0 = field_at(lower, self.world.start[sl], self.world.start_heading[sl])
+        r3 = field_at3(lower, joined("pos3"), joined("head3"), robots)
+        dc3 = action_delta_cost(field_at(lower, pos, heading, robots), r3, rho0 if one else rho0.repeat(E),
+                                joined("blocked"), lc.blocked_cost)
+        dc3 = (dc3.to(dev) * valid.to(dev)[:, None]).view(E, R, 3)
+        share = joined("share").view(E, R, -1)
+        if kg is not None:  # a keyed slot reused since the step was taken: its new gene gets nothing
+            keys = settled[0].keys[None] if one else torch.stack([en.keys for en in settled])
+            same = torch.cat([torch.ones(E, G, dtype=torch.bool, device=dev), kg.key[p][None] == keys], 1)
+            share = share * same[:, None, :].to(share.dtype)
+        if self.covers[p]:
+            self._propose_in_hindsight(p, pos, heading, r3, taken, valid, joined("codes"), lower)
+        return share, dc3, taken.view(E, R)
+
+    def _propose_in_hindsight(self, p: int, pos, heading, r3, taken, valid, codes, lower: torch.Tensor) -> None:
+        """Record proposals (chains along the settle-time field) where a settled step's action wasted
+        ``cover.min_regret`` steps or more in hindsight. The ``E`` settled steps of the pool's ``R``
+        robots come entry-major: ``pos [E * R, 2]``, ``heading, taken, codes [E * R]``, ``valid [E * R]
+        bool``, ``r3 [E * R, 3]`` the field at their successors; proposals are made entry by entry,
+        robots in order."""
         cover, R, ro = self.cfg.learn.cover, self.R, self.rollout
         regret, best = regret_and_best(r3)
-        bad = en.valid.to(regret.device) & (regret.gather(1, en.taken.to(regret.device)[:, None])[:, 0] >= cover.min_regret)
-        robots = torch.nonzero(bad).flatten()
-        chains = {}
-        if cover.chain > 1:
-            for j in robots.tolist():
-                b = p * R + j
+        bad = valid.to(regret.device) & (regret.gather(1, taken.to(regret.device)[:, None])[:, 0] >= cover.min_regret)
+        by_entry: dict[int, list[int]] = {}
+        for i in torch.nonzero(bad).flatten().tolist():
+            by_entry.setdefault(i // R, []).append(i)
+        for e, rows in by_entry.items():
+            chains = {}
+            for i in rows if cover.chain > 1 else ():
+                b = p * R + i % R
                 if cover.per_episode and int(self.n_proposed[b]) >= cover.per_episode:
                     continue
-                chains[b] = hindsight_chain(self.world.offsets.cpu(), self.world.goal[b].tolist(), ro.state.memory[b].cpu(),
-                                            lower[j], int(ro.fingerprint[b]), en.pos[j].tolist(), int(en.heading[j]),
-                                            int(best[j]), cover.chain)
-        codes = en.codes[robots.to(en.codes.device)]
-        self.proposals += self._proposals(p, robots + p * R, codes, best[robots], limited=True, chains=chains)
+                chains[b] = hindsight_chain(self.world.offsets.cpu(), self.world.goal[b].tolist(),
+                                            ro.state.memory[b].cpu(), lower[i % R], int(ro.fingerprint[b]),
+                                            pos[i].tolist(), int(heading[i]), int(best[i]), cover.chain)
+            rows = torch.tensor(rows, dtype=torch.int64, device=best.device)
+            self.proposals += self._proposals(p, rows - e * R + p * R, codes[rows.to(codes.device)], best[rows],
+                                              limited=True, chains=chains)
 
     def _proposals(self, p: int, robots, codes, best, limited: bool, chains=None) -> list[Proposal]:
         """New proposals (not tabu, key not covered or proposed yet) for ``robots`` (batch indices) of pool

@@ -129,4 +129,26 @@ def codes_at(offsets: torch.Tensor, memory: torch.Tensor, pos: torch.Tensor, hea
     return mix64(x) & _MASK63
 
 
-__all__ = ["codes_at", "mix64", "origin_fingerprint", "state_codes", "stencil_occupied", "view_hash", "view_hash_map"]
+def code_tables(views: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The parts of :func:`codes_at` that depend on one factor each, for a caller that codes many states of
+    one world (a rollout codes every step): ``pose [H, W, 4] int64`` the mixed pose of every state and
+    ``view [B, H, W] int64`` the mixed view hash of every cell (``views [B, H, W]``, :func:`view_hash_map`).
+    :func:`codes_from_tables` combines them into the same codes."""
+    B, H, W = views.shape
+    r = torch.arange(H, device=views.device)[:, None, None].expand(H, W, 4)
+    c = torch.arange(W, device=views.device)[None, :, None].expand(H, W, 4)
+    h = torch.arange(4, device=views.device)[None, None, :].expand(H, W, 4)
+    return mix64(_pack(r, c, h)), mix64(views + 1)
+
+
+def codes_from_tables(tables: tuple[torch.Tensor, torch.Tensor], fingerprint: torch.Tensor, pos: torch.Tensor,
+                      heading: torch.Tensor) -> torch.Tensor:
+    """``[B] int64`` :func:`codes_at` of the robots' states ``(pos [B, 2], heading [B])`` from
+    :func:`code_tables` (xor is associative: the same codes, with three table lookups)."""
+    pose, view = tables
+    r, c = pos[:, 0], pos[:, 1]
+    x = fingerprint.to(pos.device) ^ pose[r, c, heading] ^ view[torch.arange(pos.shape[0], device=view.device), r, c]
+    return mix64(x) & _MASK63
+
+
+__all__ = ["code_tables", "codes_at", "codes_from_tables", "mix64", "origin_fingerprint", "state_codes", "stencil_occupied", "view_hash", "view_hash_map"]

@@ -16,7 +16,7 @@ from torchnav.policy.conditions import Conditions, dense_conditions
 from torchnav.policy.fusion import fuse
 from torchnav.policy.genes import GenePool, joint, transfer_pool
 from torchnav.policy.guard import LoopGuard
-from torchnav.policy.keys import origin_fingerprint, state_codes, view_hash_map
+from torchnav.policy.keys import code_tables, codes_from_tables, origin_fingerprint, view_hash_map
 from torchnav.policy.observation import make_observation
 from torchnav.world.env import EnvConfig, State, World, make_world, reset, step
 from torchnav.world.metrics import domain_results, summarize
@@ -62,6 +62,7 @@ class Rollout:
         self.cond.reset(self.state.memory)
         self.fingerprint = origin_fingerprint(self.world, self.state)
         self._views = self.views  # keys.view_hash_map, built on first use unless given
+        self._tables = None  # keys.code_tables of the views, built on first use
         self.loop_guard = LoopGuard(*self.world.occupied.shape, self.world.device) if self.guard else None
         self.fell_back = None
         return self.state
@@ -72,9 +73,9 @@ class Rollout:
         hit = getattr(self, "_codes", None)
         if hit is not None and hit[0] is self.state:
             return hit[1]
-        if self._views is None:
-            self._views = view_hash_map(self.world)
-        out = state_codes(self.world, self.state, self.fingerprint, self._views)
+        if self._tables is None:
+            self._tables = code_tables(self._views if self._views is not None else view_hash_map(self.world))
+        out = codes_from_tables(self._tables, self.fingerprint, self.state.pos, self.state.heading)
         self._codes = (self.state, out)
         return out
 
