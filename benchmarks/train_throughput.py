@@ -6,7 +6,7 @@
 
 Prints one JSON object.
 
-    python benchmarks/train_throughput.py [--generations 2] [--full]
+    python benchmarks/train_throughput.py [--generations 2] [--full] [--device cpu|cuda]
 """
 
 from __future__ import annotations
@@ -47,16 +47,17 @@ def main():
     ap.add_argument("--domains", type=int, default=20, help="training domains of the small batch (default 20)")
     ap.add_argument("--big-domains", type=int, default=341, help="training domains of the large batch (default 341)")
     ap.add_argument("--size", type=int, default=100, help="office map size (default 100)")
+    ap.add_argument("--device", default="cpu", help="where the learner runs (default cpu)")
     args = ap.parse_args()
     cfg = load_config(ROOT / "configs" / "paper.toml")
     doms = replace(cfg.train_domains, height=args.size, width=args.size)
-    cfg = replace(cfg, eval_every=0, paths_every=0, heldout_domains=replace(cfg.heldout_domains, n=0))
-    out = {"benchmark": "train_throughput", "config": "configs/paper.toml", "map_size": args.size}
+    cfg = replace(cfg, eval_every=0, paths_every=0, heldout_domains=replace(cfg.heldout_domains, n=0), device=args.device)
+    out = {"benchmark": "train_throughput", "config": "configs/paper.toml", "map_size": args.size, "device": args.device}
     P = len(cfg.pools)
     out[f"B{P * args.domains}"] = rate(replace(cfg, train_domains=replace(doms, n=args.domains)), args.generations)
     out[f"B{P * args.big_domains}"] = rate(replace(cfg, train_domains=replace(doms, n=args.big_domains)), args.generations)
     if args.full:
-        full = load_config(ROOT / "configs" / "paper.toml")
+        full = replace(load_config(ROOT / "configs" / "paper.toml"), device=args.device)
         t = time.perf_counter()
         tr = Trainer(full, None, log=False)
         tr.train()

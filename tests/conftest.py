@@ -17,6 +17,25 @@ torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 SHARED_MAPS = REPO.parent / "shared" / "maps"
 
+def pytest_addoption(parser):
+    parser.addoption("--device", default="cpu",
+                     help="where the device tests run (the tests that take the `device` fixture, such as the pinned "
+                          "training histories): cpu (default) or cuda[:N]; benchmarks/gpu.sh runs them on cuda")
+
+
+def pytest_configure(config):
+    dev = config.getoption("--device")
+    if dev != "cpu" and not (dev.startswith("cuda") and torch.cuda.is_available()):
+        raise pytest.UsageError(f"--device {dev}: expected cpu, or cuda[:N] on a machine with a CUDA device "
+                                f"(torch.cuda.is_available() is {torch.cuda.is_available()})")
+
+
+@pytest.fixture(scope="session")
+def device(request) -> str:
+    """The ``--device`` the device tests run on (``cpu`` unless asked)."""
+    return request.config.getoption("--device")
+
+
 BIG = 1 << 30
 DR = (-1, 0, 1, 0)
 DC = (0, 1, 0, -1)

@@ -59,9 +59,10 @@ def _first_difference(a, b, path="history"):
 
 
 @pytest.mark.parametrize("case", sorted(record.CASES))
-def test_history_is_bit_identical_to_the_pinned_one(case):
+def test_history_is_bit_identical_to_the_pinned_one(case, device):
+    """On the CPU, and with ``--device cuda`` on a GPU (benchmarks/gpu.sh): the same pins."""
     expected = json.loads((HERE / f"{case}.json").read_text())
-    got = record.run_case(case)
+    got = record.run_case(case, device)
     diff = _first_difference(got, expected)
     assert diff is None, diff
 

@@ -37,12 +37,13 @@ def clean(history: list[dict]) -> list[dict]:
     return json.loads(json.dumps(out))
 
 
-def run_case(name: str) -> list[dict]:
+def run_case(name: str, device: str = "cpu") -> list[dict]:
+    """The case's history, trained on ``device`` (the pins are recorded on the CPU)."""
     from torchnav.learn.config import load_config
     from torchnav.learn.train import Trainer
 
     path, overrides = CASES[name]
-    trainer = Trainer(load_config(CONFIGS / path, overrides))
+    trainer = Trainer(load_config(CONFIGS / path, overrides + ([f'device="{device}"'] if device != "cpu" else [])))
     return clean(trainer.train())
 
 
