@@ -33,10 +33,11 @@ ENV = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
 
 
 def estimate_bytes(task: str, size: int, B: int) -> int:
-    """A rough peak for a case: per robot the true field ``[H, W, 4] int32`` (16 bytes a cell), the map
-    and the memory (a few bytes a cell); training adds the memory-map field (16) and the state's
-    memory copies."""
-    per_cell = 20 if task == "naive" else 48
+    """A case's peak, from the marginal memory per robot measured by this script (2026-12-18): the naive
+    planner about 20 bytes a cell (the true field ``[H, W, 4] int32``, the map, the memory), a
+    training generation about 130 (the true and memory-map fields, the cycle guard's visit table
+    ``[H * W * 4] int32``, the view-hash and code tables ``[H, W] int64``, the state's memory copies)."""
+    per_cell = 20 if task == "naive" else 130
     return per_cell * size * size * B
 
 

@@ -25,8 +25,8 @@ TINY = {
     "gym_throughput.py": ["--num-envs", "2", "--steps", "3", "--n", "2", "--size", "30"],
     "transfer_ablation.py": None,  # needs a finished transfer run: trained at a tiny size in the test
     "startup.py": ["--repeat", "1"],
-    "scale.py": ["--sizes", "30", "60", "--naive-batches", "2", "4", "--train-batches", "3", "--floors", "2",
-                 "--budget-gib", "0.000126"],
+    "scale.py": ["--sizes", "20", "100", "--naive-batches", "2", "4", "--train-batches", "3", "--floors", "2",
+                 "--budget-gib", "0.00028"],
     "sweep.py": None,  # needs Ray: a one-trial sweep, written in the test
 }
 
@@ -67,13 +67,13 @@ def test_benchmark_runs_and_prints_json(script, tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout)
     assert isinstance(out, dict) and out
-    if script == "scale.py":  # every case ran or says why not; 30 x 30 fits the tiny budget, 60 x 60 does not
+    if script == "scale.py":  # every case ran or says why not; 20 x 20 fits the tiny budget, 100 x 100 does not
         cases = {(c["task"], c["size"], c["B"]): c for c in out["cases"]}
-        assert sorted(cases) == [("naive", 30, 2), ("naive", 30, 4), ("naive", 60, 2), ("naive", 60, 4),
-                                 ("train", 30, 3), ("train", 60, 3)]
-        assert all(cases[k]["robot_steps_per_s"] > 0 and cases[k]["peak_mib"] > 0 for k in cases if k[1] == 30)
-        assert all("over the budget" in cases[k]["skipped"] for k in cases if k[1] == 60)
-        assert set(out["marginal_kib_per_robot"]) == {"naive@30"}
+        assert sorted(cases) == [("naive", 20, 2), ("naive", 20, 4), ("naive", 100, 2), ("naive", 100, 4),
+                                 ("train", 20, 3), ("train", 100, 3)]
+        assert all(cases[k]["robot_steps_per_s"] > 0 and cases[k]["peak_mib"] > 0 for k in cases if k[1] == 20)
+        assert all("over the budget" in cases[k]["skipped"] for k in cases if k[1] == 100)
+        assert set(out["marginal_kib_per_robot"]) == {"naive@20"}
 
 
 @pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="this machine has CUDA: benchmarks/gpu.sh runs for real")

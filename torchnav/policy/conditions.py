@@ -104,13 +104,21 @@ class Conditions:
         self.vis = al[:, :, sl["vision"]].transpose(1, 2).contiguous() if "vision" in sl else None  # [P, HW, G]
         xs = torch.arange(W, device=dev, dtype=al.dtype)
         ys = torch.arange(H, device=dev, dtype=al.dtype)
-        self.affine = []  # (source, coordinate column, S0 [P, G], S1 [P, G], size column)
-        for fam, src in (("position", "pos"), ("goal", "goal")):
+        # the affine terms (p_x S0 - S1) / W, one per coordinate of the position and goal families:
+        # ``coord_cols`` index [pos row, pos col, goal row, goal col], ``size_cols`` (H, W); S0, S1 [P, T, G]
+        coord_cols, size_cols, s0, s1 = [], [], [], []
+        for k, fam in enumerate(("position", "goal")):
             if fam in sl:
                 a = al[:, :, sl[fam]]
                 ax, ay = a[..., :W], a[..., W:]
-                self.affine.append((src, 1, ax.sum(-1), (ax * xs).sum(-1), 1))
-                self.affine.append((src, 0, ay.sum(-1), (ay * ys).sum(-1), 0))
+                coord_cols += [2 * k + 1, 2 * k]
+                size_cols += [1, 0]
+                s0 += [ax.sum(-1), ay.sum(-1)]
+                s1 += [(ax * xs).sum(-1), (ay * ys).sum(-1)]
+        self.affine = None
+        if coord_cols:
+            self.affine = (torch.tensor(coord_cols, device=dev), torch.tensor(size_cols, device=dev),
+                           torch.stack(s0, 1), torch.stack(s1, 1))
         small = [name for name in sl if name not in FACTORED]
         self.small_names = small
         if small:
@@ -162,11 +170,13 @@ class Conditions:
         P, G, _ = self.pool.shape
         R = self.R
         total = self.act_v.clone() if self.act_v is not None else torch.zeros(P, R, G, device=self.pool.device)
-        if self.affine:
-            sizes = obs.sizes().to(total.dtype).view(P, R, 2)  # each robot's own domain (H_b, W_b)
-        for src, col, s0, s1, size_col in self.affine:
-            coord = (obs.pos if src == "pos" else obs.goal)[:, col].to(total.dtype).view(P, R, 1)
-            total += (coord * s0[:, None, :] - s1[:, None, :]) / sizes[:, :, size_col : size_col + 1]
+        if self.affine is not None:  # all terms at once, added one by one (the order of a float sum)
+            cols, size_cols, s0, s1 = self.affine
+            coords = torch.cat([obs.pos, obs.goal], 1)[:, cols].to(total.dtype).view(P, R, -1, 1)  # [P, R, T, 1]
+            sizes = obs.sizes().to(total.dtype)[:, size_cols].view(P, R, -1, 1)  # each robot's own (H_b, W_b)
+            terms = (coords * s0[:, None] - s1[:, None]) / sizes  # [P, R, T, G]
+            for k in range(terms.shape[2]):
+                total += terms[:, :, k]
         bs = None
         if self.small_alpha is not None:
             bs = self.small_predicates(obs).to(total.dtype).view(P, R, -1)
