@@ -378,7 +378,18 @@ def _eval_run(args, target: Path) -> int:
     else:
         domains = held if args.heldout else train
     fusion = args.fusion or run.cfg.learn.fusion
-    res = evaluate_pools(pset, run.pool, domains, run.cfg.env, fusion, args.device)
+    fam = pset.family("prior")
+    together = fam is not None and run.pool.keyed is None and run.pool.shape[1] >= 6
+    if together:  # pi_L alone as one more pool: on each floor its robot and the pools' share the planner
+        from torchnav.policy.genes import cat_pools, prior_pool
+
+        both = cat_pools([run.pool, prior_pool(pset, run.pool.shape[1], run.pool.device)])
+        res = evaluate_pools(pset, both, domains, run.cfg.env, fusion, args.device)
+        res, planner = res[:-1], res[-1]["domains"]
+    else:
+        res = evaluate_pools(pset, run.pool, domains, run.cfg.env, fusion, args.device)
+        if fam is not None:
+            planner = _planner_results([domains], len(domains), run.cfg.env, args.device, fam)
     naive = _naive_results([domains], len(domains), run.cfg.env, args.device)
     pools = []
     for p, (spec, r) in enumerate(zip(run.cfg.pools, res)):
@@ -386,9 +397,7 @@ def _eval_run(args, target: Path) -> int:
         pools.append({"name": spec.name, "potential": spec.potential, "M0": spec.M0, "dM": spec.dM,
                       "fusion": fusion, "kind": run.kind, "best": run.best is not None, "generation": gen, **r})
     what = "generation" if run.kind == "train" else "rounds"
-    fam = pset.family("prior")
     if fam is not None:  # the learned heuristic alone, beside the pools that use it
-        planner = _planner_results([domains], len(domains), run.cfg.env, args.device, fam)
         rate = sum(r["deviations"] for r in planner) / max(1, sum(r["length"] for r in planner))
         pools.append({"name": "learned planner", "potential": None, "kind": "planner", "best": False,
                       "generation": run.generation, "domains": planner, "summary": summarize(planner),

@@ -13,7 +13,7 @@ from world.reference import py_cheapest_action
 from torchnav.errors import ConfigError
 from torchnav.policy.observation import make_observation
 from torchnav.policy.predicates import Prior, predicate_set
-from torchnav.policy.prior import OccupancyPrior, PriorPlanner, prior_features, prior_rollout
+from torchnav.policy.prior import OccupancyPrior, PriorPlanner, Twins, prior_features, prior_rollout
 from torchnav.world import kernels
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.office import office
@@ -234,3 +234,78 @@ def test_a_padded_domain_gets_the_same_prior_and_path_as_alone():
     _, t2 = prior_rollout(batch, model, lam=10.0, refresh=4, record=True)
     n = t1.shape[0]
     assert torch.equal(t1[:, 0], t2[:n, 0]) and bool((t2[n:, 0] == t2[n - 1, 0]).all())
+
+
+def test_a_maps_occupancy_is_the_same_in_any_batch():
+    """Exactly, for maps of one size: alone (a batch of one), and in batches of 2 to 40 with other
+    companions (the CPU convolutions alone give a single map, and 16 or more, another last bit)."""
+    model = _model(4)
+    world = make_world(office(40, seed=8, height=40, width=40), EnvConfig())
+    state, _ = reset(world)
+    mem, goal, size = state.memory, world.goal, world.size
+    alone = torch.cat([model.occupancy(mem[i : i + 1], goal[i : i + 1], size[i : i + 1]) for i in range(40)])
+    for n in (2, 5, 8, 9, 16, 17, 40):
+        assert torch.equal(model.occupancy(mem[:n], goal[:n], size[:n]), alone[:n]), n
+    order = torch.randperm(40, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(model.occupancy(mem[order], goal[order], size[order]), alone[order])
+    assert torch.equal(model.occupancy(mem[:7], goal[:7]), alone[:7])  # size given or implied: the same here
+
+
+def test_twins_are_computed_once_and_give_the_views_of_computing_each():
+    """Three floors run twice (pool-major, as two pools): one group per floor until the second copy
+    leaves pi_L's path; every step's view (action and q) equals the planner's without sharing."""
+    floors = office(3, seed=9, height=40, width=40)
+    world = make_world(floors + floors, EnvConfig())
+    model = _model(5)
+    shared, each = PriorPlanner(model, world, 10.0, refresh=3), PriorPlanner(model, world, 10.0, refresh=3, share=False)
+    state, _ = reset(world)
+    g = torch.Generator().manual_seed(0)
+    groups = []
+    for t in range(40):
+        if bool(state.done.all()):
+            break
+        a, b = shared.view(state), each.view(state)
+        assert torch.equal(a.action, b.action) and torch.equal(a.q, b.q), f"step {t}"
+        groups.append(int(shared.twins.is_rep.sum()))
+        actions = a.action.clone()
+        if t >= 4:  # the second copy of floor 0 wanders off
+            actions[3] = int(torch.randint(0, 3, (1,), generator=g))
+        state, _ = step(world, state, actions)
+    assert groups[0] == 3 and int(each.twins.is_rep.sum()) == 6
+    assert max(groups) > 3 and shared.twins.rep[3] == 3  # robot 3 left its group, the other copies stayed
+    assert list(shared.twins.rep[[0, 1, 2, 4, 5]]) == [0, 1, 2, 1, 2]
+
+
+def test_twins_need_the_same_floor_start_and_goal():
+    a = office(1, seed=10, height=30, width=30)[0]
+    b = office(1, seed=10, height=30, width=30, start=1)[0]
+    world = make_world([a, b, a, b, a], EnvConfig())
+    assert list(Twins(world).rep) == [0, 1, 0, 1, 0]
+    assert list(Twins(world, share=False).rep) == [0, 1, 2, 3, 4]
+
+
+def test_the_prior_pool_is_the_learned_planner_alone_and_shares_its_planner():
+    """``genes.prior_pool`` run as a gene pool (beside another pool, one batch, the planner shared by
+    the twins) takes exactly pi_L's guarded path: ``torchnav eval`` runs the planner-alone row so."""
+    from torchnav.policy.genes import cat_pools, naive_pool, prior_pool
+    from torchnav.policy.rollout import evaluate_pools
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(6)
+        pset = predicate_set("transfer", 40, 40, prior={"channels": 4, "lam": 10.0, "refresh": 3, "reach": 3})
+    fam = pset.family("prior")
+    doms = office(4, seed=11, height=40, width=40)
+    stats: dict = {}
+    alone, traj = prior_rollout(make_world(doms, EnvConfig()), fam.model, fam.lam, fam.refresh, record=True, stats=stats)
+    naive = naive_pool(pset, G=6)
+    res = evaluate_pools(pset, cat_pools([naive, prior_pool(pset, 6)]), doms, EnvConfig(), record=True)
+    planner = res[1]
+    assert [d["length"] for d in planner["domains"]] == alone.steps.tolist()
+    assert [d["deviations"] for d in planner["domains"]] == stats["deviations"].tolist()
+    assert [d["fallbacks"] for d in planner["domains"]] == stats["fallbacks"].tolist()
+    T = traj.shape[0]
+    assert torch.equal(planner["trajectory"][:T], traj)
+    assert sum(stats["deviations"].tolist()) > 0  # pi_L is not pi_0 here
+    assert [d["deviations"] for d in res[0]["domains"]] == [0] * 4  # the naive pool beside it is pi_0
+    with pytest.raises(ConfigError, match="same slots"):
+        cat_pools([naive_pool(pset, G=3), prior_pool(pset, 6)])

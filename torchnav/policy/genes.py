@@ -261,6 +261,25 @@ def seed_prior(pool: GenePool, names: list[str], pools: list[bool], weight: floa
     return replace(pool, alpha=alpha, action=action, weight=w, age=age, alive=alive, active=active)
 
 
+def prior_pool(pset, G: int = 6, device="cpu") -> GenePool:
+    """One pool of ``G`` slots holding only the 3 learned-planner genes (slots 3..5): under either fusion
+    rule it takes ``pi_L``'s action, so it runs the learned planner alone as a gene pool (beside other
+    pools, in one batch: ``torchnav eval`` does)."""
+    return seed_prior(empty_pool(1, G, pset.spec(), device), pset.names, [True])
+
+
+def cat_pools(pools: list[GenePool]) -> GenePool:
+    """The pools one after another (``[P1 + P2 + ..., ...]``); their slots and predicate sets must
+    match, and none may have a keyed block."""
+    first = pools[0]
+    if any(p.keyed is not None for p in pools):
+        raise ConfigError("pools", "cannot concatenate pools with keyed (covering) genes")
+    if any(p.shape[1:] != first.shape[1:] or p.spec != first.spec for p in pools):
+        raise ConfigError("pools", "the pools to concatenate need the same slots and predicate set")
+    kw = {f.name: torch.cat([getattr(p, f.name) for p in pools]) for f in fields(first) if f.name not in ("spec", "keyed")}
+    return replace(first, **kw)
+
+
 def naive_pool(pset, P: int = 1, G: int = 3, device="cpu") -> GenePool:
     """The built-in pool ``naive``: only the 3 naive genes, for predicate set ``pset``."""
     return seed_naive(empty_pool(P, G, pset.spec(), device), pset.names)
@@ -417,6 +436,7 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
 
 
 __all__ = [
+    "cat_pools", "prior_pool",
     "GenePool", "KeyedGenes", "check_pool", "check_spec", "describe",
     "empty_keyed", "empty_pool", "joint", "keyed_from_state_dict", "load_pool", "naive_alpha", "naive_pool",
     "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "seed_prior", "set_pool_slice",

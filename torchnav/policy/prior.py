@@ -38,7 +38,10 @@ from torchnav.world import kernels
 from torchnav.world.env import reset, step
 from torchnav.world.planning import MemoryField
 
-__all__ = ["OccupancyPrior", "PriorPlanner", "PriorView", "prior_features", "prior_rollout"]
+__all__ = ["OccupancyPrior", "PriorPlanner", "PriorView", "Twins", "prior_features", "prior_rollout"]
+
+#: the most maps :meth:`OccupancyPrior.occupancy` runs the network on at once (see there)
+CHUNK = 8
 
 #: input channels of :func:`prior_features`
 FEATURES = ("free", "occupied", "unknown", "row", "goal_drow", "goal_dcol")
@@ -140,7 +143,23 @@ class OccupancyPrior(nn.Module):
     @torch.no_grad()
     def occupancy(self, memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
         """``q [B, H, W] float32`` in ``[0, 1]``: the predicted occupancy of the unknown cells; known
-        cells are exact (0 free, 1 occupied)."""
+        cells are exact (0 free, 1 occupied).
+
+        A map's ``q`` is the same in any batch of maps of its size (tested): the network runs on chunks of
+        2 to :data:`CHUNK` maps (a batch of one as two). The CPU convolutions choose their algorithm by
+        batch size (measured: every batch of 2 to 15 maps gives each map the same ``q``, a single map
+        and batches of 16 or more differ from it by 1 ulp), and a robot's plan must not depend on which
+        other robots share its batch: the learned planner computes each group of robots in the same
+        situation once (:class:`Twins`). Chunks of 8 were also the fastest (4.8 ms a 100 x 100 map,
+        against 5.7-6.3 in batches of 2, 32 or 64)."""
+        B = memory.shape[0]
+        if B > CHUNK:
+            cut = lambda t, i: None if t is None else t[i : i + CHUNK]  # noqa: E731
+            return torch.cat([self.occupancy(memory[i : i + CHUNK], goal[i : i + CHUNK], cut(size, i))
+                              for i in range(0, B, CHUNK)])
+        if B == 1:
+            two = lambda t: None if t is None else t.expand(2, *t.shape[1:])  # noqa: E731
+            return self.occupancy(two(memory), two(goal), two(size))[:1]
         q = torch.sigmoid(self(memory, goal, size))
         return torch.where(memory == 0, q, (memory == 1).to(q.dtype))
 
@@ -177,14 +196,56 @@ def check_planner(lam, refresh, price="absolute"):
         raise ConfigError("prior.refresh", f"must be an integer >= 1, got {refresh!r}")
 
 
+class Twins:
+    """Robots of one world that are in the same situation: on the same floor (the same map, start,
+    start heading, goal and extent) and, so far, in the same states. Such robots have the same memory
+    (it is a function of the floor and the states visited), so the learned planner computes for one of
+    them (the group's *representative*, its lowest robot index) and copies to the others. A batch that
+    runs several pools on the same floors (pool-major) starts with one group per floor; a group splits
+    where its robots' states part (:meth:`update`) and never merges again.
+
+    ``rep [B] int64`` each robot's representative (``rep[b] == b`` for a representative); with
+    ``share=False`` every robot is its own."""
+
+    def __init__(self, world, share: bool = True):
+        self.rep = np.arange(world.batch_size, dtype=np.int64)
+        if not share:
+            return
+        occ = world.occupied.cpu().numpy()
+        meta = torch.cat([world.start, world.start_heading[:, None], world.goal, world.size], 1).cpu().numpy()
+        first: dict[bytes, int] = {}
+        for b in range(world.batch_size):
+            self.rep[b] = first.setdefault(occ[b].tobytes() + meta[b].astype(np.int64).tobytes(), b)
+
+    def update(self, state) -> None:
+        """Split the groups whose robots are no longer in one state (position, heading, done)."""
+        key = np.concatenate([state.pos.cpu().numpy(), state.heading.cpu().numpy()[:, None],
+                              state.done.cpu().numpy()[:, None].astype(np.int64)], 1)
+        moved = (key != key[self.rep]).any(1)
+        if not moved.any():
+            return
+        rows = np.flatnonzero(moved)  # regrouped by (old group, state); the new representative is the lowest
+        first: dict[tuple, int] = {}
+        for b in rows:
+            self.rep[b] = first.setdefault((int(self.rep[b]), *key[b].tolist()), b)
+
+    @property
+    def is_rep(self) -> np.ndarray:
+        return self.rep == np.arange(len(self.rep))
+
+
 class PriorPlanner:
     """The learned planner ``pi_L`` for ``B`` robots of one world, step by step (see the module doc).
 
     Call :meth:`view` once per step, before the world steps: it refreshes ``q`` when due (every
-    ``refresh`` calls, the first included) and plans on the current memory.
+    ``refresh`` calls, the first included) and plans on the current memory. Robots in the same
+    situation (:class:`Twins`: the same floor and, so far, the same states, as the pools of a batch are
+    until their policies part) are computed once; the results are the same as computing each
+    (``share=False`` computes each robot: tested equal).
     """
 
-    def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 8, price: str = "absolute"):
+    def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 8, price: str = "absolute",
+                 share: bool = True):
         check_planner(lam, refresh, price)
         self.model, self.world, self.lam, self.refresh, self.price = model, world, float(lam), int(refresh), price
         self.goals = np.ascontiguousarray(world.goal.cpu().numpy().astype(np.int64))
@@ -192,17 +253,22 @@ class PriorPlanner:
         self.q = None
         self._cost = None
         self._chunks = max(1, min(world.batch_size, 4 * numba.get_num_threads()))
+        self.share = share
+        self.twins = Twins(world, share)
 
     def reset(self) -> None:
         self.t = 0
         self.q = None
         self._last = None
+        self.twins = Twins(self.world, self.share)
 
     def _refresh(self, state) -> None:
         """Re-run the network for the robots still going (a finished robot keeps its last ``q``)."""
         was = self.model.training
         self.model.eval()
-        live = (~state.done).nonzero()[:, 0]
+        alive = ~state.done
+        reps = torch.from_numpy(self.twins.is_rep).to(alive.device)
+        live = (alive & reps).nonzero()[:, 0]  # computed; the twins copy (below)
         if self.q is None:
             self.q = torch.zeros(state.memory.shape, dtype=torch.float32, device=state.memory.device)
             self._cost = np.empty(tuple(state.memory.shape), dtype=np.int32)
@@ -222,6 +288,13 @@ class PriorPlanner:
             rows = live.cpu().numpy()
             self._cost[rows] = cost
             self._maxc[rows] = cost.reshape(len(rows), -1).max(1)
+        twins = (alive & ~reps).nonzero()[:, 0]
+        if len(twins):
+            of = torch.from_numpy(self.twins.rep).to(twins.device)[twins]
+            self.q = self.q.index_copy(0, twins, self.q[of])
+            t, o = twins.cpu().numpy(), of.cpu().numpy()
+            self._cost[t] = self._cost[o]
+            self._maxc[t] = self._maxc[o]
         self.model.train(was)
 
     def view(self, state) -> PriorView:
@@ -230,13 +303,18 @@ class PriorPlanner:
         hit = getattr(self, "_last", None)
         if hit is not None and hit[0] is state:
             return hit[1]
+        self.twins.update(state)
         if self.q is None or self.t % self.refresh == 0:
             self._refresh(state)
         self.t += 1
         out = np.zeros(self.world.batch_size, dtype=np.int64)
+        alive = (~state.done).cpu().numpy()
+        reps = self.twins.is_rep
         kernels.weighted_actions(np.ascontiguousarray(state.memory.cpu().numpy()), self._cost, self._maxc,
                                  np.ascontiguousarray(state.pos.cpu().numpy()), np.ascontiguousarray(state.heading.cpu().numpy()),
-                                 self.goals, np.ascontiguousarray((~state.done).cpu().numpy()), self._chunks, out)
+                                 self.goals, np.ascontiguousarray(alive & reps), self._chunks, out)
+        twins = np.flatnonzero(alive & ~reps)
+        out[twins] = out[self.twins.rep[twins]]
         view = PriorView(action=torch.from_numpy(out).to(state.pos.device), q=self.q)
         self._last = (state, view)
         return view
