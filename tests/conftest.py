@@ -17,6 +17,7 @@ torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 SHARED_MAPS = REPO.parent / "shared" / "maps"
 
+
 def pytest_addoption(parser):
     parser.addoption("--device", default="cpu",
                      help="where the device tests run (the tests that take the `device` fixture, such as the pinned "

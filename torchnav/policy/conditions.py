@@ -104,8 +104,9 @@ class Conditions:
         self.vis = al[:, :, sl["vision"]].transpose(1, 2).contiguous() if "vision" in sl else None  # [P, HW, G]
         xs = torch.arange(W, device=dev, dtype=al.dtype)
         ys = torch.arange(H, device=dev, dtype=al.dtype)
-        # the affine terms (p_x S0 - S1) / W, one per coordinate of the position and goal families:
-        # ``coord_cols`` index [pos row, pos col, goal row, goal col], ``size_cols`` (H, W); S0, S1 [P, T, G]
+        # the T affine terms (p_x S0 - S1) / W, one per coordinate of the position and goal families:
+        # each term's coordinate is column coord_cols[t] of [pos row, pos col, goal row, goal col] and
+        # its size column size_cols[t] of (H_b, W_b); S0, S1 [P, T, G]
         coord_cols, size_cols, s0, s1 = [], [], [], []
         for k, fam in enumerate(("position", "goal")):
             if fam in sl:

@@ -436,9 +436,8 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
 
 
 __all__ = [
-    "cat_pools", "prior_pool",
-    "GenePool", "KeyedGenes", "check_pool", "check_spec", "describe",
+    "GenePool", "KeyedGenes", "cat_pools", "check_pool", "check_spec", "describe",
     "empty_keyed", "empty_pool", "joint", "keyed_from_state_dict", "load_pool", "naive_alpha", "naive_pool",
-    "pool_from_state_dict", "sample_alpha", "save_pool", "seed_naive", "seed_prior", "set_pool_slice",
+    "pool_from_state_dict", "prior_pool", "sample_alpha", "save_pool", "seed_naive", "seed_prior", "set_pool_slice",
     "transfer_pool",
 ]
