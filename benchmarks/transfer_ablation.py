@@ -4,8 +4,9 @@ On a finished ``configs/transfer.toml`` run (``torchnav train --config transfer`
 floors (200 office floors of seed 1, never used in training), paired against ``pi_0`` and against the
 learned planner alone:
 
-* ``naive``, ``planner`` (``pi_L`` alone), the planner with the other price rule (``prior.price``:
-  absolute or excess occupancy), and every final pool of the run;
+* ``naive``, ``planner`` (``pi_L`` alone, with the run's settings), the planner with the other price
+  rule (``prior.price``: absolute or excess occupancy) and with the other trust rule (``prior.trust``:
+  always, or scaled by the prior's skill on what the robot has seen), and every final pool of the run;
 * ``weights randomised``: each pool with every gene weight drawn log-uniform in [0.02, 100] (seeded);
 * ``learned predicates removed``: each pool with the ``prior`` family's columns of every alpha zeroed
   (the planner seeds then never vote; the pool falls back on pi_0 and the heuristic genes);
@@ -54,6 +55,12 @@ def row(name, results, naive, planner, seconds=None) -> dict:
     return out
 
 
+def planner_run(world, fam, stats=None, **change):
+    """The learned planner alone with the family's settings, ``change`` (``price``, ``trust``) replaced."""
+    kw = {"price": fam.price, "trust": fam.trust, **change}
+    return prior_rollout(world, fam.model, fam.lam, fam.refresh, stats=stats, **kw)[0]
+
+
 def pools_rows(tag, pset, pool, doms, cfg, naive, planner) -> list[dict]:
     t0 = time.perf_counter()
     res = evaluate_pools(pset, pool, doms, cfg.env, cfg.learn.fusion)
@@ -84,18 +91,19 @@ def main():
     naive = costs_of(naive_res)
     t1 = time.perf_counter()
     stats: dict = {}
-    planner_res = domain_results(world, prior_rollout(world, fam.model, fam.lam, fam.refresh, stats=stats)[0])
+    planner_res = domain_results(world, planner_run(world, fam, stats))
     for r, d, f in zip(planner_res, stats["deviations"].tolist(), stats["fallbacks"].tolist()):
         r["deviations"], r["fallbacks"] = int(d), int(f)
     t2 = time.perf_counter()
     planner = costs_of(planner_res)
-    t3 = time.perf_counter()
-    alt = "excess" if fam.price == "absolute" else "absolute"
-    alt_res = domain_results(world, prior_rollout(world, fam.model, fam.lam, fam.refresh, price=alt)[0])
-    t4 = time.perf_counter()
     rows = [row("naive", naive_res, naive, None, t1 - t0)]
     rows.append(row("planner", planner_res, naive, None, t2 - t1))
-    rows.append(row(f"planner ({alt} price)", alt_res, naive, planner, t4 - t3))
+    alts = {f"planner ({p} price)": {"price": p} for p in ("absolute", "excess") if p != fam.price}
+    alts.update({f"planner (trust {t})": {"trust": t} for t in ("always", "skill") if t != fam.trust})
+    for name, change in alts.items():
+        t3 = time.perf_counter()
+        res = domain_results(world, planner_run(world, fam, **change))
+        rows.append(row(name, res, naive, planner, time.perf_counter() - t3))
     rows += pools_rows("", pset, run.pool, doms, cfg, naive, planner)
 
     g = torch.Generator().manual_seed(args.seed)
@@ -132,17 +140,18 @@ def main():
         from torchnav.world.maps import load_many
 
         maps = load_many(args.real)
-        nres, pres = [], {"absolute": [], "excess": []}
+        variants = {"planner": {}, **alts}
+        nres, pres = [], {name: [] for name in variants}
         for d in maps:  # one at a time: each as given (its own size)
             w1 = make_world([d], cfg.env)
             nres += domain_results(w1, naive_rollout(w1)[0])
-            for price in pres:
-                pres[price] += domain_results(w1, prior_rollout(w1, fam.model, fam.lam, fam.refresh, price=price)[0])
+            for name, change in variants.items():
+                pres[name] += domain_results(w1, planner_run(w1, fam, **change))
         nc = costs_of(nres)
         real_rows.append(row("naive", nres, nc, None))
-        for price, res in pres.items():
-            real_rows.append(row(f"planner ({price} price)", res, nc, None))
-        every = [nres, pres["absolute"], pres["excess"]]
+        for name, res in pres.items():
+            real_rows.append(row(name, res, nc, None))
+        every = [nres, *pres.values()]
         for spec, r in zip(cfg.pools, evaluate_pools(pset, run.pool, maps, cfg.env, cfg.learn.fusion)):
             real_rows.append(row(spec.name, r["domains"], nc, None))
             every.append(r["domains"])

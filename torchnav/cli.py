@@ -144,7 +144,6 @@ def _naive_results(chunks, total, config, device, desc="naive"):
 def _planner_results(chunks, total, config, device, family):
     """The learned planner ``pi_L`` of ``family`` (a predicate set's ``prior`` family) alone over the domain
     chunks, with a progress bar; returns the result rows."""
-    from torchnav.policy.prior import prior_rollout
     from torchnav.world.env import make_world
     from torchnav.world.metrics import domain_results
 
@@ -153,7 +152,7 @@ def _planner_results(chunks, total, config, device, family):
         for doms in chunks:
             world = make_world(doms, config, device)
             stats: dict = {}
-            state, _ = prior_rollout(world, family.model, family.lam, family.refresh, stats=stats)
+            state, _ = family.rollout(world, stats=stats)
             rows = domain_results(world, state)
             for r, d, f in zip(rows, stats["deviations"].tolist(), stats["fallbacks"].tolist()):
                 r["deviations"], r["fallbacks"] = int(d), int(f)

@@ -61,6 +61,7 @@ def test_transfer_config_parses_and_names_its_prior():
     ({"predicates": "transfer"}, "prior"),
     ({"predicates": "paper", "pools": [{"seed_prior": True}]}, "pools.seed_prior"),
     ({"predicates": "transfer", "prior": {"lam": -1.0}}, "prior.lam"),
+    ({"predicates": "transfer", "prior": {"trust": "often"}}, "prior.trust"),
     ({"predicates": "transfer", "prior": {"epochs": 0}}, "prior.epochs"),
     ({"predicates": "transfer", "prior": {"chanels": 4}}, "prior.chanels"),
     ({"predicates": "transfer", "prior": {"domains": {"n": -1}}}, "prior.domains.n"),
@@ -69,6 +70,23 @@ def test_bad_prior_settings_name_the_field(data, field):
     with pytest.raises(ConfigError) as e:
         from_dict(data)
     assert e.value.field == field
+
+
+def test_the_planners_settings_reach_the_family_and_its_saved_spec(tmp_path):
+    """``[prior] price`` and ``trust`` reach the family's planner, its spec (what a checkpoint keeps)
+    and the family rebuilt from that spec (what ``torchnav eval`` runs); the defaults are not written."""
+    from torchnav.policy.predicates import predicate_set, prior_settings
+
+    cfg = tiny_run(tmp_path, prior={"channels": 4, "trust": "skill", "price": "excess"})
+    pset = cfg.predicate_set((40, 40))
+    fam = pset.family("prior")
+    assert (fam.trust, fam.price) == ("skill", "excess")
+    world = make_world(office(1, seed=0, **SMALL), EnvConfig())
+    assert fam.planner(world).trust_mode == "skill"
+    again = predicate_set("transfer", 40, 40, prior=prior_settings(pset.spec())).family("prior")
+    assert (again.trust, again.price) == ("skill", "excess")
+    plain = tiny_run(tmp_path).predicate_set((40, 40)).spec()
+    assert all("trust" not in f and "price" not in f for f in plain["families"])
 
 
 # -------------------------------------------------------------------------------------- training
@@ -149,20 +167,25 @@ def test_prior_load_from_a_run_without_one_is_refused(tmp_path):
         Trainer(cfg, None, log=False).fit_prior()
 
 
-def test_an_unseen_change_of_the_floor_changes_nothing():
+@pytest.mark.parametrize("trust", ["always", "skill"])
+def test_an_unseen_change_of_the_floor_changes_nothing(trust):
     """Nothing from the true map reaches pi_L at evaluation: cells the robot never saw can be changed
-    (here: every unseen free cell made occupied, where the goal stays reachable) and the path is the same."""
+    (here: every unseen free cell made occupied, where the goal stays reachable) and the path is the
+    same; with ``trust="skill"`` the trust too (it scores the prior on revealed cells only)."""
     model = train_prior(tiny_prior())
     d = office(1, seed=1, **SMALL)[0]
     world = make_world([d], EnvConfig())
-    state, traj = prior_rollout(world, model, lam=10.0, refresh=4, record=True)
+    st1: dict = {}
+    state, traj = prior_rollout(world, model, lam=10.0, refresh=4, record=True, trust=trust, stats=st1)
     unseen = (state.memory[0] == 0).numpy()
     occ = d.occupied.copy()
     occ[unseen] = True
     edited = make_domain(occ, d.start, d.goal, name="edited")
     w2 = make_world([edited], EnvConfig())
-    s2, t2 = prior_rollout(w2, model, lam=10.0, refresh=4, record=True)
+    st2: dict = {}
+    s2, t2 = prior_rollout(w2, model, lam=10.0, refresh=4, record=True, trust=trust, stats=st2)
     assert torch.equal(traj, t2) and int(state.steps[0]) == int(s2.steps[0])
+    assert torch.equal(st1["trust"], st2["trust"])
 
 
 def test_learning_episodes_run_the_guarded_policy_when_asked(tmp_path):

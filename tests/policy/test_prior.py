@@ -13,7 +13,7 @@ from world.reference import py_cheapest_action
 from torchnav.errors import ConfigError
 from torchnav.policy.observation import make_observation
 from torchnav.policy.predicates import Prior, predicate_set
-from torchnav.policy.prior import OccupancyPrior, PriorPlanner, Twins, prior_features, prior_rollout
+from torchnav.policy.prior import FULL_SKILL, TRUSTS, OccupancyPrior, PriorPlanner, Twins, prior_features, prior_rollout
 from torchnav.world import kernels
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.office import office
@@ -105,6 +105,8 @@ def test_prior_rejects_bad_settings():
         Prior(refresh=0)
     with pytest.raises(ConfigError, match="reach"):
         Prior(reach=0)
+    with pytest.raises(ConfigError, match="prior.trust"):
+        Prior(trust="sometimes")
 
 
 # ------------------------------------------------------------------------------------ the planner
@@ -143,8 +145,9 @@ def test_planner_arrives_wherever_pi0_does_with_any_weights():
     world = make_world(doms + [edited], EnvConfig())
     for seed in range(3):
         for lam in (1.0, 10.0, 100.0):
-            state, _ = prior_rollout(world, _model(seed), lam=lam, refresh=4)
-            assert bool(state.success.all()), (seed, lam)
+            for trust in TRUSTS:
+                state, _ = prior_rollout(world, _model(seed), lam=lam, refresh=4, trust=trust)
+                assert bool(state.success.all()), (seed, lam, trust)
 
 
 def test_planner_view_is_once_per_state_and_refreshes_on_schedule():
@@ -309,3 +312,104 @@ def test_the_prior_pool_is_the_learned_planner_alone_and_shares_its_planner():
     assert [d["deviations"] for d in res[0]["domains"]] == [0] * 4  # the naive pool beside it is pi_0
     with pytest.raises(ConfigError, match="same slots"):
         cat_pools([naive_pool(pset, G=3), prior_pool(pset, 6)])
+
+
+# ------------------------------------------------------------------------------ trust = "skill"
+class _Fixed:
+    """A stand-in prior for the trust tests: exact on known cells, ``unknown(b, r, c)`` elsewhere."""
+
+    training = False
+
+    def __init__(self, unknown):
+        self.unknown = unknown
+
+    def eval(self):
+        return self
+
+    def train(self, mode=True):
+        return self
+
+    def occupancy(self, memory, goal, size=None):
+        B, H, W = memory.shape
+        q = torch.tensor([[[self.unknown(b, r, c) for c in range(W)] for r in range(H)] for b in range(B)],
+                         dtype=torch.float32)
+        return torch.where(memory == 0, q, (memory > 0).to(torch.float32))
+
+
+def test_the_skill_is_the_brier_score_of_the_revealed_cells_by_hand():
+    """A plain loop over the refreshes: the cells revealed between two refreshes, scored with the q of
+    the first against the robot's obstacle rate over its known cells then; skill = 1 - S_q / S_0."""
+    world = make_world(office(2, seed=12, height=30, width=30), EnvConfig())
+    pl = PriorPlanner(_model(7), world, 10.0, refresh=2, trust="skill", share=False)
+    state, _ = reset(world)
+    refreshes = []  # (memory, q) at each refresh, q as computed there
+    for t in range(14):
+        v = pl.view(state)
+        if t % 2 == 0:
+            refreshes.append((state.memory.clone(), v.q.clone()))
+        state, _ = step(world, state, v.action)
+    pl.view(state)  # the refresh at step 14 scores the cells revealed since step 12
+    refreshes.append((state.memory.clone(), None))
+    for b in range(2):
+        sq = s0 = 0.0
+        for (m0, q0), (m1, _) in zip(refreshes, refreshes[1:]):
+            known = [(r, c) for r in range(30) for c in range(30) if m0[b, r, c] != 0]
+            rate = sum(int(m0[b, r, c]) == 1 for r, c in known) / len(known)
+            for r in range(30):
+                for c in range(30):
+                    if m0[b, r, c] == 0 and m1[b, r, c] != 0:
+                        y = 1.0 if m1[b, r, c] == 1 else 0.0
+                        sq += (float(q0[b, r, c]) - y) ** 2
+                        s0 += (rate - y) ** 2
+        assert s0 > 0
+        skill = 1 - sq / s0
+        assert float(pl.skill()[b]) == pytest.approx(skill, rel=1e-5, abs=1e-6)
+        assert float(pl.trust[b]) == pytest.approx(min(1.0, max(0.0, skill / FULL_SKILL)), abs=1e-5)
+
+
+def test_a_prior_that_knows_the_floor_is_trusted_fully():
+    """An oracle q (the true map, a stand-in that no policy gets) has skill 1 and trust 1: the planner
+    takes the same path as with trust="always"."""
+    doms = office(3, seed=13, height=40, width=40)
+    world = make_world(doms, EnvConfig())
+    oracle = _Fixed(lambda b, r, c: float(doms[b].occupied[r, c]))
+    st: dict = {}
+    _, t1 = prior_rollout(world, oracle, lam=10.0, refresh=3, record=True, trust="skill", stats=st)
+    _, t2 = prior_rollout(world, oracle, lam=10.0, refresh=3, record=True)
+    assert torch.equal(t1, t2) and torch.equal(st["trust"], torch.ones(3))
+
+
+def test_a_prior_worse_than_the_base_rate_makes_the_planner_pi0():
+    """A prior that calls every unknown cell a wall predicts the revealed (mostly free) cells worse than
+    the robot's own obstacle rate: once a refresh has scored a revealed cell the trust is 0 and every
+    action is pi_0's (before any evidence the planner prices with the full lam)."""
+    world = make_world(office(3, seed=14, height=40, width=40), EnvConfig())
+    walls = _Fixed(lambda b, r, c: 1.0)
+    pl = PriorPlanner(walls, world, 10.0, refresh=3, trust="skill")
+    state, seen = reset(world)
+    lower = MemoryField(world, state, "free")
+    t = 0
+    while not bool(state.done.all()):
+        a = pl.view(state).action
+        scored = ~torch.isnan(pl.skill())
+        assert bool((pl.trust[scored] == 0).all()) and bool((pl.trust[~scored] == 1).all())
+        live = ~state.done & scored
+        assert torch.equal(a[live], lower.naive_actions(state)[live]), t
+        state, seen = step(world, state, a)
+        lower.update(seen)
+        t += 1
+    assert bool(state.success.all()) and bool((pl.skill() < 0).all())
+    assert t > 20  # the episodes are long enough to test something
+
+
+def test_twins_share_the_trust():
+    floors = office(2, seed=15, height=40, width=40)
+    world = make_world(floors + floors, EnvConfig())
+    model = _model(8)
+    shared = PriorPlanner(model, world, 10.0, refresh=3, trust="skill")
+    each = PriorPlanner(model, world, 10.0, refresh=3, trust="skill", share=False)
+    state, _ = reset(world)
+    for _ in range(20):
+        a, b = shared.view(state), each.view(state)
+        assert torch.equal(a.action, b.action) and torch.equal(shared.trust, each.trust)
+        state, _ = step(world, state, a.action)

@@ -339,7 +339,8 @@ class TrainConfig:
         if self.predicates not in LEARNED_PRESETS:
             return None
         p = self.prior
-        return {"channels": p.channels, "lam": p.lam, "refresh": p.refresh, "reach": p.reach, "price": p.price}
+        return {"channels": p.channels, "lam": p.lam, "refresh": p.refresh, "reach": p.reach, "price": p.price,
+                "trust": p.trust}
 
     def predicate_set(self, shape: tuple[int, int]):
         """The run's predicate set (preset ``predicates``, radius ``env.radius``, the ``[prior]``

@@ -46,6 +46,10 @@ class PriorConfig:
         reach: cells along each direction that the ``prior.occupied[...]`` predicates average.
         price: how the planner prices an unknown cell from ``q`` (:data:`torchnav.policy.prior.PRICES`):
             ``"absolute"`` ``1 + lam * q``, ``"excess"`` ``1 + lam * max(0, q - qbar)``.
+        trust: how far the planner trusts the prior (:data:`torchnav.policy.prior.TRUSTS`): ``"always"``,
+            or ``"skill"``: ``lam`` times a factor in [0, 1] from the prior's Brier skill on the cells
+            the robot has revealed so far (0 where it predicts them no better than the robot's own
+            obstacle rate: the planner is then ``pi_0``).
         load: a run folder or checkpoint whose trained prior to reuse instead of training one (its
             ``[prior]`` network settings must match); "" trains.
     """
@@ -62,6 +66,7 @@ class PriorConfig:
     refresh: int = 8
     reach: int = 5
     price: str = "absolute"
+    trust: str = "always"
     load: str = ""
 
     def __post_init__(self):
@@ -77,6 +82,8 @@ class PriorConfig:
             raise ConfigError("lam", f"must be a number >= 0, got {self.lam!r}")
         if self.price not in ("absolute", "excess"):
             raise ConfigError("price", f"must be 'absolute' or 'excess', got {self.price!r}")
+        if self.trust not in ("always", "skill"):
+            raise ConfigError("trust", f"must be 'always' or 'skill', got {self.trust!r}")
 
 
 @dataclass

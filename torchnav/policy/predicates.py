@@ -68,7 +68,7 @@ from torch import nn
 from torchnav.errors import ConfigError
 from torchnav.policy import predicate_kernels
 from torchnav.policy.observation import Observation
-from torchnav.policy.prior import OccupancyPrior, PriorPlanner, check_planner
+from torchnav.policy.prior import OccupancyPrior, PriorPlanner, check_planner, prior_rollout
 from torchnav.world.headings import ACTIONS, DC, DR, HEADINGS, heading_steps, left_of, right_of
 
 __all__ = [
@@ -549,10 +549,11 @@ class Prior(Family):
     family_name = "prior"
     needs_prior = True
 
-    def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5, price: str = "absolute"):
+    def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5, price: str = "absolute",
+                 trust: str = "always"):
         super().__init__()
-        check_planner(lam, refresh, price)
-        self.price = price
+        check_planner(lam, refresh, price, trust)
+        self.price, self.trust = price, trust
         if isinstance(reach, bool) or not isinstance(reach, int) or reach < 1:
             raise ConfigError("prior.reach", f"must be an integer >= 1, got {reach!r}")
         self.model = OccupancyPrior(channels)
@@ -561,7 +562,13 @@ class Prior(Family):
 
     def planner(self, world):
         """A :class:`~torchnav.policy.prior.PriorPlanner` for the robots of ``world``."""
-        return PriorPlanner(self.model, world, self.lam, self.refresh, self.price)
+        return PriorPlanner(self.model, world, self.lam, self.refresh, self.price, trust=self.trust)
+
+    def rollout(self, world, record: bool = False, guard: bool = True, stats: dict | None = None):
+        """The learned planner alone on every robot of ``world``, with this family's settings
+        (:func:`~torchnav.policy.prior.prior_rollout`): ``(state, trajectory [T + 1, B, 3] or None)``."""
+        return prior_rollout(world, self.model, self.lam, self.refresh, record=record, guard=guard, stats=stats,
+                             price=self.price, trust=self.trust)
 
     def forward(self, obs: Observation) -> torch.Tensor:
         """``[B, 6] float32``."""
@@ -589,6 +596,8 @@ class Prior(Family):
                "refresh": self.refresh, "reach": self.reach}
         if self.price != "absolute":  # recorded only when set: specs saved before the option stay valid
             out["price"] = self.price
+        if self.trust != "always":
+            out["trust"] = self.trust
         return out
 
 
@@ -791,7 +800,7 @@ def prior_settings(spec: dict) -> dict | None:
     predicate set's ``spec``, or None when it has no learned family."""
     for fam in spec.get("families", []):
         if fam.get("family") == "prior":
-            return {k: fam[k] for k in ("channels", "lam", "refresh", "reach", "price") if k in fam}
+            return {k: fam[k] for k in ("channels", "lam", "refresh", "reach", "price", "trust") if k in fam}
     return None
 
 

@@ -186,12 +186,24 @@ class PriorView:
 #: not learned, where its ``q`` is flat, the planner stays near ``pi_0``)
 PRICES = ("absolute", "excess")
 
+#: how far the planner trusts its prior: ``"always"`` prices with ``lam`` as given; ``"skill"`` with
+#: ``lam * trust``, ``trust`` in [0, 1] the prior's skill on what the robot has seen so far
+#: (:meth:`PriorPlanner.skill`): on a floor whose layout the prior predicts worse than the robot's own
+#: occupancy rate would, the planner becomes ``pi_0``
+TRUSTS = ("always", "skill")
 
-def check_planner(lam, refresh, price="absolute"):
+#: the skill (``1 - Brier(q) / Brier(base rate)`` over the revealed cells) at which ``"skill"`` trust is
+#: full; below it the trust falls linearly to 0 at skill 0
+FULL_SKILL = 0.05
+
+
+def check_planner(lam, refresh, price="absolute", trust="always"):
     if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0 <= lam < 1e6:
         raise ConfigError("prior.lam", f"must be a number >= 0, got {lam!r}")
     if price not in PRICES:
         raise ConfigError("prior.price", f"must be one of {list(PRICES)}, got {price!r}")
+    if trust not in TRUSTS:
+        raise ConfigError("prior.trust", f"must be one of {list(TRUSTS)}, got {trust!r}")
     if isinstance(refresh, bool) or not isinstance(refresh, int) or refresh < 1:
         raise ConfigError("prior.refresh", f"must be an integer >= 1, got {refresh!r}")
 
@@ -242,12 +254,17 @@ class PriorPlanner:
     situation (:class:`Twins`: the same floor and, so far, the same states, as the pools of a batch are
     until their policies part) are computed once; the results are the same as computing each
     (``share=False`` computes each robot: tested equal).
+
+    ``trust="skill"`` scales ``lam`` per robot by how well the prior has predicted the cells the robot
+    has revealed so far (:meth:`skill`, updated at each refresh; ``trust [B] float32`` the factor in
+    use). Only the robot's memory and the planner's own past ``q`` enter it.
     """
 
     def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 8, price: str = "absolute",
-                 share: bool = True):
-        check_planner(lam, refresh, price)
+                 share: bool = True, trust: str = "always"):
+        check_planner(lam, refresh, price, trust)
         self.model, self.world, self.lam, self.refresh, self.price = model, world, float(lam), int(refresh), price
+        self.trust_mode = trust
         self.goals = np.ascontiguousarray(world.goal.cpu().numpy().astype(np.int64))
         self.t = 0
         self.q = None
@@ -262,6 +279,43 @@ class PriorPlanner:
         self._last = None
         self.twins = Twins(self.world, self.share)
 
+    @property
+    def trust(self) -> torch.Tensor:
+        """``[B] float32`` the factor on ``lam`` in use for each robot (all 1 with ``trust="always"``)."""
+        B, dev = self.world.batch_size, self.world.device
+        if self.trust_mode == "always" or self.q is None:
+            return torch.ones(B, dtype=torch.float32, device=dev)
+        return self._trust
+
+    def skill(self) -> torch.Tensor:
+        """``[B] float32`` the prior's Brier skill so far: ``1 - S_q / S_0`` over the cells revealed
+        since the planner's first refresh, each scored at the refresh after it was revealed against the
+        ``q`` of the refresh before (``S_q``, the sum of ``(q - y)^2`` with ``y = 1`` for an obstacle)
+        and against the robot's own obstacle rate over its known cells at that refresh (``S_0``). NaN
+        where nothing has been revealed yet."""
+        if self.q is None or self.trust_mode == "always":
+            raise RuntimeError("the skill is kept with trust='skill', from the first view on")
+        return torch.where(self._s0 > 0, 1 - self._sq / self._s0.clamp(min=1e-12),
+                           torch.full_like(self._s0, float("nan"))).to(torch.float32)
+
+    def _score(self, mem) -> None:
+        """Add the cells revealed since the last refresh to the skill's sums (``mem [B, H, W]``, the
+        memory now) and set the trust from them."""
+        if self._seen is None:
+            self._sq = torch.zeros(mem.shape[0], dtype=torch.float64, device=mem.device)
+            self._s0 = torch.zeros_like(self._sq)
+            self._trust = torch.ones(mem.shape[0], dtype=torch.float32, device=mem.device)
+        else:
+            new = (self._seen == 0) & (mem != 0) & self._inside
+            y = (mem > 0).to(torch.float32)
+            self._sq += ((self.q - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
+            self._s0 += ((self._rate[:, None, None] - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
+            skill = 1 - self._sq / self._s0.clamp(min=1e-12)
+            self._trust = torch.where(self._s0 > 0, (skill / FULL_SKILL).clamp(0, 1), 1.0).to(torch.float32)
+        known = (mem != 0) & self._inside
+        self._rate = ((mem > 0) & self._inside).sum((1, 2)) / known.sum((1, 2)).clamp(min=1)
+        self._seen = mem.clone()
+
     def _refresh(self, state) -> None:
         """Re-run the network for the robots still going (a finished robot keeps its last ``q``)."""
         was = self.model.training
@@ -269,6 +323,10 @@ class PriorPlanner:
         alive = ~state.done
         reps = torch.from_numpy(self.twins.is_rep).to(alive.device)
         live = (alive & reps).nonzero()[:, 0]  # computed; the twins copy (below)
+        if self.trust_mode == "skill":
+            if self.q is None:
+                self._seen, self._inside = None, ~self.world.outside()
+            self._score(state.memory)  # with the q of the last refresh, before it is replaced
         if self.q is None:
             self.q = torch.zeros(state.memory.shape, dtype=torch.float32, device=state.memory.device)
             self._cost = np.empty(tuple(state.memory.shape), dtype=np.int32)
@@ -284,6 +342,8 @@ class PriorPlanner:
                 unk = mem == 0
                 qbar = (q * unk).sum((1, 2)) / unk.sum((1, 2)).clamp(min=1)
                 price = (q - qbar[:, None, None]).clamp(min=0)
+            if self.trust_mode == "skill":
+                price = self._trust[live, None, None] * price
             cost = (u + torch.round(u * self.lam * price)).to(torch.int32).cpu().numpy()
             rows = live.cpu().numpy()
             self._cost[rows] = cost
@@ -321,7 +381,7 @@ class PriorPlanner:
 
 
 def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int = 8, record: bool = False,
-                  guard: bool = True, stats: dict | None = None, price: str = "absolute"):
+                  guard: bool = True, stats: dict | None = None, price: str = "absolute", trust: str = "always"):
     """Run the learned planner alone on every robot of ``world`` until all are done, with the policy's
     loop guard (:class:`~torchnav.policy.guard.LoopGuard`; ``guard=False`` without: ``q`` changes at each
     refresh, so the plan can, rarely, send the robot back to a state it left with the same memory).
@@ -329,10 +389,11 @@ def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int 
     Returns ``(state, trajectory)`` like :func:`torchnav.world.planning.naive_rollout`:
     ``trajectory [T + 1, B, 3] int64`` rows ``(row, col, heading)`` when ``record``, else None.
     ``stats`` (a dict, optional) receives ``"deviations" [B]`` (steps where pi_L's action differed from
-    pi_0's) and ``"fallbacks" [B]`` (steps where the guard took pi_0's), as for a gene pool.
+    pi_0's) and ``"fallbacks" [B]`` (steps where the guard took pi_0's), as for a gene pool, and
+    ``"trust" [B]`` (the planner's factor on ``lam`` at the end, see :class:`PriorPlanner`).
     """
     state, seen = reset(world)
-    planner = PriorPlanner(model, world, lam, refresh, price)
+    planner = PriorPlanner(model, world, lam, refresh, price, trust=trust)
     lower = MemoryField(world, state, "free")
     lg = LoopGuard(*world.occupied.shape, world.device) if guard else None
     dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)
@@ -352,5 +413,5 @@ def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int 
         if record:
             traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
     if stats is not None:
-        stats["deviations"], stats["fallbacks"] = dev, fell
+        stats["deviations"], stats["fallbacks"], stats["trust"] = dev, fell, planner.trust
     return state, (torch.stack(traj) if record else None)
