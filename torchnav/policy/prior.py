@@ -10,7 +10,9 @@ cheapest path to the goal on the memory map, but entering an unknown cell costs 
 of 1 (known free cells and turns cost 1, known obstacles cannot be entered). Every unknown cell keeps
 a finite cost, so a path exists on the memory map wherever ``pi_0`` has one; with the policy's loop
 guard (:mod:`torchnav.policy.guard`) the robot arrives wherever ``pi_0`` does (tested on edited floors).
-``lam = 0`` is ``pi_0`` exactly (tested).
+``lam = 0`` is ``pi_0`` exactly (tested). With ``trust="skill"`` the planner prices with ``lam`` times its
+trust in the prior, from the prior's Brier skill on the cells the robot has revealed so far (0 where it
+predicts them no better than the robot's own obstacle rate: the planner is then ``pi_0``).
 
 Costs are integers in units of 1/:data:`~torchnav.world.kernels.UNIT` (``q`` rounded to that grid)
 so that the search is Dial's bucket queue (:func:`torchnav.world.kernels.weighted_actions`). The
