@@ -186,7 +186,9 @@ def cmd_naive(args) -> int:
     total, chunks = _domain_chunks(args)
     if fam is not None:
         results = _planner_results(chunks, total, config, args.device, fam)
-        price = f"1 + {fam.lam:g} q" if fam.trust == "always" else f"1 + {fam.lam:g} trust q, trust from the prior's skill so far"
+        occ = "q" if fam.price == "absolute" else "max(0, q - qbar)"
+        price = (f"1 + {fam.lam:g} {occ}" if fam.trust == "always"
+                 else f"1 + {fam.lam:g} trust {occ}, trust from the prior's skill so far")
         title = (f"learned planner pi_L of {args.prior} (unknown cells cost {price}), "
                  f"vision={config.vision}, r={config.radius:g}")
     elif args.unknown_cost is not None and args.unknown_cost != 1:
