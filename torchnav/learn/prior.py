@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from torchnav.errors import ConfigError
-from torchnav.policy.prior import OccupancyPrior, PriorPlanner
+from torchnav.policy.prior import PRICES, TRUSTS, OccupancyPrior, PriorPlanner
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.planning import MemoryField
 from torchnav.world.sets import DomainsConfig
@@ -80,10 +80,9 @@ class PriorConfig:
             raise ConfigError("lr", f"must be a number in (0, 1), got {self.lr!r}")
         if isinstance(self.lam, bool) or not isinstance(self.lam, (int, float)) or not 0 <= self.lam < 1e6:
             raise ConfigError("lam", f"must be a number >= 0, got {self.lam!r}")
-        if self.price not in ("absolute", "excess"):
-            raise ConfigError("price", f"must be 'absolute' or 'excess', got {self.price!r}")
-        if self.trust not in ("always", "skill"):
-            raise ConfigError("trust", f"must be 'always' or 'skill', got {self.trust!r}")
+        for name, allowed in (("price", PRICES), ("trust", TRUSTS)):  # the planner's own lists
+            if getattr(self, name) not in allowed:
+                raise ConfigError(name, f"must be one of {list(allowed)}, got {getattr(self, name)!r}")
 
 
 @dataclass
