@@ -4,6 +4,7 @@ bound of the module docstring, and the guard never changes pi_0 itself."""
 from __future__ import annotations
 
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -351,11 +352,36 @@ def test_the_batched_guard_matches_a_python_reference(seed):
 
 def test_reset_rows_forgets_only_those_robots():
     g = LoopGuard(3, 4, 5)
-    g.visited[:, 1, 2, 3] = True
+    at = SimpleNamespace(pos=torch.tensor([[1, 2]] * 3), heading=torch.tensor([3, 3, 3]), done=torch.zeros(3, dtype=torch.bool))
+    g.mark(at)
+    assert g.check(at).tolist() == [True, True, True] and int(g.visited.sum()) == 3
     g.reset_rows(torch.tensor([1]))
-    assert g.visited[:, 1, 2, 3].tolist() == [True, False, True]
+    assert g.visited[:, 1, 2, 3].tolist() == [True, False, True] and g.check(at).tolist() == [True, False, True]
+    g.reset_rows(torch.tensor([True, False, False]))
+    assert g.check(at).tolist() == [False, False, True]
+    g.mark(at)
+    assert g.check(at).tolist() == [True, True, True]
     g.reset()
-    assert not bool(g.visited.any())
+    assert not bool(g.visited.any()) and not bool(g.check(at).any())
+
+
+def test_a_memory_change_forgets_the_visits_for_good():
+    """A visit before a change of the robot's memory never counts again (the stamps are versioned); one
+    after it does; robots whose memory did not change keep theirs; finished robots never fall back."""
+    g = LoopGuard(2, 3, 3)
+    a = SimpleNamespace(pos=torch.tensor([[0, 0], [2, 1]]), heading=torch.tensor([0, 2]), done=torch.zeros(2, dtype=torch.bool))
+    b = SimpleNamespace(pos=torch.tensor([[1, 1], [1, 1]]), heading=torch.tensor([1, 1]), done=torch.zeros(2, dtype=torch.bool))
+    g.mark(a)
+    g.update(SimpleNamespace(new_occupied=torch.tensor([[False, True], [False, False]]), new_free=torch.zeros(2, 2, dtype=torch.bool)))
+    assert g.check(a).tolist() == [False, True]
+    g.mark(b)
+    for _ in range(3):  # more changes of robot 0 only
+        g.update(SimpleNamespace(new_occupied=torch.zeros(2, 2, dtype=torch.bool), new_free=torch.tensor([[True, False], [False, False]])))
+    assert g.check(a).tolist() == [False, True] and g.check(b).tolist() == [False, True]
+    g.mark(a)
+    assert g.check(a).tolist() == [True, True]
+    assert g.visited.sum((1, 2, 3)).tolist() == [1, 2]
+    assert g.check(SimpleNamespace(pos=a.pos, heading=a.heading, done=torch.tensor([True, False]))).tolist() == [False, True]
 
 
 # --------------------------------------------------------------------- (e) pi_0 is left unchanged

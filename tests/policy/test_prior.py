@@ -403,13 +403,24 @@ def test_a_prior_worse_than_the_base_rate_makes_the_planner_pi0():
 
 
 def test_twins_share_the_trust():
+    """The skill and trust of robots computed once per group equal those computed robot by robot, also
+    after a copy leaves its group and after robots finish (scored on their representative, copied)."""
     floors = office(2, seed=15, height=40, width=40)
     world = make_world(floors + floors, EnvConfig())
     model = _model(8)
     shared = PriorPlanner(model, world, 10.0, refresh=3, trust="skill")
     each = PriorPlanner(model, world, 10.0, refresh=3, trust="skill", share=False)
     state, _ = reset(world)
-    for _ in range(20):
+    g = torch.Generator().manual_seed(1)
+    same = lambda x, y: torch.equal(torch.nan_to_num(x, nan=-7.0), torch.nan_to_num(y, nan=-7.0))  # noqa: E731
+    t = 0
+    while not bool(state.done.all()) and t < 400:
         a, b = shared.view(state), each.view(state)
-        assert torch.equal(a.action, b.action) and torch.equal(shared.trust, each.trust)
-        state, _ = step(world, state, a.action)
+        assert torch.equal(a.action, b.action) and torch.equal(shared.trust, each.trust), t
+        assert same(shared.skill(), each.skill()), t
+        actions = a.action.clone()
+        if 4 <= t < 12:  # the second copy of floor 0 wanders off for a while
+            actions[2] = int(torch.randint(0, 3, (1,), generator=g))
+        state, _ = step(world, state, actions)
+        t += 1
+    assert shared.twins.rep[2] == 2 and shared.twins.rep[3] == 1 and bool(state.done.all())

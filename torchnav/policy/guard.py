@@ -47,29 +47,44 @@ class LoopGuard:
     """For ``B`` robots on ``H x W`` maps, the states each has been in since its memory last changed.
 
     Attributes:
-        visited: ``[B, H, W, 4] bool`` state ``(row, col, heading)`` of robot ``b`` was visited (and
-            decided) since robot ``b``'s memory last changed.
+        visited: ``[B, H, W, 4] bool`` (read-only, computed) state ``(row, col, heading)`` of robot ``b``
+            was visited (and decided) since robot ``b``'s memory last changed.
 
     Use per step: :meth:`apply` (before the world steps; it marks the current state) and :meth:`update`
     with the step's :class:`~torchnav.world.env.Seen` record (after it). :meth:`check` and :meth:`mark`
     are the two halves of :meth:`apply`, for a caller that may decide twice in one state.
+
+    Stored as stamps, so that forgetting costs ``O(B)``, not ``O(B H W)``: robot ``b``'s memory has a
+    version ``[B] int32`` that a change of its memory raises by one, a visit writes the version into the
+    state's stamp ``[B, H, W, 4] int32``, and a state counts as visited when its stamp equals the
+    robot's version (versions only grow, so a stale stamp never matches again).
     """
 
     def __init__(self, B: int, H: int, W: int, device="cpu"):
-        self.visited = torch.zeros(B, H, W, 4, dtype=torch.bool, device=device)
-        self._robots = torch.arange(B, device=self.visited.device)
+        self._stamp = torch.zeros(B, H, W, 4, dtype=torch.int32, device=device)
+        self._version = torch.ones(B, dtype=torch.int32, device=self._stamp.device)
+        self._robots = torch.arange(B, device=self._stamp.device)
 
     @property
     def device(self) -> torch.device:
-        return self.visited.device
+        return self._stamp.device
+
+    @property
+    def visited(self) -> torch.Tensor:
+        """``[B, H, W, 4] bool`` the states visited since each robot's memory last changed (a new tensor)."""
+        return self._stamp == self._version[:, None, None, None]
 
     def reset(self) -> None:
         """Forget every robot's visits (new episodes)."""
-        self.visited.zero_()
+        self._stamp.zero_()
+        self._version.fill_(1)
 
     def reset_rows(self, rows: torch.Tensor) -> None:
         """Forget the visits of the robots ``rows [k] int64`` (or ``[B] bool``): their episodes restarted."""
-        self.visited[rows.to(self.device)] = False
+        rows = rows.to(self.device)
+        if rows.dtype != torch.bool:
+            rows = torch.zeros_like(self._version, dtype=torch.bool).index_fill_(0, rows, True)
+        self._version += rows.to(torch.int32)
 
     def _index(self, state):
         pos = state.pos.to(self.device)
@@ -77,11 +92,11 @@ class LoopGuard:
 
     def check(self, state) -> torch.Tensor:
         """``[B] bool`` the running robots (not ``state.done``) whose current state is already visited."""
-        return self.visited[self._index(state)] & ~state.done.to(self.device)
+        return (self._stamp[self._index(state)] == self._version) & ~state.done.to(self.device)
 
     def mark(self, state) -> None:
         """Mark every robot's current state as visited."""
-        self.visited[self._index(state)] = True
+        self._stamp[self._index(state)] = self._version
 
     def apply(self, state, actions: torch.Tensor, naive: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(actions [B], fell_back [B] bool)``: ``actions [B]`` with pi_0's action ``naive [B]`` where the
@@ -96,4 +111,4 @@ class LoopGuard:
         """After a step: robots whose observation revealed a cell (``seen.new_occupied | seen.new_free``
         over ``V``, ``[B, V] bool``) have a new memory, so their visits are forgotten."""
         changed = (seen.new_occupied | seen.new_free).any(-1).to(self.device)
-        self.visited &= ~changed[:, None, None, None]
+        self._version += changed.to(torch.int32)

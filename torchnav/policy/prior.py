@@ -302,20 +302,37 @@ class PriorPlanner:
 
     def _score(self, mem) -> None:
         """Add the cells revealed since the last refresh to the skill's sums (``mem [B, H, W]``, the
-        memory now) and set the trust from them."""
+        memory now) and set the trust from them. Computed for each group's representative (finished or
+        not: a robot that arrived since the last refresh still has its last cells scored) and copied to
+        its twins, whose memory and ``q`` are the representative's."""
+        B, dev = mem.shape[0], mem.device
         if self._seen is None:
-            self._sq = torch.zeros(mem.shape[0], dtype=torch.float64, device=mem.device)
+            self._sq = torch.zeros(B, dtype=torch.float64, device=dev)
             self._s0 = torch.zeros_like(self._sq)
-            self._trust = torch.ones(mem.shape[0], dtype=torch.float32, device=mem.device)
+            self._trust = torch.ones(B, dtype=torch.float32, device=dev)
+            self._rate = torch.zeros(B, dtype=torch.float32, device=dev)
+            self._seen = torch.zeros_like(mem)
+            first = True
         else:
-            new = (self._seen == 0) & (mem != 0) & self._inside
-            y = (mem > 0).to(torch.float32)
-            self._sq += ((self.q - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
-            self._s0 += ((self._rate[:, None, None] - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
-            skill = 1 - self._sq / self._s0.clamp(min=1e-12)
-            self._trust = torch.where(self._s0 > 0, (skill / FULL_SKILL).clamp(0, 1), 1.0).to(torch.float32)
-        known = (mem != 0) & self._inside
-        self._rate = ((mem > 0) & self._inside).sum((1, 2)) / known.sum((1, 2)).clamp(min=1)
+            first = False
+        reps = torch.from_numpy(self.twins.is_rep).to(dev)
+        rows = reps.nonzero()[:, 0]
+        m, inside = mem[rows], self._inside[rows]
+        if not first:
+            new = (self._seen[rows] == 0) & (m != 0) & inside
+            y = (m > 0).to(torch.float32)
+            sq = self._sq[rows] + ((self.q[rows] - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
+            s0 = self._s0[rows] + ((self._rate[rows, None, None] - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
+            skill = 1 - sq / s0.clamp(min=1e-12)
+            trust = torch.where(s0 > 0, (skill / FULL_SKILL).clamp(0, 1), 1.0).to(torch.float32)
+            self._sq[rows], self._s0[rows], self._trust[rows] = sq, s0, trust
+        known = (m != 0) & inside
+        self._rate[rows] = ((m > 0) & inside).sum((1, 2)) / known.sum((1, 2)).clamp(min=1)
+        others = (~reps).nonzero()[:, 0]
+        if len(others):
+            of = torch.from_numpy(self.twins.rep).to(dev)[others]
+            for t in (self._sq, self._s0, self._trust, self._rate):
+                t[others] = t[of]
         self._seen = mem.clone()
 
     def _refresh(self, state) -> None:
