@@ -255,3 +255,56 @@ def test_deviations_count_the_steps_that_leave_the_naive_action():
         turns += int(((obs.naive != 0) & ~ro.state.done).sum())
         ro.advance(actions)
     assert turns > 0 and int(st.deviations[0]) == turns
+
+
+# ------------------------------------------------------------------------------------ elitist runs
+def _sabotage(pool, p: int):
+    """Pool ``p``'s genes each take the next action (forward -> left -> right -> forward): the robot circles."""
+    action = pool.action.clone()
+    action[p] = (action[p] + 1) % 3
+    return replace(pool, action=action)
+
+
+@pytest.mark.parametrize("elitist", [True, False])
+def test_an_elitist_run_sends_a_pool_that_got_worse_back_to_its_best(tmp_path, elitist):
+    """Generation 0 is evaluated (its frozen pool becomes the best); then pool 0 is broken by hand. With
+    ``elitist`` the next frozen evaluation finds it worse and puts back, bit for bit, the best pool of
+    generation 0 (pool 1 keeps its own, which was not worse); without, the broken pool goes on. The
+    checkpoint and TensorBoard record the revert."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    pools = (PoolSpec("supervised", "supervised"), PoolSpec("retrospective", "retrospective"))
+    cfg = replace(tiny(2, pools=pools), frozen_every=1, eval_every=0, elitist=elitist)
+    tr = Trainer(cfg, tmp_path / "run")
+    tr.train_generation()
+    best0 = tr.best_pool
+    tr.pool = _sabotage(tr.pool, 0)
+    m = tr.train_generation()
+    s, r = m["pools"]["supervised"], m["pools"]["retrospective"]
+    assert s["frozen"]["mean_cost"] > s["best"]["mean_cost"] and s["best"]["generation"] == 0
+    fields_ = ("alpha", "action", "weight", "age", "alive", "active")
+    if elitist:
+        assert s["reverted"] is True and r["reverted"] == (r["frozen"]["mean_cost"] > r["best"]["mean_cost"])
+        for k in fields_:
+            assert torch.equal(getattr(tr.pool, k)[0], getattr(best0, k)[0]), k
+        assert torch.equal(load_checkpoint(tmp_path / "run" / "checkpoint.pt")["pool"]["action"][0], best0.action[0])
+        tr.logger.flush()
+        ea = EventAccumulator(str(tmp_path / "run"))
+        ea.Reload()
+        assert [e.value for e in ea.Scalars("frozen/reverted/supervised")] == [0.0, 1.0]
+        again = tr.evaluate(tr.train_domains)["supervised"]["summary"]["mean_cost"]
+        assert again == s["best"]["mean_cost"]
+    else:
+        assert "reverted" not in s
+        assert not torch.equal(tr.pool.action[0], best0.action[0])
+
+
+def test_elitist_needs_frozen_evaluations_and_no_covering():
+    with pytest.raises(ConfigError, match="elitist: needs frozen_every"):
+        replace(tiny(), frozen_every=0, elitist=True)
+    with pytest.raises(ConfigError, match=r"elitist: cannot be combined with \[learn.cover\]"):
+        replace(tiny(), elitist=True, learn=replace(tiny().learn, cover=CoverConfig()))
+    with pytest.raises(ConfigError, match="elitist: must be true or false"):
+        replace(tiny(), elitist=1)
+    with pytest.raises(ConfigError, match="elitist: expected bool"):
+        from_dict({"elitist": "yes"})

@@ -288,6 +288,12 @@ class TrainConfig:
         frozen_every: evaluation of the frozen pool on the training domains every k generations (0 =
             never; default 5, as eval_every); the trainer keeps the best frozen pool so far (``torchnav eval RUN
             --best``). Choose ``generations`` a multiple of both so that the last pool is evaluated.
+        elitist: at each frozen evaluation, a pool whose frozen training cost is above its best so far
+            goes back to that best pool (genes, weights, ages and zones) and learns on from there: a
+            generation's credit and GA changes are kept only where they do not make the frozen pool
+            worse on the training domains (selection of whole pools over the genes' own). The GA's random
+            state is not rewound, so the next generations try other changes. Needs ``frozen_every > 0``;
+            not with the covering learner (its ledger has no snapshot to go back to). Off by default.
         paths_every: log a PNG of a few paths every k generations (0 = never).
         env, train_domains, heldout_domains, learn, pools: the sub-records.
         tune: the gradient tuner's settings (``torchnav tune``; :class:`~torchnav.learn.gradient.TuneConfig`).
@@ -304,6 +310,7 @@ class TrainConfig:
     device: str = "cpu"
     eval_every: int = 5
     frozen_every: int = 5
+    elitist: bool = False
     paths_every: int = 10
     env: EnvConfig = field(default_factory=EnvConfig)
     train_domains: DomainsConfig = field(default_factory=DomainsConfig)
@@ -320,6 +327,13 @@ class TrainConfig:
             v = getattr(self, f)
             if not isinstance(v, int) or v < 0:
                 raise ConfigError(f, f"must be an integer >= 0, got {v!r}")
+        if not isinstance(self.elitist, bool):
+            raise ConfigError("elitist", f"must be true or false, got {self.elitist!r}")
+        if self.elitist and not self.frozen_every:
+            raise ConfigError("elitist", "needs frozen_every > 0 (it acts at the frozen evaluations)")
+        if self.elitist and self.learn.cover is not None:
+            raise ConfigError("elitist", "cannot be combined with [learn.cover] (the covering ledger has no snapshot "
+                              "to go back to)")
         if not self.pools:
             raise ConfigError("pools", "need at least one pool")
         names = [p.name for p in self.pools]

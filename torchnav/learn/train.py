@@ -300,9 +300,10 @@ class Trainer:
 
     def evaluate_frozen(self, metrics: dict) -> dict | None:
         """The frozen pool (as checkpointed: no learning, weights and zones fixed) on the training domains
-        every ``frozen_every`` generations (the best one kept) and on the held-out domains every
-        ``eval_every`` (one batch when both are due; a resumed run evaluates at the same generations).
-        Adds ``frozen``, ``best`` and ``heldout`` to ``metrics``; returns the paths of the first 3
+        every ``frozen_every`` generations (the best one kept; with ``elitist``, a pool worse than its
+        best goes back to it: ``reverted``) and on the held-out domains every ``eval_every`` (one batch
+        when both are due; a resumed run evaluates at the same generations). Adds ``frozen``, ``best``,
+        ``reverted`` (with ``elitist``) and ``heldout`` to ``metrics``; returns the paths of the first 3
         training domains when the paths figure is due in the same batch, else None."""
         cfg, g, D = self.cfg, self.generation, len(self.train_domains)
         do_frozen = bool(cfg.frozen_every) and (g + 1) % cfg.frozen_every == 0
@@ -319,6 +320,10 @@ class Trainer:
                 m["frozen"] = dict(summarize(rs[:D]), costs=[r["cost"] for r in rs[:D]])
                 self._keep_if_best(p, m["frozen"])
                 m["best"] = dict(self.best[p])
+                if cfg.elitist:
+                    m["reverted"] = m["frozen"]["mean_cost"] > self.best[p]["mean_cost"]
+                    if m["reverted"]:  # back to the best pool: this pool's changes since then made it worse
+                        self.pool = set_pool_slice(self.pool, p, self.best_pool)
             if do_held:
                 m["heldout"] = summarize(rs[D:] if do_frozen else rs)
         if not record:
