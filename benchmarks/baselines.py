@@ -33,8 +33,11 @@ METHODS = ("naive", "cautious", "lcs", "tune", "ppo", "dagger", "evo", "xcsf")
 
 def _summary(res) -> dict:
     s = res["summary"]
-    return {"mean_cost": round(s["mean_cost"], 3), "std_cost": round(s["std_cost"], 3),
-            "success_rate": round(s["success_rate"], 3)}
+    out = {"mean_cost": round(s["mean_cost"], 3), "std_cost": round(s["std_cost"], 3),
+           "success_rate": round(s["success_rate"], 3)}
+    if "deviation_rate" in res:  # the share of steps off pi_0's action
+        out["deviation_rate"] = round(res["deviation_rate"], 3)
+    return out
 
 
 def _window_rows(policy, sets, opts) -> dict:

@@ -23,8 +23,26 @@ def test_evaluate_policy_of_the_naive_action_is_the_naive_planner():
     world = make_world(DOMS)
     state, _ = naive_rollout(world)
     want = domain_results(world, state)
-    got = evaluate_policy(lambda o: o["naive"], DOMS, OPTS)["domains"]
+    res = evaluate_policy(lambda o: o["naive"], DOMS, OPTS)
+    got = res["domains"]
+    assert [r.pop("deviations") for r in got] == [0, 0, 0] and res["deviation_rate"] == 0
     assert got == want
+
+
+def test_evaluate_policy_counts_the_steps_off_pi_0():
+    """Robot 0 takes one action other than pi_0's, at its first step, then follows pi_0: 1 deviation."""
+    t = [0]
+
+    def policy(obs):
+        a = np.asarray(obs["naive"]).copy()
+        if t[0] == 0:
+            a[0] = (a[0] + 1) % 3
+        t[0] += 1
+        return a
+
+    res = evaluate_policy(policy, DOMS, OPTS)
+    assert [r["deviations"] for r in res["domains"]] == [1, 0, 0]
+    assert res["deviation_rate"] == 1 / sum(r["length"] for r in res["domains"])
 
 
 def test_the_expert_has_zero_true_map_regret():
@@ -62,10 +80,10 @@ def test_the_evo_zero_solution_is_pi0_and_fitness_is_per_pool():
 
     pset = predicate_set("paper", 30, 30)
     space = AlphaSpace(pset, extra_per_action=2)
-    naive = evaluate_policy(lambda o: o["naive"], DOMS, OPTS)["domains"]
+    naive = evaluate_policy(lambda o: o["naive"], DOMS, OPTS)["domains"]  # with "deviations": all 0
     x = torch.zeros(1, space.length)
     zero = evaluate_pools(pset, space.pools(x), DOMS)[0]
-    assert [d.pop("deviations") for d in zero["domains"]] == [0] * len(DOMS) and zero["deviation_rate"] == 0.0
+    assert [d["deviations"] for d in zero["domains"]] == [0] * len(DOMS) and zero["deviation_rate"] == 0.0
     assert [d.pop("fallbacks") for d in zero["domains"]] == [0] * len(DOMS)  # the loop guard never acts on pi_0
     assert zero["domains"] == naive
     xs = torch.randn(3, space.length, generator=torch.Generator().manual_seed(0))

@@ -24,7 +24,10 @@ def env_options(env_config, window: int = 5) -> dict:
 
 
 def evaluate_policy(policy, domains: list, options: dict, device="cpu") -> dict:
-    """Run ``policy`` once in every domain (one robot each, all as one batch): ``{"summary", "domains"}``.
+    """Run ``policy`` once in every domain (one robot each, all as one batch): ``{"summary", "domains",
+    "deviation_rate"}``, each domain record with ``"deviations"`` (the steps on which the policy's action
+    differed from pi_0's, the observation's ``naive``) as for a gene pool
+    (:func:`~torchnav.policy.rollout.evaluate_pools`), and ``deviation_rate`` their share of all steps.
 
     ``options`` are :class:`NavVectorEnv` keyword options (vision, radius, cap_factor, window, ...).
     """
@@ -35,14 +38,18 @@ def evaluate_policy(policy, domains: list, options: dict, device="cpu") -> dict:
     obs, _ = env.reset(options={"domains": np.arange(D)})
     done = np.zeros(D, dtype=bool)
     rows = [None] * D
+    deviations = np.zeros(D, dtype=np.int64)
     while not done.all():
-        obs, _, term, trunc, info = env.step(np.asarray(policy(obs), dtype=np.int64))
+        actions = np.asarray(policy(obs), dtype=np.int64)
+        deviations += (actions != np.asarray(obs["naive"])) & ~done
+        obs, _, term, trunc, info = env.step(actions)
         for b in np.flatnonzero((term | trunc) & ~done):
             rows[b] = {"name": domains[b].name, "pstar": int(info["pstar"][b]),
                        "length": int(round(info["cost"][b] * info["pstar"][b])), "cost": float(info["cost"][b]),
-                       "success": bool(term[b])}
+                       "success": bool(term[b]), "deviations": int(deviations[b])}
             done[b] = True
-    return {"summary": summarize(rows), "domains": rows}
+    rate = sum(r["deviations"] for r in rows) / max(1, sum(r["length"] for r in rows))
+    return {"summary": summarize(rows), "domains": rows, "deviation_rate": rate}
 
 
 @dataclass
