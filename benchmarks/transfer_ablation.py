@@ -11,8 +11,8 @@ learned planner alone:
 * ``learned predicates removed``: each pool with the ``prior`` family's columns of every alpha zeroed
   (the planner seeds then never vote; the pool falls back on pi_0 and the heuristic genes);
 * with ``--retrain``, runs trained again from the same prior (``prior.load``, so only the LCS differs):
-  ``credit off`` (``learn.beta = 0``: the weights never move) and ``GA off`` (no new, mutated or crossed
-  genes: only the seeds).
+  ``credit off`` (``learn.beta = 0``: the weights never move), ``GA off`` (no new, mutated or crossed
+  genes: only the seeds) and, for an ``elitist`` run, ``elitist off`` (no pool goes back to its best).
 
 Prints one JSON object. ``python benchmarks/transfer_ablation.py --run runs/transfer [--retrain] [--n 200]``
 """
@@ -72,7 +72,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--run", default="runs/transfer")
     ap.add_argument("--n", type=int, default=None, help="held-out floors (default: the run's own, 200)")
-    ap.add_argument("--retrain", action="store_true", help="also train the credit-off and GA-off variants")
+    ap.add_argument("--retrain", action="store_true", help="also train the credit-off, GA-off (and elitist-off) variants")
     ap.add_argument("--seed", type=int, default=0, help="the randomised weights' seed")
     ap.add_argument("--real", nargs="*", default=[], help="map files or folders: also the real-map rows "
                     "(naive, the planner with both prices, the pools), each map evaluated as given")
@@ -127,6 +127,8 @@ def main():
             "GA off": dataclasses.replace(base, learn=dataclasses.replace(lc, n_new=0, n_mutate=0, n_crossover=0,
                                                                           n_action_mutate=0)),
         }
+        if cfg.elitist:
+            variants["elitist off"] = dataclasses.replace(base, elitist=False)
         for tag, vcfg in variants.items():
             t0 = time.perf_counter()
             tr = Trainer(vcfg, None, log=False)
