@@ -492,6 +492,8 @@ def test_transfer_run_trains_its_prior_and_eval_shows_the_learned_planner(tmp_pa
     assert "training the occupancy prior on 3 floors" in r.stdout and "prior ready" in r.stdout
     r = run("eval", "runs/tr", "--heldout", cwd=tmp_path)
     assert "the learned planner pi_L alone" in r.stdout and "pool supervised" in r.stdout
+    # the title names the run's own rules (transfer.toml: the excess price, trust from the skill)
+    assert "(unknown cells cost 1 + 10 trust max(0, q - qbar), trust from the prior's skill so far)" in r.stdout
     r = run("eval", "runs/tr", "--heldout", "--json", cwd=tmp_path)
     pools = {p["name"]: p for p in json.loads(r.stdout)["pools"]}
     assert {"supervised", "retrospective", "learned planner"} <= set(pools)
@@ -523,3 +525,12 @@ def test_help_imports_neither_torch_nor_numba():
     out = subprocess.run([sys.executable, "-c", code.format(argvs=argvs)], capture_output=True, text=True, cwd=REPO,
                          check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_the_train_line_marks_a_pool_sent_back_to_its_best():
+    from torchnav.cli import _costs_line
+
+    pools = {"a": {"mean_cost": 1.5, "frozen": {"mean_cost": 1.7}, "best": {"generation": 3}, "reverted": True},
+             "b": {"mean_cost": 1.25, "frozen": {"mean_cost": 1.2}, "best": {"generation": 5}, "reverted": False},
+             "c": {"mean_cost": 2.0, "heldout": {"mean_cost": 1.9}}}
+    assert _costs_line(pools) == "a 1.500 f1.700 <g3  b 1.250 f1.200  c 2.000 h1.900"

@@ -161,6 +161,14 @@ def _planner_results(chunks, total, config, device, family):
     return results
 
 
+def _planner_price(fam) -> str:
+    """What an unknown cell costs the learned planner of ``fam`` (its ``lam``, price and trust rules), in words."""
+    occ = "q" if fam.price == "absolute" else "max(0, q - qbar)"
+    if fam.trust == "always":
+        return f"1 + {fam.lam:g} {occ}"
+    return f"1 + {fam.lam:g} trust {occ}, trust from the prior's skill so far"
+
+
 def _prior_family(target: Path):
     """The trained ``prior`` family of a run folder or checkpoint (``torchnav naive --prior RUN``)."""
     from torchnav.errors import ConfigError
@@ -186,10 +194,7 @@ def cmd_naive(args) -> int:
     total, chunks = _domain_chunks(args)
     if fam is not None:
         results = _planner_results(chunks, total, config, args.device, fam)
-        occ = "q" if fam.price == "absolute" else "max(0, q - qbar)"
-        price = (f"1 + {fam.lam:g} {occ}" if fam.trust == "always"
-                 else f"1 + {fam.lam:g} trust {occ}, trust from the prior's skill so far")
-        title = (f"learned planner pi_L of {args.prior} (unknown cells cost {price}), "
+        title = (f"learned planner pi_L of {args.prior} (unknown cells cost {_planner_price(fam)}), "
                  f"vision={config.vision}, r={config.radius:g}")
     elif args.unknown_cost is not None and args.unknown_cost != 1:
         from torchnav.world.env import make_world
@@ -405,7 +410,7 @@ def _eval_run(args, target: Path) -> int:
                       "generation": run.generation, "domains": planner, "summary": summarize(planner),
                       "deviation_rate": rate})
     _print_pools(args, pools, naive, run.cfg.env.cap_factor, lambda pl: (
-        f"the learned planner pi_L alone (unknown cells cost 1 + {fam.lam:g} q)" if pl.get("kind") == "planner" else
+        f"the learned planner pi_L alone (unknown cells cost {_planner_price(fam)})" if pl.get("kind") == "planner" else
         f"pool {pl['name']} ({pl['potential']}), {'best frozen pool, after ' if pl['best'] else ''}{what} {pl['generation']}"))
     return 0
 
@@ -787,7 +792,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(replans every step, ~2 ms per robot-step)")
     p.add_argument("--prior", default=None, metavar="RUN",
                    help="the learned planner pi_L of a run trained with a [prior] table (e.g. runs/transfer): "
-                        "unknown cells cost 1 + lam * q, q its network's predicted occupancy")
+                        "unknown cells priced by its network's predicted occupancy q, with the run's lam, price and "
+                        "trust rules ([prior])")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=cmd_naive)
 
