@@ -94,18 +94,28 @@ def test_same_seed_same_training_curve():
     assert strip(h1) == strip(h2)
 
 
-def test_resume_equals_uninterrupted(tmp_path):
-    full = Trainer(tiny(3), tmp_path / "full", log=False)
+@pytest.mark.parametrize("elitist", [False, True])
+def test_resume_equals_uninterrupted(tmp_path, elitist):
+    """Also for an elitist run evaluated every generation, whose pools go back to their best (heavy new
+    genes, action mutations): the best pool is in the checkpoint."""
+    def heavy(n):
+        c = tiny(n)
+        return replace(c, frozen_every=1, elitist=True, learn=replace(c.learn, w0=5.0, n_action_mutate=2))
+
+    cfg = heavy if elitist else tiny
+    full = Trainer(cfg(3), tmp_path / "full", log=False)
     full.train()
-    part = Trainer(tiny(2), tmp_path / "part", log=False)
+    part = Trainer(cfg(2), tmp_path / "part", log=False)
     part.train()
-    resumed = Trainer.resume(tmp_path / "part", tiny(3), log=False)
+    resumed = Trainer.resume(tmp_path / "part", cfg(3), log=False)
     assert resumed.generation == 2
     resumed.train()
     for k in ("alpha", "weight", "age", "alive", "active", "action"):
         assert torch.equal(getattr(full.pool, k), getattr(resumed.pool, k)), k
     strip = lambda h: [m["pools"] for m in h]  # noqa: E731
     assert strip(full.history) == strip(resumed.history)
+    if elitist:  # generation 1 sent pools back; generation 2 (the resumed one) too
+        assert [[v["reverted"] for v in m["pools"].values()] for m in full.history][1:] == [[True, True, False], [True, True, True]]
 
 
 def test_tensorboard_events_are_written_and_readable(tmp_path):
