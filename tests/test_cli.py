@@ -532,5 +532,6 @@ def test_the_train_line_marks_a_pool_sent_back_to_its_best():
 
     pools = {"a": {"mean_cost": 1.5, "frozen": {"mean_cost": 1.7}, "best": {"generation": 3}, "reverted": True},
              "b": {"mean_cost": 1.25, "frozen": {"mean_cost": 1.2}, "best": {"generation": 5}, "reverted": False},
-             "c": {"mean_cost": 2.0, "heldout": {"mean_cost": 1.9}}}
-    assert _costs_line(pools) == "a 1.500 f1.700 <g3  b 1.250 f1.200  c 2.000 h1.900"
+             "c": {"mean_cost": 2.0, "heldout": {"mean_cost": 1.9}},
+             "d": {"mean_cost": 1.0, "frozen": {"mean_cost": 1.1}, "best": {"generation": -1}, "reverted": True}}
+    assert _costs_line(pools) == "a 1.500 f1.700 <g3  b 1.250 f1.200  c 2.000 h1.900  d 1.000 f1.100 <start"

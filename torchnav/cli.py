@@ -541,13 +541,14 @@ def _interrupted(args, run_dir: Path) -> int:
 
 def _costs_line(pools: dict) -> str:
     """Per pool: the learning episodes' mean C, then ``f`` the frozen pool's on the training domains
-    (``<`` after it: worse than its best, so an ``elitist`` run sent it back to the best of generation
-    ``g``) and ``h`` on the held-out domains when they were evaluated this generation."""
+    (``<`` after it: worse than its best, so an ``elitist`` run sent it back to the best, of generation
+    ``g`` or the initial pool, ``<start``) and ``h`` on the held-out domains when they were evaluated this generation."""
     parts = []
     for k, v in pools.items():
         frozen = f" f{v['frozen']['mean_cost']:.3f}" if "frozen" in v else ""
         if v.get("reverted"):
-            frozen += f" <g{v['best']['generation']}"
+            g = v["best"]["generation"]
+            frozen += " <start" if g < 0 else f" <g{g}"
         held = f" h{v['heldout']['mean_cost']:.3f}" if "heldout" in v else ""
         parts.append(f"{k} {v['mean_cost']:.3f}{frozen}{held}")
     return "  ".join(parts)

@@ -114,8 +114,13 @@ def test_resume_equals_uninterrupted(tmp_path, elitist):
         assert torch.equal(getattr(full.pool, k), getattr(resumed.pool, k)), k
     strip = lambda h: [m["pools"] for m in h]  # noqa: E731
     assert strip(full.history) == strip(resumed.history)
-    if elitist:  # generation 1 sent pools back; generation 2 (the resumed one) too
-        assert [[v["reverted"] for v in m["pools"].values()] for m in full.history][1:] == [[True, True, False], [True, True, True]]
+    if elitist:  # pools were sent back, in the resumed generation too; none ends worse than it began
+        reverted = [[v["reverted"] for v in m["pools"].values()] for m in full.history]
+        assert any(reverted[1]) and any(reverted[2])
+        start = full.history[0]["pools"]
+        final = full.evaluate(full.train_domains)
+        for name, r in final.items():
+            assert r["summary"]["mean_cost"] <= start[name]["start"]["mean_cost"]
 
 
 def test_tensorboard_events_are_written_and_readable(tmp_path):
@@ -291,7 +296,7 @@ def test_an_elitist_run_sends_a_pool_that_got_worse_back_to_its_best(tmp_path, e
     tr.pool = _sabotage(tr.pool, 0)
     m = tr.train_generation()
     s, r = m["pools"]["supervised"], m["pools"]["retrospective"]
-    assert s["frozen"]["mean_cost"] > s["best"]["mean_cost"] and s["best"]["generation"] == 0
+    assert s["frozen"]["mean_cost"] > s["best"]["mean_cost"] and s["best"]["generation"] in (-1, 0)
     fields_ = ("alpha", "action", "weight", "age", "alive", "active")
     if elitist:
         assert s["reverted"] is True and r["reverted"] == (r["frozen"]["mean_cost"] > r["best"]["mean_cost"])
@@ -302,10 +307,12 @@ def test_an_elitist_run_sends_a_pool_that_got_worse_back_to_its_best(tmp_path, e
         ea = EventAccumulator(str(tmp_path / "run"))
         ea.Reload()
         assert [e.value for e in ea.Scalars("frozen/reverted/supervised")] == [0.0, 1.0]
+        start = tr.history[0]["pools"]["supervised"]["start"]  # the initial pool, evaluated first
+        assert [e.value for e in ea.Scalars("frozen/start/supervised")] == [pytest.approx(start["mean_cost"])]
         again = tr.evaluate(tr.train_domains)["supervised"]["summary"]["mean_cost"]
         assert again == s["best"]["mean_cost"]
     else:
-        assert "reverted" not in s
+        assert "reverted" not in s and "start" not in tr.history[0]["pools"]["supervised"]
         assert not torch.equal(tr.pool.action[0], best0.action[0])
 
 

@@ -289,7 +289,8 @@ class TrainConfig:
             never; default 5, as eval_every); the trainer keeps the best frozen pool so far (``torchnav eval RUN
             --best``). Choose ``generations`` a multiple of both so that the last pool is evaluated.
         elitist: at each frozen evaluation, a pool whose frozen training cost is above its best so far
-            goes back to that best pool (genes, weights, ages and zones) and learns on from there: a
+            (the initial pool, evaluated before the first generation, included) goes back to that best
+            pool (genes, weights, ages and zones) and learns on from there: a
             generation's credit and GA changes are kept only where they do not make the frozen pool
             worse on the training domains (selection of whole pools over the genes' own). The GA's random
             state is not rewound, so the next generations try other changes. Needs ``frozen_every > 0``;

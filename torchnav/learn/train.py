@@ -207,9 +207,13 @@ class Trainer:
         covering genes), its metrics, the genetic operators, the frozen evaluations due, logging and the
         checkpoint. Returns the generation's metrics (also appended to :attr:`history`)."""
         self.fit_prior()
+        start = self.evaluate_start() if self.cfg.elitist and self.best_pool is None else None
         t0 = time.perf_counter()
         gen = self.run_episodes()
         metrics = self.generation_metrics(gen, time.perf_counter() - t0)
+        if start is not None:
+            for name, r in start.items():
+                metrics["pools"][name]["start"] = r
         self.pool, _ = evolve(self.pool, self.cfg.learn, self.generator, self.allowed)
         paths = self.evaluate_frozen(metrics)
         self.log(metrics, paths)
@@ -330,6 +334,19 @@ class Trainer:
             return None
         n = min(3, D)
         return {k: {"domains": r["domains"][:n], "trajectory": r["trajectory"][:, :n]} for k, r in res.items()}
+
+    def evaluate_start(self) -> dict:
+        """An ``elitist`` run's first step: the initial pool, frozen, on the training domains, kept as every
+        pool's best (``generation`` -1), so that no pool can end worse there than it began. Returns
+        ``{pool name: summary}`` (recorded as ``start`` in generation 0's metrics)."""
+        res = self.evaluate(self.train_domains)
+        out = {}
+        for p, spec in enumerate(self.cfg.pools):
+            s = res[spec.name]["summary"]
+            self.best[p] = {"generation": -1, "mean_cost": s["mean_cost"], "success_rate": s["success_rate"]}
+            out[spec.name] = dict(s)
+        self.best_pool = self.pool
+        return out
 
     def _keep_if_best(self, p: int, frozen: dict) -> None:
         b = self.best[p]

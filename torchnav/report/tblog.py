@@ -8,7 +8,7 @@ Only the trainer calls this module; library code returns metric dicts. Tags are 
 ``heldout/mean/<pool>``, ``heldout/success/<pool>`` (the frozen pool on the held-out domains),
 ``frozen/mean/<pool>``, ``frozen/success/<pool>``, ``frozen/best/<pool>`` (the frozen pool on the
 training domains, and the best so far), ``frozen/reverted/<pool>`` (1 where an ``elitist`` run sent the
-pool back to its best), ``keyed/covering_genes/<pool>``,
+pool back to its best), ``frozen/start/<pool>`` (an ``elitist`` run's initial pool, logged at step 0), ``keyed/covering_genes/<pool>``,
 ``keyed/covered/<pool>``, ``keyed/cover_skipped/<pool>`` (and ``cover_looped``, ``cover_accepted``, ``cover_rejected``), ``perf/robot_steps_per_s``; text ``config`` and ``genes/<pool>``;
 image ``paths/<pool>``.
 """
@@ -85,6 +85,8 @@ class RunLogger:
                 w.add_scalar(f"frozen/mean/{name}", s["frozen"]["mean_cost"], g)
                 w.add_scalar(f"frozen/success/{name}", s["frozen"]["success_rate"], g)
                 w.add_scalar(f"frozen/best/{name}", s["best"]["mean_cost"], g)
+            if "start" in s:
+                w.add_scalar(f"frozen/start/{name}", s["start"]["mean_cost"], g)
             if "reverted" in s:
                 w.add_scalar(f"frozen/reverted/{name}", float(s["reverted"]), g)
             for key in ("covering_genes", "covered", "cover_skipped", "cover_looped", "cover_accepted", "cover_rejected"):
