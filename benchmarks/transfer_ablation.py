@@ -134,8 +134,13 @@ def main():
             tr = Trainer(vcfg, None, log=False)
             tr.train()
             train_s = time.perf_counter() - t0
-            for r in pools_rows(f" / {tag}", pset, tr.pool, doms, cfg, naive, planner):
+            for r, spec in zip(pools_rows(f" / {tag}", pset, tr.pool, doms, cfg, naive, planner), cfg.pools):
                 r["train_seconds"] = round(train_s, 1)
+                # the frozen evaluations on the training floors: (generation, mean C, sent back to the best)
+                r["frozen"] = [(m["generation"], round(m["pools"][spec.name]["frozen"]["mean_cost"], 4),
+                                m["pools"][spec.name].get("reverted")) for m in tr.history if "frozen" in m["pools"][spec.name]]
+                if "start" in tr.history[0]["pools"][spec.name]:
+                    r["frozen_start"] = round(tr.history[0]["pools"][spec.name]["start"]["mean_cost"], 4)
                 rows.append(r)
     real_rows = []
     if args.real:
