@@ -41,7 +41,7 @@ def _one_trial_sweep(tmp_path) -> list[str]:
 
 def _tiny_transfer_run(tmp_path) -> list[str]:
     """Train a tiny configs/transfer.toml run into ``tmp_path`` and return the ablation's arguments."""
-    small = ["generations=1", "frozen_every=0", "paths_every=0", "train_domains.n=2", "heldout_domains.n=2",
+    small = ["generations=1", "frozen_every=1", "paths_every=0", "train_domains.n=2", "heldout_domains.n=2",
              "prior.domains.n=2", "prior.epochs=1", "prior.channels=4"]
     small += [f"{t}.{k}=30" for t in ("train_domains", "heldout_domains", "prior.domains") for k in ("height", "width")]
     cmd = [sys.executable, "-m", "torchnav", "train", "--config", "transfer", "--name", "t"]
