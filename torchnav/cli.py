@@ -205,18 +205,27 @@ def cmd_naive(args) -> int:
         with _bar(total, "cautious", "map") as bar:
             for doms in chunks:
                 world = make_world(doms, config, args.device)
-                state, _ = cautious_rollout(world, args.unknown_cost)
-                results += domain_results(world, state)
+                stats: dict = {}
+                state, _ = cautious_rollout(world, args.unknown_cost, stats=stats)
+                rows = domain_results(world, state)
+                for r, d in zip(rows, stats["deviations"].tolist()):
+                    r["deviations"] = int(d)
+                results += rows
                 bar.update(len(doms))
         title = f"cautious planner (unknown cells cost {args.unknown_cost:g}), vision={config.vision}, r={config.radius:g}"
     else:
         results = _naive_results(chunks, total, config, args.device)
         title = f"naive planner pi_0, vision={config.vision}, r={config.radius:g}"
     summary = summarize(results)
+    out = {"domains": results, "summary": summary}
+    if results and "deviations" in results[0]:  # the cautious and learned planners: steps off pi_0's action
+        out["deviation_rate"] = sum(r["deviations"] for r in results) / max(1, sum(r["length"] for r in results))
     if args.json:
-        print(json.dumps({"domains": results, "summary": summary}, indent=2))
+        print(json.dumps(out, indent=2))
     else:
         print(format_table(results, summary, title=title, cap_factor=config.cap_factor))
+        if "deviation_rate" in out:
+            print(f"deviating from pi_0: {100 * out['deviation_rate']:.1f}% of the steps")
     return 0
 
 

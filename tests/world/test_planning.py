@@ -295,8 +295,10 @@ def test_cautious_planner_with_unit_cost_is_pi0():
 
     world = make_world(office(n=4, seed=2, height=40, width=40), EnvConfig())
     s1, t1 = naive_rollout(world, record=True)
-    s2, t2 = cautious_rollout(world, 1.0, record=True)
+    stats: dict = {}
+    s2, t2 = cautious_rollout(world, 1.0, record=True, stats=stats)
     assert torch.equal(t1, t2) and torch.equal(s1.steps, s2.steps) and bool(s2.success.all())
+    assert stats["deviations"].tolist() == [0] * 4
 
 
 @pytest.mark.parametrize("k, radius", [(2.0, 2), (3.5, 2), (3.5, 0.5)])
@@ -306,20 +308,49 @@ def test_cautious_planner_matches_a_plain_dijkstra(rng, k, radius):
 
     doms = [random_domain(rng, 9, 11, 0.25, name=f"r{i}") for i in range(3)]
     world = make_world(doms, EnvConfig(radius=radius))
-    state, traj = cautious_rollout(world, k, record=True)
+    stats: dict = {}
+    state, traj = cautious_rollout(world, k, record=True, stats=stats)
     # at radius 0.5 a blocked forward reveals nothing (the wall ahead stays unknown), so any planner can
     # loop until the cap; with the cells around the robot in view every robot arrives
     assert bool(state.success.all()) or radius < 1
     # replay: at every step the action taken is the reference planner's on the memory of that step
+    # and the deviations are the steps where it differs from pi_0's (the same reference at unit cost)
     st, _ = reset(world)
+    off = [0] * world.batch_size
     for t in range(traj.shape[0] - 1):
         want = torch.zeros(world.batch_size, dtype=torch.int64)
         for b in range(world.batch_size):
             if not st.done[b]:
                 r, c = st.pos[b].tolist()
-                want[b] = _py_cautious_action(st.memory[b].tolist(), world.goal[b].tolist(), r, c, int(st.heading[b]), k)
+                mem, goal, h = st.memory[b].tolist(), world.goal[b].tolist(), int(st.heading[b])
+                want[b] = _py_cautious_action(mem, goal, r, c, h, k)
+                off[b] += int(want[b]) != _py_cautious_action(mem, goal, r, c, h, 1.0)
         st, _ = step(world, st, want)
         assert torch.equal(torch.cat([st.pos, st.heading[:, None]], 1), traj[t + 1])
+    assert stats["deviations"].tolist() == off
+
+
+def test_cautious_planner_counts_its_steps_off_pi_0():
+    """On office floors the cautious planner leaves pi_0's action; ``stats["deviations"]`` counts those
+    steps, as the plain reference at cost ``k`` against the same at unit cost (pi_0) does."""
+    from torchnav.world.office import office
+    from torchnav.world.planning import cautious_rollout
+
+    world = make_world(office(n=2, seed=3, height=30, width=30), EnvConfig())
+    stats: dict = {}
+    _, traj = cautious_rollout(world, 3.0, record=True, stats=stats)
+    st, _ = reset(world)
+    off = [0, 0]
+    for t in range(traj.shape[0] - 1):
+        want = torch.zeros(2, dtype=torch.int64)
+        for b in range(2):
+            if not st.done[b]:
+                r, c = st.pos[b].tolist()
+                mem, goal, h = st.memory[b].tolist(), world.goal[b].tolist(), int(st.heading[b])
+                want[b] = _py_cautious_action(mem, goal, r, c, h, 3.0)
+                off[b] += int(want[b]) != _py_cautious_action(mem, goal, r, c, h, 1.0)
+        st, _ = step(world, st, want)
+    assert stats["deviations"].tolist() == off and sum(off) > 0
 
 
 def test_cautious_planner_enters_an_unknown_goal_at_unit_cost():

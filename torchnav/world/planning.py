@@ -157,7 +157,7 @@ def naive_rollout(world: World, record: bool = False, engine: str = "fused"):
     return state, (torch.stack(traj) if record else None)
 
 
-def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = False):
+def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = False, stats: dict | None = None):
     """Run the *cautious* planner on every robot of ``world``: like pi_0 it takes the first action of a
     cheapest path on the memory map, but entering an unknown cell costs ``unknown_cost`` (a known
     free cell and a turn cost 1). ``unknown_cost = 1`` is pi_0 exactly (tested); larger values prefer
@@ -166,7 +166,8 @@ def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = Fal
     It replans from scratch at every step (a Dijkstra per robot and step, robots in parallel:
     :func:`torchnav.world.kernels.cautious_actions`), about 2 ms per robot-step on a 100 x 100 map, so it is
     an evaluation tool, not a hot-loop one. Returns ``(state, trajectory [T + 1, B, 3] or None)`` like
-    :func:`naive_rollout`.
+    :func:`naive_rollout`. ``stats`` (a dict, optional) receives ``"deviations" [B] int64``: each robot's
+    steps on which the cautious action differed from pi_0's on the same memory (as for a gene pool).
     """
     if (isinstance(unknown_cost, bool) or not isinstance(unknown_cost, (int, float))
             or not 0 < unknown_cost < float("inf")):
@@ -175,13 +176,22 @@ def cautious_rollout(world: World, unknown_cost: float = 2.0, record: bool = Fal
     goals = world.goal.cpu().numpy().astype(np.int64)
     out = np.zeros(world.batch_size, dtype=np.int64)
     traj = [torch.cat([state.pos, state.heading[:, None]], dim=1)] if record else None
+    lower = MemoryField(world, state, "free") if stats is not None else None
+    dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)
     while not bool(state.done.all()):
         out[:] = 0
         kernels.cautious_actions(np.ascontiguousarray(state.memory.cpu().numpy()), state.pos.cpu().numpy(),
                                  state.heading.cpu().numpy(), goals, (~state.done).cpu().numpy(), float(unknown_cost), out)
-        state, _ = step(world, state, torch.from_numpy(out.copy()).to(state.pos.device))
+        a = torch.from_numpy(out.copy()).to(state.pos.device)
+        if lower is not None:
+            dev += ((a != lower.naive_actions(state).to(a.device)) & ~state.done.to(a.device)).to(dev.device)
+        state, seen = step(world, state, a)
+        if lower is not None:
+            lower.update(seen)
         if record:
             traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
+    if stats is not None:
+        stats["deviations"] = dev
     return state, (torch.stack(traj) if record else None)
 
 
