@@ -551,7 +551,8 @@ def _interrupted(args, run_dir: Path) -> int:
 def _costs_line(pools: dict) -> str:
     """Per pool: the learning episodes' mean C, then ``f`` the frozen pool's on the training domains
     (``<`` after it: worse than its best, so an ``elitist`` run sent it back to the best, of generation
-    ``g`` or the initial pool, ``<start``) and ``h`` on the held-out domains when they were evaluated this generation."""
+    ``g`` or the initial pool, ``<start``) and ``h`` on the held-out domains when they were evaluated
+    this generation."""
     parts = []
     for k, v in pools.items():
         frozen = f" f{v['frozen']['mean_cost']:.3f}" if "frozen" in v else ""
