@@ -81,10 +81,7 @@ class LoopGuard:
 
     def reset_rows(self, rows: torch.Tensor) -> None:
         """Forget the visits of the robots ``rows [k] int64`` (or ``[B] bool``): their episodes restarted."""
-        rows = rows.to(self.device)
-        if rows.dtype != torch.bool:
-            rows = torch.zeros_like(self._version, dtype=torch.bool).index_fill_(0, rows, True)
-        self._version += rows.to(torch.int32)
+        self._version[rows.to(self.device)] += 1
 
     def _index(self, state):
         pos = state.pos.to(self.device)

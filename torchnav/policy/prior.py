@@ -306,15 +306,12 @@ class PriorPlanner:
         not: a robot that arrived since the last refresh still has its last cells scored) and copied to
         its twins, whose memory and ``q`` are the representative's."""
         B, dev = mem.shape[0], mem.device
-        if self._seen is None:
+        first = self._seen is None
+        if first:
             self._sq = torch.zeros(B, dtype=torch.float64, device=dev)
             self._s0 = torch.zeros_like(self._sq)
             self._trust = torch.ones(B, dtype=torch.float32, device=dev)
             self._rate = torch.zeros(B, dtype=torch.float32, device=dev)
-            self._seen = torch.zeros_like(mem)
-            first = True
-        else:
-            first = False
         reps = torch.from_numpy(self.twins.is_rep).to(dev)
         rows = reps.nonzero()[:, 0]
         m, inside = mem[rows], self._inside[rows]
