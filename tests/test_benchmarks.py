@@ -28,6 +28,7 @@ TINY = {
     "scale.py": ["--sizes", "20", "100", "--naive-batches", "2", "4", "--train-batches", "3", "--floors", "2",
                  "--budget-gib", "0.00028"],
     "sweep.py": None,  # needs Ray: a one-trial sweep, written in the test
+    "step_profile.py": ["--set", "train_domains.n=2", "--set", "train_domains.height=30", "--set", "train_domains.width=30"],
 }
 
 
@@ -74,6 +75,12 @@ def test_benchmark_runs_and_prints_json(script, tmp_path):
         assert all(cases[k]["robot_steps_per_s"] > 0 and cases[k]["peak_mib"] > 0 for k in cases if k[1] == 20)
         assert all("over the budget" in cases[k]["skipped"] for k in cases if k[1] == 100)
         assert set(out["marginal_kib_per_robot"]) == {"naive@20"}
+    if script == "step_profile.py":  # every phase timed and counted, the total their sum
+        for key in ("ms_per_step", "torch_calls_per_step"):
+            phases = {k: v for k, v in out[key].items() if k != "total"}
+            assert len(phases) == 8 and all(v >= 0 for v in phases.values())
+            assert out[key]["total"] == pytest.approx(sum(phases.values()), abs=0.05 * len(phases))  # each rounded
+        assert out["torch_calls_per_step"]["decide"] > 0 and out["batch_steps"] > 0
 
 
 @pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="this machine has CUDA: benchmarks/gpu.sh runs for real")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
 
+import numpy as np
 import torch
 
 from torchnav.errors import ConfigError
@@ -102,25 +103,30 @@ def add_covers(keyed: KeyedGenes, ledger: CoverLedger, cover: CoverConfig, propo
     slot; else the new one is skipped. Returns ``(keyed, ledger, added, skipped_full)``."""
     if not proposals:
         return keyed, ledger, 0, 0
-    g_t = {k: getattr(keyed, k).clone() for k in ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active")}
-    l_t = {k: getattr(ledger, k).clone() for k in ("hits", "hit_age", "domain", "test_gen", "accepted")}
+    # the loop is scalar and branchy: it runs on host (numpy) copies, one slot at a time, and the
+    # blocks go back to the pool's device at the end (the same result as on tensors, without a torch
+    # call per field and proposal)
+    gk = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active")
+    lk = ("hits", "hit_age", "domain", "test_gen", "accepted")
+    g_t = {k: getattr(keyed, k).cpu().numpy().copy() for k in gk}
+    l_t = {k: getattr(ledger, k).cpu().numpy().copy() for k in lk}
     tabu = {p: set(ledger.tabu[p][ledger.tabu[p] >= 0].tolist()) for p in {x.pool for x in proposals}}
     added = full = 0
     for x in proposals:
         p = x.pool
-        alive, key = g_t["alive"][p], g_t["key"][p]
-        if bool((alive & (key == x.code)).any()) or cover_tag(x.code, x.action) in tabu[p]:
+        alive, key = g_t["alive"][p], g_t["key"][p]  # views: written through below
+        if (alive & (key == x.code)).any() or cover_tag(x.code, x.action) in tabu[p]:
             continue
-        free = torch.nonzero(~alive).flatten()
+        free = np.flatnonzero(~alive)
         if not len(free):  # evict the gene idle longest
-            idle = torch.where(alive, g_t["age"][p] - l_t["hit_age"][p], torch.full_like(key, -1))
-            g = int(idle.argmax())
+            idle = np.where(alive, g_t["age"][p] - l_t["hit_age"][p], -1)
+            g = int(idle.argmax())  # the first maximum, as torch's
             if int(idle[g]) >= min_idle:
                 gone = alive & (key == key[g])
-                g_t["alive"][p] &= ~gone
+                alive &= ~gone
                 g_t["active"][p] &= ~gone
-                g_t["key"][p] = torch.where(gone, -1, key)
-                free = torch.nonzero(~g_t["alive"][p]).flatten()
+                key[gone] = -1
+                free = np.flatnonzero(~alive)
         if not len(free):
             full += 1
             continue
@@ -131,7 +137,10 @@ def add_covers(keyed: KeyedGenes, ledger: CoverLedger, cover: CoverConfig, propo
         for k, v in (("hits", 0), ("hit_age", 0), ("domain", x.domain), ("test_gen", test_gen), ("accepted", False)):
             l_t[k][p, g] = v
         added += 1
-    return replace(keyed, **g_t), replace(ledger, **l_t), added, full
+    dev = keyed.key.device
+    back = lambda a: torch.from_numpy(a).to(dev)  # noqa: E731
+    return (replace(keyed, **{k: back(v) for k, v in g_t.items()}), replace(ledger, **{k: back(v) for k, v in l_t.items()}),
+            added, full)
 
 
 def accept_covers(keyed: KeyedGenes, ledger: CoverLedger, generation: int, lengths: dict, best_len: torch.Tensor):
@@ -177,10 +186,16 @@ def frozen_zone(keyed: KeyedGenes, ledger: CoverLedger) -> torch.Tensor:
 
 def is_proposable(keyed: KeyedGenes, ledger: CoverLedger, p: int, code: int, action: int) -> bool:
     """Whether :func:`add_covers` would take ``(code, action)`` in pool ``p``: no live gene with that key
-    and not tabu."""
-    if bool((keyed.alive[p] & (keyed.key[p] == code)).any()):
-        return False
-    return not bool((ledger.tabu[p] == cover_tag(code, action)).any())
+    and not tabu. (Many questions of one pool: :func:`proposable_in`.)"""
+    return proposable_in(keyed, ledger, p)(code, action)
+
+
+def proposable_in(keyed: KeyedGenes, ledger: CoverLedger, p: int):
+    """:func:`is_proposable` for pool ``p`` as a function ``(code, action) -> bool`` of plain ints, on host
+    copies of the pool's keys and tabu list taken now (ask it before the block changes)."""
+    live = set(keyed.key[p][keyed.alive[p]].tolist())
+    tabu = set(ledger.tabu[p][ledger.tabu[p] >= 0].tolist())
+    return lambda code, action: int(code) not in live and cover_tag(code, action) not in tabu
 
 
 def hindsight_chain(offsets: torch.Tensor, goal, memory: torch.Tensor, dist: torch.Tensor, fingerprint: int, pos, head: int,
@@ -234,4 +249,4 @@ def seed_margin_alpha(alpha: torch.Tensor, names: list[str], margin: float) -> t
 
 
 __all__ = ["CoverLedger", "Proposal", "accept_covers", "add_covers", "cover_tag", "frozen_zone", "hindsight_chain",
-           "is_proposable", "seed_margin_alpha"]
+           "is_proposable", "proposable_in", "seed_margin_alpha"]

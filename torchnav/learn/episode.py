@@ -29,7 +29,7 @@ from dataclasses import dataclass, field, replace
 import torch
 
 from torchnav.learn.config import TrainConfig
-from torchnav.learn.covering import CoverLedger, Proposal, add_covers, frozen_zone, hindsight_chain, is_proposable
+from torchnav.learn.covering import CoverLedger, Proposal, add_covers, frozen_zone, hindsight_chain, proposable_in
 from torchnav.learn.credit import (
     StepBuffer, action_delta_cost, camp_shares, counterfactual_credit, credit, field_at, field_at3, max_shares,
     regret_and_best, vote_shares,
@@ -447,12 +447,15 @@ class LearningEpisode:
         limit = self.cfg.learn.cover.per_episode
         seen = {(x.pool, x.code) for x in self.proposals}
         out = []
+        if not len(robots):
+            return out
+        proposable = proposable_in(self.rollout.pool.keyed, self.ledger, p)
         for b, code, a in zip(robots.tolist(), codes.tolist(), best.tolist()):
             if limited and limit and int(self.n_proposed[b]) >= limit:
                 continue
             items = [(code, a)] + (chains.get(b, []) if chains else [])
             items = [(k, x) for k, x in items
-                     if (p, k) not in seen and is_proposable(self.rollout.pool.keyed, self.ledger, p, k, x)]
+                     if (p, k) not in seen and proposable(k, x)]
             if not items or items[0][0] != code:  # the proposal's own state must be new
                 continue
             self.n_proposed[b] += 1
