@@ -10,7 +10,10 @@ import torch
 
 from torchnav.errors import ConfigError
 from torchnav.learn.config import CoverConfig, DomainsConfig, LearnConfig, PoolSpec, TrainConfig
-from torchnav.learn.covering import CoverLedger, Proposal, accept_covers, add_covers, frozen_zone, seed_margin_alpha
+from torchnav.learn.covering import (
+    CoverLedger, Proposal, accept_covers, add_covers, cover_tag, frozen_zone, is_proposable, proposable_in,
+    seed_margin_alpha,
+)
 from torchnav.learn.credit import action_delta_cost, camp_shares, counterfactual_credit, regret_and_best, vote_shares
 from torchnav.learn.episode import learning_episode
 from torchnav.learn.train import Trainer
@@ -101,6 +104,25 @@ def test_keyed_conditions_by_hand():
     sl = replace(sl, hit_age=torch.tensor([[0, 8]]))  # idle 5 and 1 steps
     out, _, added, full = add_covers(aged, sl, CoverConfig(), [Proposal(0, 0, 3, 0)], min_idle=2)
     assert (added, full) == (1, 0) and out.key[0].tolist() == [3, 2]
+
+
+def test_proposable_is_what_add_covers_takes():
+    # pool 0: a live gene keyed 77 and a dead one keyed 80; (78, right) is tabu. Pool 1 is empty.
+    kg, ledger = _keyed(P=2)
+    kg, ledger, _, _ = add_covers(kg, ledger, CoverConfig(), [Proposal(0, 0, 77, 2), Proposal(0, 0, 80, 0)])
+    kg = replace(kg, alive=kg.alive & (kg.key != 80))
+    tabu = ledger.tabu.clone()
+    tabu[0, 0] = cover_tag(78, 2)
+    ledger = replace(ledger, tabu=tabu)
+    asks = [(77, 0), (77, 2), (78, 2), (78, 1), (80, 0), (81, 1)]
+    want = {0: [False, False, False, True, True, True], 1: [True] * 6}
+    for p in (0, 1):
+        ask = proposable_in(kg, ledger, p)
+        assert [ask(c, a) for c, a in asks] == want[p]
+        assert [is_proposable(kg, ledger, p, c, a) for c, a in asks] == want[p]
+        for (c, a), ok in zip(asks, want[p]):  # and add_covers agrees, one proposal at a time
+            _, _, added, _ = add_covers(kg, ledger, CoverConfig(), [Proposal(p, 0, c, a)])
+            assert added == int(ok), (p, c, a)
 
 
 def test_seed_margin_breaks_pi2s_tie_with_the_naive_seed():
