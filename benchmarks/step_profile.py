@@ -86,17 +86,18 @@ def run_episode(tr: Trainer, on_phase) -> tuple[int, int]:
     if tr._views is None and cut:
         from torchnav.policy.keys import view_hash_map
         tr._views = view_hash_map(tr.world)
-    ep = LearningEpisode(tr.world, tr.pset, tr.pool, tr.ledger, cfg, tr.generation,
+    ep = LearningEpisode(tr.world, tr.pset, tr.learner, cfg, tr.generation,
                          max_len=tr.best_len.reshape(-1) if cut else None, views=tr._views)
+    learner = ep.start
     while not ep.finished():
-        step = on_phase("decide", ep.decide)
+        step = on_phase("decide", lambda: ep.decide(learner))
         on_phase("guard_cycles", lambda: ep.guard_cycles(step))
         succ = on_phase("successors", lambda: ep.successors(step))
-        step = on_phase("cover_now", lambda: ep.cover_now(step, succ))
-        shares = on_phase("credit_shares", lambda: ep.credit_shares(step))
+        learner, step = on_phase("cover_now", lambda: ep.cover_now(learner, step, succ))
+        learner, shares = on_phase("credit_shares", lambda: ep.credit_shares(learner, step))
         on_phase("advance", lambda: ep.advance(step))
-        dw = on_phase("settle", lambda: ep.settle(step, succ, shares))
-        on_phase("update_genes", lambda: ep.update_genes(dw, step))
+        dw = on_phase("settle", lambda: ep.settle(learner, step, succ, shares))
+        learner = on_phase("update_genes", lambda: ep.update_genes(learner, dw, step))
     return ep.steps, int(ep.rollout.state.steps.sum())
 
 

@@ -16,9 +16,10 @@ from torchnav.learn.covering import (
 )
 from torchnav.learn.credit import action_delta_cost, camp_shares, counterfactual_credit, regret_and_best, vote_shares
 from torchnav.learn.episode import learning_episode
+from torchnav.learn.state import GeneStats, LearnerState
 from torchnav.learn.train import Trainer
 from torchnav.policy.fusion import fuse_vote
-from torchnav.policy.genes import empty_keyed, load_pool, save_pool
+from torchnav.policy.genes import empty_keyed, empty_pool, load_pool, save_pool
 from torchnav.policy.keys import mix64, origin_fingerprint, state_codes
 from torchnav.world.env import make_world, reset
 from torchnav.world.maps import parse_ascii
@@ -80,11 +81,23 @@ def _keyed(P=1, K=6, cols=("naive[forward]", "naive[left]", "naive[right]")):
     return empty_keyed(P, K, cols), CoverLedger.empty(P, K)
 
 
+def _add(kg, ledger, cover, proposals, age=None, **kw):
+    """:func:`add_covers` on a keyed block alone (a pool of one empty dense slot around it); ``age [P, K]``
+    the keyed genes' ages. Returns ``(keyed, ledger, added, full)``."""
+    pool = replace(empty_pool(kg.key.shape[0], 1, {"n": 1}), keyed=kg)
+    stats = GeneStats.of_pool(pool)
+    if age is not None:
+        stats = stats.with_keyed(age=age)
+    out, added, full = add_covers(LearnerState(pool, stats, ledger), cover, proposals, **kw)
+    assert torch.equal(out.stats.keyed("strength")[out.pool.keyed.alive], out.pool.keyed.weight[out.pool.keyed.alive])
+    return out.pool.keyed, out.ledger, added, full
+
+
 def test_keyed_conditions_by_hand():
     from torchnav.policy.conditions import keyed_conditions
 
     kg, ledger = _keyed()
-    kg, ledger, added, full = add_covers(kg, ledger, CoverConfig(), [Proposal(0, 0, 77, 2)])  # code 77 -> right
+    kg, ledger, added, full = _add(kg, ledger, CoverConfig(), [Proposal(0, 0, 77, 2)])  # code 77 -> right
     assert (added, full) == (1, 0)
     assert kg.action[0, 0] == 2 and kg.key[0, 0] == 77 and float(kg.key_alpha[0, 0]) == 1.0
     # robot 0 is at code 77, robot 1 elsewhere: c = +1 and -1 (the key is the only term)
@@ -93,23 +106,22 @@ def test_keyed_conditions_by_hand():
     assert c[0, :, 0].tolist() == [1.0, -1.0]
     assert torch.equal(c[0, :, 1:], torch.zeros(2, 5))  # empty slots: c = 0, never a vote
     # the same code again is skipped; a full block of genes that have just been born skips and counts
-    kg2, ledger2, added, full = add_covers(kg, ledger, CoverConfig(), [Proposal(0, 0, 77, 1), Proposal(0, 0, 78, 1)])
+    kg2, ledger2, added, full = _add(kg, ledger, CoverConfig(), [Proposal(0, 0, 77, 1), Proposal(0, 0, 78, 1)])
     assert (added, full) == (1, 0)
     small, sl = _keyed(K=2)
-    small, sl, _, _ = add_covers(small, sl, CoverConfig(), [Proposal(0, 0, 1, 0), Proposal(0, 0, 2, 0)])
-    _, _, added, full = add_covers(small, sl, CoverConfig(), [Proposal(0, 0, 3, 0)], min_idle=1)
+    small, sl, _, _ = _add(small, sl, CoverConfig(), [Proposal(0, 0, 1, 0), Proposal(0, 0, 2, 0)])
+    _, _, added, full = _add(small, sl, CoverConfig(), [Proposal(0, 0, 3, 0)], min_idle=1)
     assert (added, full) == (0, 1)  # both genes are 0 steps idle, below min_idle
     # once one has been idle long enough it gives up its slot: the idlest (age - hit_age) goes
-    aged = replace(small, age=torch.tensor([[5, 9]]))
-    sl = replace(sl, hit_age=torch.tensor([[0, 8]]))  # idle 5 and 1 steps
-    out, _, added, full = add_covers(aged, sl, CoverConfig(), [Proposal(0, 0, 3, 0)], min_idle=2)
+    sl = replace(sl, hit_age=torch.tensor([[0, 8]]))  # ages 5 and 9: idle 5 and 1 steps
+    out, _, added, full = _add(small, sl, CoverConfig(), [Proposal(0, 0, 3, 0)], age=torch.tensor([[5, 9]]), min_idle=2)
     assert (added, full) == (1, 0) and out.key[0].tolist() == [3, 2]
 
 
 def test_proposable_is_what_add_covers_takes():
     # pool 0: a live gene keyed 77 and a dead one keyed 80; (78, right) is tabu. Pool 1 is empty.
     kg, ledger = _keyed(P=2)
-    kg, ledger, _, _ = add_covers(kg, ledger, CoverConfig(), [Proposal(0, 0, 77, 2), Proposal(0, 0, 80, 0)])
+    kg, ledger, _, _ = _add(kg, ledger, CoverConfig(), [Proposal(0, 0, 77, 2), Proposal(0, 0, 80, 0)])
     kg = replace(kg, alive=kg.alive & (kg.key != 80))
     tabu = ledger.tabu.clone()
     tabu[0, 0] = cover_tag(78, 2)
@@ -121,7 +133,7 @@ def test_proposable_is_what_add_covers_takes():
         assert [ask(c, a) for c, a in asks] == want[p]
         assert [is_proposable(kg, ledger, p, c, a) for c, a in asks] == want[p]
         for (c, a), ok in zip(asks, want[p]):  # and add_covers agrees, one proposal at a time
-            _, _, added, _ = add_covers(kg, ledger, CoverConfig(), [Proposal(p, 0, c, a)])
+            _, _, added, _ = _add(kg, ledger, CoverConfig(), [Proposal(p, 0, c, a)])
             assert added == int(ok), (p, c, a)
 
 
@@ -248,9 +260,9 @@ def test_an_episode_that_cycles_fails_and_pays_by_hand(trap_dir, credit):
     seed nothing. Counterfactual credit also pays the forward seed its own action at S: 2 x -3/14."""
     cfg = _trap_cfg(trap_dir, potentials=(), learn={"beta": 1.0, "credit": credit})
     tr = Trainer(cfg, None, log=False)
-    keyed, ledger, _, _ = add_covers(tr.pool.keyed, tr.ledger, cfg.learn.cover, [Proposal(0, 0, _start_code(tr.world), 1)])
-    pool = replace(tr.pool, keyed=keyed)
-    ep = learning_episode(tr.world, tr.pset, pool, ledger, cfg, 0)
+    learner, _, _ = add_covers(tr.learner, cfg.learn.cover, [Proposal(0, 0, _start_code(tr.world), 1)])
+    pool, keyed = learner.pool, learner.pool.keyed
+    ep = learning_episode(tr.world, tr.pset, learner, cfg, 0)
     assert int(ep.state.steps[0]) == 3 and not bool(ep.state.success[0]) and int(ep.stats.cover_looped[0]) == 1
     dw = (ep.pool.weight[0, :3] - pool.weight[0, :3]).double()
     forward = -6 / 14 if credit == "counterfactual" else 0.0
@@ -306,9 +318,9 @@ def test_classical_covering_finds_nothing_pi0_does_not_know(trap_dir):
 def test_accept_covers_by_hand():
     cfg = CoverConfig()
     kg, ledger = _keyed(K=8)
-    kg, ledger, _, _ = add_covers(kg, ledger, cfg, [Proposal(0, 0, 10, 1), Proposal(0, 0, 11, 2), Proposal(0, 1, 12, 0)],
+    kg, ledger, _, _ = _add(kg, ledger, cfg, [Proposal(0, 0, 10, 1), Proposal(0, 0, 11, 2), Proposal(0, 1, 12, 0)],
                                   test_gen=3)
-    kg, ledger, _, _ = add_covers(kg, ledger, cfg, [Proposal(0, 1, 13, 2)], test_gen=4)  # tested later
+    kg, ledger, _, _ = _add(kg, ledger, cfg, [Proposal(0, 1, 13, 2)], test_gen=4)  # tested later
     best = torch.tensor([[100.0, 80.0]], dtype=torch.float64)
     # generation 3: domain 0 ran 95 steps (better: accept 10, 11), domain 1 ran 90 (worse: reject 12)
     out, led, best2, acc, rej, passed = accept_covers(kg, ledger, 3, {(0, 0): 95, (0, 1): 90}, best)
@@ -317,9 +329,9 @@ def test_accept_covers_by_hand():
     assert led.accepted[0, :2].tolist() == [True, True] and not bool(out.alive[0, 2]) and int(out.key[0, 2]) == -1
     assert bool(out.alive[0, 3]) and not bool(led.accepted[0, 3])  # code 13 waits for generation 4
     # the rejected (code, action) is tabu: proposing it again is skipped, another action is not
-    _, _, added, _ = add_covers(out, led, cfg, [Proposal(0, 1, 12, 0)], test_gen=5)
+    _, _, added, _ = _add(out, led, cfg, [Proposal(0, 1, 12, 0)], test_gen=5)
     assert added == 0
-    _, _, added, _ = add_covers(out, led, cfg, [Proposal(0, 1, 12, 1)], test_gen=5)
+    _, _, added, _ = _add(out, led, cfg, [Proposal(0, 1, 12, 1)], test_gen=5)
     assert added == 1
     assert frozen_zone(out, led)[0, :4].tolist() == [True, True, False, False]
 

@@ -1,4 +1,5 @@
-"""Selection and genetic operators (torchnav.learn.genetic), with hand-made noise; learner config errors."""
+"""The strength rule's zones, death and slots (torchnav.learn.rules.strength) and the genetic operators
+(torchnav.learn.genetic), with hand-made noise; learner config errors."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ import torch
 
 from torchnav.errors import ConfigError
 from torchnav.learn.config import LearnConfig
-from torchnav.learn.genetic import apply_death, crossover_alpha, free_slots, mutate_alpha, select_zones
+from torchnav.learn.genetic import crossover_alpha, mutate_alpha
+from torchnav.learn.rules.strength import StrengthRule, apply_death, select_zones
+from torchnav.learn.state import GeneStats, LearnerState
 from torchnav.policy.genes import empty_pool
 
 SPEC = {"preset": "t", "n": 4, "H": 1, "W": 1, "radius": 5}
@@ -31,7 +34,8 @@ def test_death_at_w_min():
     pool = empty_pool(1, 3, SPEC)
     pool = replace(pool, alpha=torch.ones(1, 3, 4), alive=torch.ones(1, 3, dtype=torch.bool),
                    active=torch.ones(1, 3, dtype=torch.bool), weight=torch.tensor([[0.5, 0.1, -0.2]]))
-    out = apply_death(pool, w_min=0.1)
+    out, w = apply_death(pool, pool.weight, w_min=0.1)
+    assert torch.equal(w, pool.weight)  # the dead keep their strength; the slot is free
     assert out.alive.tolist() == [[True, False, False]] and out.active.tolist() == [[True, False, False]]
     assert float(out.alpha[0, 1:].abs().sum()) == 0
 
@@ -57,7 +61,8 @@ def test_free_slots_prefer_dead_then_weakest_incubating():
     pool = replace(pool, alive=torch.tensor([[True, False, True, True, True]]),
                    active=torch.tensor([[True, False, False, False, True]]),
                    weight=torch.tensor([[1.0, 0.0, 0.7, 0.3, 2.0]]))
-    assert free_slots(pool, 0, 3).tolist() == [1, 3, 2]
+    learner = LearnerState(pool, GeneStats.of_pool(pool))
+    assert StrengthRule(LearnConfig()).free_slots(learner, 0, 3).tolist() == [1, 3, 2]
 
 
 @pytest.mark.parametrize(
@@ -80,9 +85,9 @@ def test_kept_seeds_are_always_active_and_never_die():
     assert z.tolist() == [[True, True, True, True, False]]
     pool = empty_pool(1, 5, SPEC)
     pool = replace(pool, alpha=torch.ones(1, 5, 4), alive=alive, active=z, weight=torch.tensor([[-3.0, 1.0, 1.0, -1.0, 1.0]]))
-    out = apply_death(pool, w_min=0.01, keep=keep)
+    out, w = apply_death(pool, pool.weight, w_min=0.01, keep=keep)
     assert out.alive.tolist() == [[True, True, True, False, True]]
-    assert torch.isclose(out.weight[0, 0], torch.tensor(0.01))  # held at w_min
+    assert torch.isclose(w[0, 0], torch.tensor(0.01))  # held at w_min
 
 
 def test_unknown_gene_family_is_an_error():

@@ -193,7 +193,8 @@ def test_learning_episodes_run_the_guarded_policy_when_asked(tmp_path):
     left would spin until the step cap; guarded, its learning episode ends at the goal."""
     from dataclasses import replace
 
-    from torchnav.learn.episode import LearningEpisode, learning_episode
+    from torchnav.learn.episode import LearningEpisode, learner_of, learning_episode
+    from torchnav.learn.rules import make_rule
     from torchnav.policy.genes import empty_pool
 
     cfg = tiny_run(tmp_path)
@@ -209,13 +210,14 @@ def test_learning_episodes_run_the_guarded_policy_when_asked(tmp_path):
     alive = torch.zeros(P, G, dtype=torch.bool)
     alive[:, :4] = True
     spin = replace(spin, alpha=alpha, action=torch.ones(P, G, dtype=torch.int64), weight=torch.ones(P, G),
-                   alive=alive, active=alive.clone(), age=torch.full((P, G), 1000))
+                   alive=alive, active=alive.clone())
+    spin = learner_of(spin, make_rule(cfg.learn), age=1000)
     for guard in (False, True):
         c = dataclasses.replace(cfg, learn=dataclasses.replace(cfg.learn, loop_guard=guard, n_new=0, n_mutate=0,
                                                                keep_seeds=False, beta=0.0))
-        ep = LearningEpisode(tr.world, tr.pset, spin, None, c, 0)
+        ep = LearningEpisode(tr.world, tr.pset, spin, c, 0)
         assert ep.rollout.guard is guard
-        res = learning_episode(tr.world, tr.pset, spin, None, c, 0)
+        res = learning_episode(tr.world, tr.pset, spin, c, 0)
         assert bool(res.state.success.all()) is guard
 
 

@@ -15,7 +15,9 @@ from torchnav.learn.credit import delta_cost, field_at, vote_shares
 from torchnav.policy.rollout import Rollout
 from torchnav.learn.runs import load_checkpoint, prepare_run_dir
 from torchnav.learn.episode import learning_episode
-from torchnav.learn.train import Trainer, initial_pool
+from torchnav.learn.genetic import evolve
+from torchnav.learn.state import STAT_DTYPES, LearnerState
+from torchnav.learn.train import Trainer, initial_learner, initial_pool
 from torchnav.policy.rollout import pool_major
 
 SMALL = dict(n=3, height=40, width=40)
@@ -41,10 +43,12 @@ def test_retrospective_with_M0_equals_classical():
     tr, world, pool = _world_and_pool(cfg)
     # give both pools identical extra genes so credit is shared non-trivially
     gen = torch.Generator().manual_seed(0)
-    tr.pool, _ = __import__("torchnav.learn.genetic", fromlist=["evolve"]).evolve(pool, cfg.learn, gen, tr.allowed)
-    p = tr.pool
-    same = replace(p, **{k: getattr(p, k)[:1].expand_as(getattr(p, k)).clone() for k in ("alpha", "action", "weight", "age", "alive", "active")})
-    out = learning_episode(world, tr.pset, same, None, cfg, generation=0).pool
+    tr.learner, _ = evolve(tr.learner, cfg.learn, gen, tr.allowed)
+    p, st = tr.pool, tr.gene_stats
+    row0 = lambda t: t[:1].expand_as(t).clone()  # noqa: E731
+    same = replace(p, **{k: row0(getattr(p, k)) for k in ("alpha", "action", "weight", "alive", "active")})
+    same_stats = replace(st, **{k: row0(getattr(st, k)) for k in STAT_DTYPES})
+    out = learning_episode(world, tr.pset, LearnerState(same, same_stats), cfg, generation=0).pool
     assert torch.allclose(out.weight[0], out.weight[1], atol=1e-6)
     assert torch.equal(out.alive[0], out.alive[1])
 
@@ -70,7 +74,7 @@ def test_retrospective_with_huge_M_equals_the_final_map_potential():
     for sh, (p0, h0), (p1, h1), was in steps:
         dc = delta_cost(field_at(final, p0, h0), field_at(final, p1, h1), rho0) * was
         want += cfg.learn.beta * (sh.double() * dc[:, None]).sum(0)
-    out = learning_episode(world, tr.pset, pool, None, cfg, generation=0).pool
+    out = learning_episode(world, tr.pset, tr.learner, cfg, generation=0).pool
     assert torch.allclose((out.weight[0] - pool.weight[0]).double(), want, atol=1e-5)
 
 
@@ -80,7 +84,7 @@ def test_supervised_credit_sums_to_beta_per_successful_episode():
     cfg = tiny(pools=(PoolSpec("supervised", "supervised"),))
     cfg = replace(cfg, learn=replace(cfg.learn, w_min=-1e9))
     tr, world, pool = _world_and_pool(cfg)
-    ep = learning_episode(world, tr.pset, pool, None, cfg, generation=0)
+    ep = learning_episode(world, tr.pset, tr.learner, cfg, generation=0)
     out, state = ep.pool, ep.state
     assert bool(state.success.all())
     gained = float((out.weight - pool.weight).sum())
@@ -110,8 +114,10 @@ def test_resume_equals_uninterrupted(tmp_path, elitist):
     resumed = Trainer.resume(tmp_path / "part", cfg(3), log=False)
     assert resumed.generation == 2
     resumed.train()
-    for k in ("alpha", "weight", "age", "alive", "active", "action"):
+    for k in ("alpha", "weight", "alive", "active", "action"):
         assert torch.equal(getattr(full.pool, k), getattr(resumed.pool, k)), k
+    for k in STAT_DTYPES:
+        assert torch.equal(getattr(full.gene_stats, k), getattr(resumed.gene_stats, k)), k
     strip = lambda h: [m["pools"] for m in h]  # noqa: E731
     assert strip(full.history) == strip(resumed.history)
     if elitist:  # pools were sent back, in the resumed generation too; none ends worse than it began
@@ -238,9 +244,12 @@ def test_sequential_mode_runs_and_is_seeded():
 def test_initial_pool_is_naive_and_mature():
     cfg = tiny()
     tr = Trainer(cfg, None, log=False)
-    pool = initial_pool(cfg, tr.pset, "cpu")
+    learner = initial_learner(cfg, tr.pset, "cpu")
+    pool, st = learner.pool, learner.stats
+    assert torch.equal(pool.alive, initial_pool(cfg, tr.pset, "cpu").alive)
     assert pool.alive[:, :3].all() and not pool.alive[:, 3:].any()
-    assert (pool.age[:, :3] == cfg.learn.min_life).all()
+    assert (st.age[:, :3] == cfg.learn.min_life).all() and (st.age[:, 3:] == 0).all()
+    assert torch.equal(st.strength, pool.weight)  # the strength rule votes with its strengths
     assert len(pool_major([1, 2], 3)) == 6
 
 
@@ -257,13 +266,13 @@ def test_deviations_count_the_steps_that_leave_the_naive_action():
     cfg = tiny(pools=(PoolSpec("supervised", "supervised"),))
     cfg = replace(cfg, learn=replace(cfg.learn, beta=0.0))  # weights fixed: the pool acts as built
     tr, world, pool = _world_and_pool(cfg)
-    ep = learning_episode(world, tr.pset, pool, None, cfg, generation=0)
+    ep = learning_episode(world, tr.pset, tr.learner, cfg, generation=0)
     state, st = ep.state, ep.stats
     assert int(state.steps.sum()) > 0 and int(st.deviations[0]) == 0  # the naive seeds are pi_0
     # swap the seeds' left and right actions: every step where pi_0 turns is now a deviation
     swapped = replace(pool, action=pool.action.clone())
     swapped.action[:, 1], swapped.action[:, 2] = 2, 1
-    st = learning_episode(world, tr.pset, swapped, None, cfg, generation=0).stats
+    st = learning_episode(world, tr.pset, tr.learner.replace(pool=swapped), cfg, generation=0).stats
     ro, turns = Rollout(world, tr.pset, swapped), 0
     while not bool(ro.state.done.all()):
         obs, _, actions, _ = ro.decide()
@@ -297,11 +306,12 @@ def test_an_elitist_run_sends_a_pool_that_got_worse_back_to_its_best(tmp_path, e
     m = tr.train_generation()
     s, r = m["pools"]["supervised"], m["pools"]["retrospective"]
     assert s["frozen"]["mean_cost"] > s["best"]["mean_cost"] and s["best"]["generation"] in (-1, 0)
-    fields_ = ("alpha", "action", "weight", "age", "alive", "active")
+    fields_ = ("alpha", "action", "weight", "alive", "active")
     if elitist:
         assert s["reverted"] is True and r["reverted"] == (r["frozen"]["mean_cost"] > r["best"]["mean_cost"])
         for k in fields_:
             assert torch.equal(getattr(tr.pool, k)[0], getattr(best0, k)[0]), k
+        assert torch.equal(tr.gene_stats.age[0], tr.best_stats.age[0])
         assert torch.equal(load_checkpoint(tmp_path / "run" / "checkpoint.pt")["pool"]["action"][0], best0.action[0])
         tr.logger.flush()
         ea = EventAccumulator(str(tmp_path / "run"))

@@ -82,7 +82,7 @@ def test_conditions_cache_is_independent_per_pool(rng):
     ro = Rollout(world, pset, pool)
     c_both = ro.cond(ro.observation())
     for p in range(2):
-        single = replace(pool, **{k: getattr(pool, k)[p : p + 1] for k in ("alpha", "action", "weight", "age", "alive", "active")})
+        single = replace(pool, **{k: getattr(pool, k)[p : p + 1] for k in ("alpha", "action", "weight", "alive", "active")})
         w1 = make_world(doms)
         ro1 = Rollout(w1, pset, single)
         assert torch.allclose(ro1.cond(ro1.observation())[0], c_both[p], atol=1e-6)

@@ -61,7 +61,7 @@ def test_pool_n_must_match():
 
 def test_save_load_round_trip(tmp_path):
     pool = _pool()
-    pool = replace(pool, weight=torch.rand(2, 6), age=torch.randint(0, 100, (2, 6)))
+    pool = replace(pool, weight=torch.rand(2, 6))
     path = save_pool(pool, tmp_path / "p.pt")
     back = load_pool(path)
     for k, v in pool.state_dict().items():
@@ -98,14 +98,15 @@ def test_describe_format():
         alpha=alpha,
         action=pool.action.index_put((torch.tensor([0]), torch.tensor([3])), torch.tensor(2)),
         weight=torch.tensor([[1.0, 0.5, 0.25, 3.41, 0, 0]]),
-        age=torch.tensor([[5, 5, 5, 1200, 0, 0]]),
         alive=torch.tensor([[True, True, True, True, False, False]]),
     )
-    text = describe(pool, NAMES, k=2)
+    text = describe(pool, NAMES, k=2, age=torch.tensor([[5, 5, 5, 1200, 0, 0]]))
     lines = text.splitlines()
     assert lines[0] == "IF 0.60 obstacle[ahead] + 0.30 vision[0,1] - 0.10 naive[right] THEN right   (w = 3.41, age 1,200, incubating)"
     assert lines[1] == "IF 1.00 naive[forward] THEN forward   (w = 1.00, age 5, active)"
     assert "more" in describe(pool, NAMES, k=1, terms=2)
+    # without a learner's ages (a pool file), no age
+    assert describe(pool, NAMES, k=1).splitlines()[0].endswith("(w = 3.41, incubating)")
 
 
 def test_pool_from_another_predicate_set_is_refused(tmp_path):

@@ -153,7 +153,8 @@ def test_learning_credit_is_the_same_alone_and_padded(potential):
 
     from torchnav.learn.config import PoolSpec, TrainConfig
     from torchnav.learn.config import LearnConfig
-    from torchnav.learn.episode import learning_episode
+    from torchnav.learn.episode import learner_of, learning_episode
+    from torchnav.learn.rules import make_rule
 
     rng = np.random.default_rng(7)
     d = random_domain(rng, 9, 8, 0.25)
@@ -164,8 +165,8 @@ def test_learning_credit_is_the_same_alone_and_padded(potential):
         world = make_world([d], EnvConfig(radius=3), shape=shape)
         pset = predicate_set("heuristic", *shape, radius=3)
         pool = _random_pool(pset, np.random.default_rng(1))
-        pool = replace(pool, age=torch.full_like(pool.age, 1000))
-        ep = learning_episode(world, pset, pool, None, cfg, generation=0)
+        learner = learner_of(pool, make_rule(cfg.learn), age=1000)
+        ep = learning_episode(world, pset, learner, cfg, generation=0)
         new_pool, state = ep.pool, ep.state
         out.append((new_pool.weight, int(state.steps[0])))
     assert out[0][1] == out[1][1]

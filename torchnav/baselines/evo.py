@@ -54,7 +54,7 @@ class AlphaSpace:
         bad = alpha.abs().sum(-1) == 0  # never a zero alpha: fall back to the clone of the seed
         alpha = torch.where(bad[..., None], b.alpha.expand(N, -1, -1), alpha)
         rep = lambda t: t.expand(N, *t.shape[1:]).clone()  # noqa: E731
-        return replace(b, alpha=alpha, action=rep(b.action), weight=rep(b.weight), age=rep(b.age), alive=rep(b.alive),
+        return replace(b, alpha=alpha, action=rep(b.action), weight=rep(b.weight), alive=rep(b.alive),
                        active=rep(b.active))
 
 

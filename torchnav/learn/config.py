@@ -109,6 +109,9 @@ class LearnConfig:
         credit: ``"voters"`` (the paper: the reward of the action taken goes to the genes that voted for
             it) or ``"counterfactual"`` (every gene with ``c > 0`` is paid the reward of its own action;
             needs ``fusion = "vote"``; docs/model.md, section 6).
+        rule: the learning rule, a name in :data:`torchnav.learn.rules.RULES`: how a step's outcome
+            becomes credit and vote weights, and which genes the GA breeds from and replaces
+            (``"strength"``, the paper's; docs/design.md, "Add a learning rule").
         cover: the covering learner (:class:`CoverConfig`), or None (the paper's learner).
         loop_guard: the learning episodes run the policy with its loop guard
             (:class:`~torchnav.policy.guard.LoopGuard`: at a state repeated with unchanged memory the
@@ -136,6 +139,7 @@ class LearnConfig:
     blocked_cost: float = 0.0
     keep_seeds: bool = False
     credit: str = "voters"
+    rule: str = "strength"
     cover: CoverConfig | None = None
     loop_guard: bool = False
 
@@ -144,6 +148,10 @@ class LearnConfig:
             raise ConfigError("learn.fusion", f"must be 'vote' or 'max', got {self.fusion!r}")
         if self.credit not in CREDITS:
             raise ConfigError("learn.credit", f"must be one of {list(CREDITS)}, got {self.credit!r}")
+        from torchnav.learn.rules import RULES  # the rules import this module
+
+        if self.rule not in RULES:
+            raise ConfigError("learn.rule", f"must be one of {list(RULES)}, got {self.rule!r}")
         if self.credit == "counterfactual" and self.fusion != "vote":
             raise ConfigError("learn.credit", "'counterfactual' shares credit within vote camps and needs fusion = 'vote'")
         if self.cover is not None and self.fusion != "vote":

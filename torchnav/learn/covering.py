@@ -22,7 +22,7 @@ import torch
 
 from torchnav.errors import ConfigError
 from torchnav.learn.config import CoverConfig
-from torchnav.policy.genes import KeyedGenes
+from torchnav.policy.genes import NAIVE_SLOTS, KeyedGenes
 from torchnav.policy.keys import codes_at
 from torchnav.world.env import ACTIONS, successors_at
 
@@ -93,23 +93,26 @@ def cover_tag(code: int, action: int) -> int:
     return (int(code) * 3 + int(action)) % (1 << 63)
 
 
-def add_covers(keyed: KeyedGenes, ledger: CoverLedger, cover: CoverConfig, proposals: list[Proposal],
-               test_gen: int = 0, min_idle: int = 1):
-    """Add a covering gene for each proposal: key = its code, ``key_alpha = 1``, no other term (so
-    ``c = +1`` at that state and ``-1`` everywhere else), its action, weight ``cover.w_cover``, born
-    mature and active, to be tested by generation ``test_gen``. A code that already has a live gene in
-    its pool (or comes twice), or whose ``(code, action)`` is tabu, is skipped. When the block is full,
-    the gene idle longest (at least ``min_idle`` steps since it last acted or was born) gives up its
-    slot; else the new one is skipped. Returns ``(keyed, ledger, added, skipped_full)``."""
+def add_covers(learner, cover: CoverConfig, proposals: list[Proposal], test_gen: int = 0, min_idle: int = 1):
+    """Add a covering gene for each proposal to the keyed block of ``learner`` (a
+    :class:`~torchnav.learn.state.LearnerState`): key = its code, ``key_alpha = 1``, no other term (so
+    ``c = +1`` at that state and ``-1`` everywhere else), its action, vote weight and strength
+    ``cover.w_cover``, born mature (age 0) and active, to be tested by generation ``test_gen``. A code that
+    already has a live gene in its pool (or comes twice), or whose ``(code, action)`` is tabu, is skipped.
+    When the block is full, the gene idle longest (at least ``min_idle`` steps since it last acted or was
+    born) gives up its slot; else the new one is skipped. Returns ``(learner, added, skipped_full)``."""
     if not proposals:
-        return keyed, ledger, 0, 0
+        return learner, 0, 0
+    keyed, ledger, stats = learner.pool.keyed, learner.ledger, learner.stats
     # the loop is scalar and branchy: it runs on host (numpy) copies, one slot at a time, and the
     # blocks go back to the pool's device at the end (the same result as on tensors, without a torch
     # call per field and proposal)
-    gk = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active")
+    gk = ("key", "key_alpha", "alpha", "action", "weight", "alive", "active")
     lk = ("hits", "hit_age", "domain", "test_gen", "accepted")
     g_t = {k: getattr(keyed, k).cpu().numpy().copy() for k in gk}
     l_t = {k: getattr(ledger, k).cpu().numpy().copy() for k in lk}
+    age = stats.keyed("age").cpu().numpy()
+    born = np.zeros(age.shape, dtype=bool)
     tabu = {p: set(ledger.tabu[p][ledger.tabu[p] >= 0].tolist()) for p in {x.pool for x in proposals}}
     added = full = 0
     for x in proposals:
@@ -118,8 +121,8 @@ def add_covers(keyed: KeyedGenes, ledger: CoverLedger, cover: CoverConfig, propo
         if (alive & (key == x.code)).any() or cover_tag(x.code, x.action) in tabu[p]:
             continue
         free = np.flatnonzero(~alive)
-        if not len(free):  # evict the gene idle longest
-            idle = np.where(alive, g_t["age"][p] - l_t["hit_age"][p], -1)
+        if not len(free):  # evict the gene idle longest (a slot born in this call has age 0)
+            idle = np.where(alive, np.where(born[p], 0, age[p]) - l_t["hit_age"][p], -1)
             g = int(idle.argmax())  # the first maximum, as torch's
             if int(idle[g]) >= min_idle:
                 gone = alive & (key == key[g])
@@ -132,15 +135,18 @@ def add_covers(keyed: KeyedGenes, ledger: CoverLedger, cover: CoverConfig, propo
             continue
         g = int(free[0])
         for k, v in (("key", x.code), ("key_alpha", 1.0), ("alpha", 0.0), ("action", x.action), ("weight", cover.w_cover),
-                     ("age", 0), ("alive", True), ("active", True)):
+                     ("alive", True), ("active", True)):
             g_t[k][p, g] = v
         for k, v in (("hits", 0), ("hit_age", 0), ("domain", x.domain), ("test_gen", test_gen), ("accepted", False)):
             l_t[k][p, g] = v
+        born[p, g] = True
         added += 1
     dev = keyed.key.device
     back = lambda a: torch.from_numpy(a).to(dev)  # noqa: E731
-    return (replace(keyed, **{k: back(v) for k, v in g_t.items()}), replace(ledger, **{k: back(v) for k, v in l_t.items()}),
-            added, full)
+    slots = torch.cat([torch.zeros(born.shape[0], stats.G, dtype=torch.bool), torch.from_numpy(born)], 1)
+    pool = replace(learner.pool, keyed=replace(keyed, **{k: back(v) for k, v in g_t.items()}))
+    return (learner.replace(pool=pool, ledger=replace(ledger, **{k: back(v) for k, v in l_t.items()}),
+                            stats=stats.born(slots, cover.w_cover)), added, full)
 
 
 def accept_covers(keyed: KeyedGenes, ledger: CoverLedger, generation: int, lengths: dict, best_len: torch.Tensor):
@@ -238,11 +244,11 @@ def hindsight_chain(offsets: torch.Tensor, goal, memory: torch.Tensor, dist: tor
 
 
 def seed_margin_alpha(alpha: torch.Tensor, names: list[str], margin: float) -> torch.Tensor:
-    """``alpha [P, G, n]`` with ``margin`` added on every ``naive[...]`` column of the 3 seed slots
-    (0..2), see :attr:`CoverConfig.seed_margin`."""
+    """``alpha [P, G, n]`` with ``margin`` added on every ``naive[...]`` column of the 3 naive seed slots
+    (:data:`~torchnav.policy.genes.NAIVE_SLOTS`), see :attr:`CoverConfig.seed_margin`."""
     out = alpha.clone()
     idx = [names.index(f"naive[{a}]") for a in ACTIONS]
-    for g in range(3):
+    for g in NAIVE_SLOTS:
         for i in idx:
             out[:, g, i] += margin
     return out

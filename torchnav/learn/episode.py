@@ -1,41 +1,46 @@
 """One learning episode: every robot of a batch runs its pool's policy to the end while the pool learns.
 
-The order of one step is the loop of :func:`learning_episode`; each phase is a method of
-:class:`LearningEpisode` that takes and returns records (:class:`Decision`, :class:`Successors`,
-:class:`SettleStep`, :class:`EpisodeStats`):
+The order of one step is the loop of :func:`learning_episode`. Each phase is a method of
+:class:`LearningEpisode` that takes and returns records: the learner (:class:`LearnerState`: the pool,
+its statistics and the covering ledger), :class:`Decision`, :class:`Successors`; the episode itself
+keeps only what outlives a step and is not learned (the rollout, the potentials' delay lines, counts):
 
 1. **decide**: observe, evaluate every gene's condition, fuse them into each robot's action;
 2. **guard cycles** (covering learner): a robot back at a state with its memory unchanged since the
    last visit would repeat itself forever, so its episode ends there as a failure;
-3. **successors**: the states forward, left and right lead to (and the true field there, for the
-   supervised potential);
+3. **successors**: the states forward, left and right lead to (and the true field there, for a
+   potential that needs it);
 4. **cover now** (supervised pools): where the action about to be taken wastes steps on the true map,
    add a covering gene for the best action and decide again;
-5. **credit shares**: which genes the step pays, and how much of it each;
+5. **credit shares**: which genes the step pays, and how much of it each (the learning rule);
 6. **advance**: the world moves; an episode that ran longer than its domain's best accepted one stops;
-7. **settle**: the reward of every step that is due (supervised: this one; classical: this one on the
-   memory map; retrospective: the step ``M`` steps back) goes to its genes; where a settled step had
-   regret in hindsight, the covering learner proposes a chain of genes, tested after the episode;
-8. **update genes**: weights, ages, death at ``w_min``, the active zone.
+7. **settle**: the potentials hand over the steps that are due (supervised: this one; classical: this
+   one on the memory map; retrospective: the step ``M`` steps back) and the rule turns them into each
+   gene's payoff; where a settled step had regret in hindsight, the covering learner proposes a chain of
+   genes, tested after the episode;
+8. **update genes**: the learning rule's update (strengths, ages, death, vote weights, the active zone).
 
-A batch holds ``B = P * R`` robots, pool-major (robots ``p*R .. p*R + R - 1`` run pool ``p``; the
-glossary is in :mod:`torchnav`). docs/model.md, sections 6 and 6b, gives the rules.
+What is learned and how is the rule's (:mod:`torchnav.learn.rules`, ``[learn] rule``); what a step is
+worth is the potential's (:mod:`torchnav.learn.potentials`). A batch holds ``B = P * R`` robots,
+pool-major (robots ``p*R .. p*R + R - 1`` run pool ``p``; the glossary is in :mod:`torchnav`).
+docs/model.md, sections 6 and 6b, gives the rules. Tested in tests/learn/test_train.py,
+tests/learn/test_covering.py and the pinned histories (tests/learn/test_pinned.py).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import torch
 
 from torchnav.learn.config import TrainConfig
 from torchnav.learn.covering import CoverLedger, Proposal, add_covers, frozen_zone, hindsight_chain, proposable_in
-from torchnav.learn.credit import (
-    StepBuffer, action_delta_cost, camp_shares, counterfactual_credit, credit, field_at, field_at3, max_shares,
-    regret_and_best, vote_shares,
-)
-from torchnav.learn.genetic import apply_death, select_zones
-from torchnav.policy.genes import GenePool, joint
+from torchnav.learn.credit import field_at, field_at3, regret_and_best
+from torchnav.learn.potentials import POTENTIALS, SettleStep
+from torchnav.learn.rules import LearningRule, make_rule
+from torchnav.learn.state import GeneStats, LearnerState
+from torchnav.policy.genes import GenePool, joint, seed_slots
+from torchnav.policy.guard import LoopGuard
 from torchnav.policy.rollout import Rollout
 from torchnav.world.env import World, next_states
 
@@ -102,131 +107,134 @@ class Successors:
 
 
 @dataclass(frozen=True)
-class SettleStep:
-    """A classical or retrospective pool's step waiting to be settled (``[R, ...]``, the pool's robots):
-    the state ``pos, heading``, its successors ``pos3 [R, 3, 2], head3 [R, 3]``, ``blocked``, the credit
-    ``share [R, G + K]``, ``taken [R]``, ``valid [R] bool`` (robots that were running), ``codes [R]`` (if the
-    pool covers) and ``keys [K]`` (who held each keyed slot then: a slot reused since gets nothing)."""
-
-    pos: torch.Tensor
-    heading: torch.Tensor
-    pos3: torch.Tensor
-    head3: torch.Tensor
-    blocked: torch.Tensor
-    share: torch.Tensor
-    taken: torch.Tensor
-    valid: torch.Tensor
-    codes: torch.Tensor | None
-    keys: torch.Tensor | None
-
-
-@dataclass(frozen=True)
 class EpisodeResult:
-    """What :func:`learning_episode` returns: the learned ``pool`` and ``ledger``, the final ``state``,
-    ``stats`` (:class:`EpisodeStats`), ``proposals`` (the covering genes proposed by classical and
-    retrospective pools, to be added once the episode's length test passed), ``steps`` (batch steps) and
-    ``path0`` (each pool's first robot's path, ``[(row, col, heading), ...]``)."""
+    """What :func:`learning_episode` returns: the ``learner`` after the episode (:class:`LearnerState`;
+    ``pool``, ``gene_stats`` and ``ledger`` are its parts), the final ``state``, ``stats``
+    (:class:`EpisodeStats`), ``proposals`` (the covering genes proposed by classical and retrospective
+    pools, to be added once the episode's length test passed), ``steps`` (batch steps) and ``path0``
+    (each pool's first robot's path, ``[(row, col, heading), ...]``)."""
 
-    pool: GenePool
-    ledger: CoverLedger | None
+    learner: LearnerState
     state: object
     stats: EpisodeStats
     proposals: list[Proposal]
     steps: int
     path0: list
 
+    @property
+    def pool(self) -> GenePool:
+        return self.learner.pool
 
-# --------------------------------------------------------------------------------------------- zones
+    @property
+    def gene_stats(self) -> GeneStats:
+        return self.learner.stats
+
+    @property
+    def ledger(self) -> CoverLedger | None:
+        return self.learner.ledger
+
+
+# --------------------------------------------------------------------------------------------- seeds
 def seed_mask(cfg: TrainConfig, device="cpu", G: int | None = None) -> torch.Tensor:
-    """``[P, G] bool`` the slots of the seed genes: slots 0..2 (the naive seeds) of every pool that is
-    seeded, and 3..5 (the learned-planner seeds) of every pool with ``seed_prior``."""
-    P, G = len(cfg.pools), (cfg.learn.capacity if G is None else G)
-    m = torch.zeros(P, G, dtype=torch.bool, device=device)
-    m[:, :3] = torch.tensor([p.seed_naive for p in cfg.pools], device=device)[:, None]
-    if any(p.seed_prior for p in cfg.pools):
-        m[:, 3:6] = torch.tensor([p.seed_prior for p in cfg.pools], device=device)[:, None]
-    return m
+    """``[P, G] bool`` the slots of the seed genes of the run's pools (:func:`~torchnav.policy.genes.seed_slots`:
+    the naive seeds of every pool that is seeded, the learned-planner seeds of every pool with ``seed_prior``)."""
+    G = cfg.learn.capacity if G is None else G
+    return seed_slots(G, [p.seed_naive for p in cfg.pools], [p.seed_prior for p in cfg.pools], device)
 
 
-def with_zones(pool: GenePool, active_size: int, min_life: int, keep: torch.Tensor | None) -> GenePool:
-    """The zones after a change of weights: the dense genes' active zone (:func:`select_zones`); every
-    live keyed gene acts (covering genes are born mature and sit outside ``N``)."""
-    pool = replace(pool, active=select_zones(pool.weight, pool.age, pool.alive, active_size, min_life, keep))
-    if pool.keyed is not None:
-        pool = replace(pool, keyed=replace(pool.keyed, active=pool.keyed.alive.clone()))
-    return pool
+def learner_of(pool: GenePool, rule: LearningRule, ledger: CoverLedger | None = None, age=0) -> LearnerState:
+    """A learner for ``pool`` (a pool fresh from a file, a test or a notebook): the rule's statistics
+    for it (``age``: ``[P, G + K]`` or one number, on the live slots) and the ledger (an empty one for a
+    keyed pool without one)."""
+    if pool.keyed is not None and ledger is None:
+        ledger = CoverLedger.empty(pool.shape[0], pool.K, pool.device)
+    return LearnerState(pool, rule.init_stats(pool, age), ledger)
 
 
 # ---------------------------------------------------------------------------------------- the episode
-def learning_episode(world: World, pset, pool: GenePool, ledger: CoverLedger | None, cfg: TrainConfig, generation: int,
+def learning_episode(world: World, pset, learner: LearnerState | GenePool, cfg: TrainConfig, generation: int,
                      domains: torch.Tensor | None = None, max_len: torch.Tensor | None = None,
                      views: torch.Tensor | None = None) -> EpisodeResult:
-    """One learning episode for every robot of ``world`` (``B = P * R``, pool-major).
+    """One learning episode for every robot of ``world`` (``B = P * R``, pool-major), learning by the
+    rule of ``cfg.learn.rule``.
 
-    ``domains [R] int64``: the training-domain index of each of a pool's robots (default ``0 .. R-1``),
-    recorded with the covering proposals. ``max_len [B] float64`` (optional): a robot still running after
-    this many steps stops there as a failure (the trainer passes each domain's best accepted length: a
-    longer test episode can no longer pass). ``views [B, H, W] int64`` (optional): the world's
+    ``learner``: the :class:`LearnerState` to learn from (a bare :class:`GenePool` is taken as
+    :func:`learner_of` gives it: statistics from its weights, age 0). ``domains [R] int64``: the
+    training-domain index of each of a pool's robots (default ``0 .. R-1``), recorded with the covering
+    proposals. ``max_len [B] float64`` (optional): a robot still running after this many steps stops
+    there as a failure (the trainer passes each domain's best accepted length: a longer test episode can
+    no longer pass). ``views [B, H, W] int64`` (optional): the world's
     :func:`~torchnav.policy.keys.view_hash_map`, for a caller that runs many episodes on one world.
     """
-    episode = LearningEpisode(world, pset, pool, ledger, cfg, generation, domains, max_len, views)
+    episode = LearningEpisode(world, pset, learner, cfg, generation, domains, max_len, views)
+    learner = episode.start
     while not episode.finished():
-        step = episode.decide()
+        step = episode.decide(learner)
         episode.guard_cycles(step)
         succ = episode.successors(step)
-        step = episode.cover_now(step, succ)
-        shares = episode.credit_shares(step)
+        learner, step = episode.cover_now(learner, step, succ)
+        learner, shares = episode.credit_shares(learner, step)
         episode.advance(step)
-        dw = episode.settle(step, succ, shares)
-        episode.update_genes(dw, step)
-    return episode.result()
+        dw = episode.settle(learner, step, succ, shares)
+        learner = episode.update_genes(learner, dw, step)
+    return episode.result(learner)
 
 
-@dataclass
 class LearningEpisode:
-    """The state of one learning episode between its steps, and its phases (see the module docstring).
-    Built by :func:`learning_episode`; the fields after ``views`` are its working state."""
+    """The phases of one learning episode (see the module docstring) and what outlives a step without
+    being learned. Built by :func:`learning_episode`; ``start`` is the learner it begins with (its zones
+    set).
 
-    world: World
-    pset: object
-    pool: GenePool
-    ledger: CoverLedger | None
-    cfg: TrainConfig
-    generation: int
-    domains: torch.Tensor | None = None
-    max_len: torch.Tensor | None = None
-    views: torch.Tensor | None = None
-    steps: int = field(default=0, init=False)
+    Attributes: ``rule`` (:class:`~torchnav.learn.rules.LearningRule`), ``potentials`` (one
+    :class:`~torchnav.learn.potentials.Potential` per pool), ``covers [P] bool`` (pools whose covering
+    learner runs), ``buffers {p: StepBuffer}`` (the delay lines of memory-map potentials), ``rollout``,
+    ``keep [P, G] bool`` (the seed genes that never die, or None), ``stats`` (:class:`EpisodeStats`),
+    ``proposals`` (covering proposals made in hindsight) and ``steps``."""
 
-    def __post_init__(self):
-        lc, dev = self.cfg.learn, self.pool.device
-        P, G, _ = self.pool.shape
+    def __init__(self, world: World, pset, learner: LearnerState | GenePool, cfg: TrainConfig, generation: int,
+                 domains: torch.Tensor | None = None, max_len: torch.Tensor | None = None,
+                 views: torch.Tensor | None = None):
+        self.world, self.pset, self.cfg, self.generation = world, pset, cfg, generation
+        self.max_len = max_len
+        lc = cfg.learn
+        self.rule = make_rule(lc)
+        if isinstance(learner, GenePool):
+            learner = learner_of(learner, self.rule)
+        pool = learner.pool
+        dev = pool.device
+        P, G, _ = pool.shape
         self.P, self.G = P, G
-        self.keep = seed_mask(self.cfg, dev, G) if lc.keep_seeds else None
-        self.pool = self._zoned(self.pool)
-        if self.pool.keyed is not None and self.ledger is None:  # a keyed pool fresh from a file or a test
-            self.ledger = CoverLedger.empty(P, self.pool.K, dev)
-        self.rollout = Rollout(self.world, self.pset, self.pool, lc.fusion, views=self.views, guard=lc.loop_guard)
-        R = self.R = self.rollout.R
-        self.potentials = [s.potential for s in self.cfg.pools]
-        self.covers = [lc.covers(pot) and self.pool.keyed is not None for pot in self.potentials]
-        self.buffers = {p: StepBuffer(s.delay(self.generation)) for p, s in enumerate(self.cfg.pools)
-                        if s.potential != "supervised"}
+        self.keep = seed_mask(cfg, dev, G) if lc.keep_seeds else None
+        if pool.keyed is not None and learner.ledger is None:  # a keyed pool fresh from a file or a test
+            learner = learner.replace(ledger=CoverLedger.empty(P, pool.K, dev))
+        self.start = self.rule.zones(learner, self.keep)
+        self.rollout = Rollout(world, pset, self.start.pool, lc.fusion, views=views, guard=lc.loop_guard)
+        self.R = R = self.rollout.R
+        self.potentials = [POTENTIALS[s.potential] for s in cfg.pools]
+        self.covers = [lc.covers(s.potential) and pool.keyed is not None for s in cfg.pools]
+        self.buffers = {p: b for p, s in enumerate(cfg.pools)
+                        if (b := self.potentials[p].buffer(s.delay(generation))) is not None}
+        self.true_field = any(pt.true_field for pt in self.potentials)
         self.stats = EpisodeStats.zeros(P, dev)
         self.proposals: list[Proposal] = []
         self.n_proposed = torch.zeros(P * R, dtype=torch.int64)  # proposals per robot this episode
-        self.domain_of = torch.arange(R) if self.domains is None else self.domains.cpu()
+        self.domain_of = torch.arange(R) if domains is None else domains.cpu()
         self.first = torch.arange(P, device=dev) * R  # each pool's first robot: its path is kept for the figures
         state = self.rollout.state
         self.path0 = [torch.cat([state.pos[self.first], state.heading[self.first, None]], 1)]
-        self.cycles = CycleGuard(self.world, dev) if self.pool.keyed is not None else None
+        # the covering learner's cycle guard: a repeated state with unchanged memory fails the episode
+        self.cycles = LoopGuard(*world.occupied.shape, dev) if pool.keyed is not None else None
+        self._looped = None
+        self.steps = 0
 
     # ------------------------------------------------------------------------------------ phases
     def finished(self) -> bool:
         return bool(self.rollout.state.done.all())
 
-    def decide(self, obs=None) -> Decision:
-        """Phase 1: every robot's action under the current pool (``obs``: reuse this observation)."""
+    def decide(self, learner: LearnerState, obs=None) -> Decision:
+        """Phase 1: every robot's action under the learner's pool (``obs``: reuse this observation)."""
+        if self.rollout.pool is not learner.pool:
+            self.rollout.set_pool(learner.pool)
         state = self.rollout.state
         obs, c, actions, info = self.rollout.decide(obs)
         codes = self.rollout.codes() if any(self.covers) else None
@@ -234,73 +242,73 @@ class LearningEpisode:
 
     def guard_cycles(self, step: Decision) -> None:
         """Phase 2: robots back at a state with unchanged memory will fail at the end of this step."""
-        if self.cycles is not None:
-            looped = self.cycles.check(step, self.rollout.state.steps)
-            self.stats.cover_looped += looped.view(self.P, self.R).sum(-1).cpu()
+        if self.cycles is None:
+            return
+        state = self.rollout.state
+        looped = self.cycles.check(state)
+        self.cycles.mark(state)
+        if bool(looped.any()):
+            self._looped = looped
+        self.stats.cover_looped += looped.view(self.P, self.R).sum(-1).cpu()
 
     def successors(self, step: Decision) -> Successors:
         """Phase 3: the successors of forward, left and right, and the true field there if needed."""
         pos3, head3 = next_states(self.world, step.pos, step.heading)
         rho = rho3 = None
-        if "supervised" in self.potentials:
+        if self.true_field:
             rho = field_at(self.world.true_dist, step.pos, step.heading)
             rho3 = field_at3(self.world.true_dist, pos3, head3)
         return Successors(pos3, head3, (pos3[:, 0] == step.pos).all(-1), rho, rho3)
 
-    def cover_now(self, step: Decision, succ: Successors) -> Decision:
-        """Phase 4: a supervised pool covers every state where the action about to be taken has regret
-        on the true map; with new genes the step is decided again (same observation)."""
+    def cover_now(self, learner: LearnerState, step: Decision, succ: Successors) -> tuple[LearnerState, Decision]:
+        """Phase 4: a supervised covering pool covers every state where the action about to be taken has
+        regret on the true map; with new genes the step is decided again (same observation)."""
         added = 0
         for p, pot in enumerate(self.potentials):
-            if pot != "supervised" or not self.covers[p]:
+            if not (pot.covers_now and self.covers[p]):
                 continue
-            sl = self._slice(p)
+            sl = self.pool_slice(p)
             regret, best = regret_and_best(succ.rho3[sl])
             taken = step.actions[sl].to(regret.device)
             bad = step.running[sl].to(regret.device) & (regret.gather(1, taken[:, None])[:, 0] > 0)
             robots = torch.nonzero(bad).flatten()
-            proposals = self._proposals(p, robots + p * self.R, step.codes[sl][robots], best[robots], limited=False)
+            proposals = self._proposals(learner, p, robots + p * self.R, step.codes[sl][robots], best[robots],
+                                        limited=False)
             if proposals:
-                keyed, ledger, n, full = add_covers(self.pool.keyed, self.ledger, self.cfg.learn.cover, proposals,
-                                                    test_gen=self.generation, min_idle=self.steps + 1)
-                self.pool, self.ledger = replace(self.pool, keyed=keyed), ledger
+                learner, n, full = add_covers(learner, self.cfg.learn.cover, proposals, test_gen=self.generation,
+                                              min_idle=self.steps + 1)
                 self.stats.covered[p] += n
                 self.stats.cover_skipped[p] += full
                 added += n
         if not added:
-            return step
-        self.rollout.set_pool(self.pool)
-        return self.decide(step.obs)
+            return learner, step
+        return learner, self.decide(learner, step.obs)
 
-    def credit_shares(self, step: Decision) -> torch.Tensor:
-        """Phase 5: ``[P, R, G + K]`` each gene's share of the step's reward (the credit rule); also
-        counts deviations from pi_0 and the keyed genes that voted for the action taken."""
-        lc, P, R, dev = self.cfg.learn, self.P, self.R, self.pool.device
+    def credit_shares(self, learner: LearnerState, step: Decision) -> tuple[LearnerState, torch.Tensor]:
+        """Phase 5: ``[P, R, G + K]`` each gene's share of the step's reward (the rule's); also counts
+        deviations from pi_0 and, in the ledger, the keyed genes that voted for the action taken."""
+        P, R, pool = self.P, self.R, learner.pool
+        dev = pool.device
         taken = step.actions.view(P, R)
-        _, action_all, alive_all, _ = joint(self.pool)
-        if lc.credit == "counterfactual":
-            shares = camp_shares(step.c, action_all, alive_all)
-        elif lc.fusion == "vote":
-            shares = vote_shares(step.c, action_all, alive_all, taken)
-        else:
-            shares = max_shares(step.info, action_all.shape[1])
+        shares = self.rule.shares(step.c, step.info, pool, taken)
         running = step.running.to(step.actions.device)
         self.stats.deviations += ((step.actions != step.obs.naive.to(step.actions.device)) & running).view(P, R).sum(-1).to(dev)
-        if self.pool.keyed is not None:
-            kg = self.pool.keyed
+        if pool.keyed is not None:
+            kg, ledger = pool.keyed, learner.ledger
             voted = (step.c[..., self.G:] > 0) & (kg.action[:, None, :] == taken[..., None]) & kg.alive[:, None, :] \
                 & step.running.view(P, R, 1).to(dev)
             if bool(voted.any()):
                 n = voted.sum(1)
-                self.ledger = replace(self.ledger, hits=self.ledger.hits + n,
-                                      hit_age=torch.where(n > 0, kg.age, self.ledger.hit_age))
-        return shares
+                ledger = replace(ledger, hits=ledger.hits + n,
+                                 hit_age=torch.where(n > 0, learner.stats.keyed("age"), ledger.hit_age))
+                learner = learner.replace(ledger=ledger)
+        return learner, shares
 
     def advance(self, step: Decision) -> None:
         """Phase 6: the world moves; robots that failed a guard (cycle, length cut) stop here."""
         ro = self.rollout
         ro.advance(step.actions)
-        fail = self.cycles.take_failures() if self.cycles is not None else None
+        fail, self._looped = self._looped, None
         if self.max_len is not None:  # a test that can no longer pass stops here
             over = ~ro.state.done & (ro.state.steps.double() > self.max_len.to(ro.state.steps.device))
             if bool(over.any()):
@@ -308,119 +316,53 @@ class LearningEpisode:
         if fail is not None and bool(fail.any()):
             ro.stop(fail)
         if self.cycles is not None:
-            self.cycles.note_memory(ro.seen, ro.state.steps)
+            self.cycles.update(ro.seen)
         self.path0.append(torch.cat([ro.state.pos[self.first], ro.state.heading[self.first, None]], 1))
 
-    def settle(self, step: Decision, succ: Successors, shares: torch.Tensor) -> torch.Tensor:
-        """Phase 7: ``[P, G + K] float64`` the weight change of every gene from the steps settled now."""
-        lc, P, dev = self.cfg.learn, self.P, self.pool.device
+    def settle(self, learner: LearnerState, step: Decision, succ: Successors, shares: torch.Tensor) -> torch.Tensor:
+        """Phase 7: ``[P, G + K] float64`` every gene's payoff from the steps settled now (each pool's
+        potential hands over its due steps, the rule pays them)."""
+        P, dev = self.P, learner.pool.device
         taken = step.actions.view(P, self.R)
-        action_all = joint(self.pool)[1] if lc.credit == "counterfactual" else None  # the genes' own actions
+        action = joint(learner.pool)[1]  # [P, G + K] the genes' own actions
         dw = torch.zeros(P, shares.shape[-1], dtype=torch.float64, device=dev)
         for p, pot in enumerate(self.potentials):
-            sl = self._slice(p)
-            if pot == "supervised":
-                dc3 = action_delta_cost(succ.rho[sl], succ.rho3[sl], self.world.pstar[sl].to(succ.rho3.device),
-                                        succ.blocked[sl], lc.blocked_cost)
-                due = (shares[p][None], (dc3.to(dev) * step.running[sl, None])[None], taken[p][None])
-            else:
-                due = self._settle_memory(p, step, succ, shares[p], taken[p])
-            if due is None:
-                continue
-            share, dc3, tk = due  # [E, R, G + K], [E, R, 3], [E, R]: the E steps due, paid in this order
-            acc = dw[p]
-            if lc.credit == "counterfactual":
-                for e in range(share.shape[0]):
-                    acc += lc.beta * counterfactual_credit(share[e : e + 1].double(), action_all[p : p + 1], dc3[e : e + 1])[0]
-            else:
-                r = lc.beta * dc3.gather(2, tk.to(dc3.device)[..., None])[..., 0]  # [E, R]
-                for e in range(share.shape[0]):
-                    acc += credit(share[e : e + 1].double(), r[e : e + 1])[0]
+            due = pot.settle(self, learner, p, step, succ, shares[p], taken[p])
+            if due is not None:  # (share [E, R, G + K], dC [E, R, 3], taken [E, R]): the E steps due, in order
+                dw[p] = self.rule.payoff(*due, action[p])
         self.stats.credit_pos += dw.clamp(min=0).sum(-1)
         self.stats.credit_neg += dw.clamp(max=0).sum(-1)
         return dw
 
-    def update_genes(self, dw: torch.Tensor, step: Decision) -> None:
-        """Phase 8: weights ``+= dw``, ages of the pools with a running robot, death at ``w_min`` (dense
-        genes; covering genes die by failing their test, so their weight is held at ``w_min``), zones."""
-        lc, G = self.cfg.learn, self.G
-        pool = self.pool
+    def update_genes(self, learner: LearnerState, dw: torch.Tensor, step: Decision) -> LearnerState:
+        """Phase 8: the rule's update of the pools that had a running robot (``dw [P, G + K]``)."""
         acted = step.running.view(self.P, self.R).any(-1)
-        weight = pool.weight + dw[:, :G].to(pool.weight.dtype)
-        age = pool.age + (pool.alive & acted[:, None]).to(torch.int64)
-        pool = apply_death(replace(pool, weight=weight, age=age), lc.w_min, self.keep)
-        if pool.keyed is not None:
-            kg = pool.keyed
-            weight = kg.weight + dw[:, G:].to(kg.weight.dtype)
-            kg = replace(kg, weight=torch.where(kg.alive, weight.clamp(min=lc.w_min), weight),
-                         age=kg.age + (kg.alive & acted[:, None]).to(torch.int64))
-            pool = replace(pool, keyed=kg)
-        self.pool = self._zoned(pool)
-        self.rollout.set_pool(self.pool)
+        learner = self.rule.update(learner, dw, acted, self.keep)
+        self.rollout.set_pool(learner.pool)
         self.steps += 1
+        return learner
 
-    def result(self) -> EpisodeResult:
+    def result(self, learner: LearnerState) -> EpisodeResult:
         """The episode's outcome; the keyed zone is the frozen pool's (the genes that passed their test)."""
-        pool = self.pool
+        pool = learner.pool
         if pool.keyed is not None:
-            pool = replace(pool, keyed=replace(pool.keyed, active=frozen_zone(pool.keyed, self.ledger)))
+            pool = replace(pool, keyed=replace(pool.keyed, active=frozen_zone(pool.keyed, learner.ledger)))
         paths = torch.stack(self.path0, 1).cpu()  # [P, T + 1, 3]
         n0 = self.rollout.state.steps[self.first].cpu()
         path0 = [paths[p, : int(n0[p]) + 1].tolist() for p in range(self.P)]
-        return EpisodeResult(pool, self.ledger, self.rollout.state, self.stats, self.proposals, self.steps, path0)
+        return EpisodeResult(learner.replace(pool=pool), self.rollout.state, self.stats, self.proposals, self.steps, path0)
 
     # ----------------------------------------------------------------------------------- helpers
-    def _slice(self, p: int) -> slice:
+    def pool_slice(self, p: int) -> slice:
+        """Pool ``p``'s robots in the batch."""
         return slice(p * self.R, (p + 1) * self.R)
 
-    def _zoned(self, pool: GenePool) -> GenePool:
-        return with_zones(pool, self.cfg.learn.active_size, self.cfg.learn.min_life, self.keep)
-
-    def _settle_memory(self, p: int, step: Decision, succ: Successors, share, taken):
-        """A classical or retrospective pool's due steps, settled together on the memory-map field of now:
-        ``(share [E, R, G + K], dC [E, R, 3], taken [E, R])`` for the ``E`` steps due (the one this step
-        displaces from the delay line, then those of robots that just finished, oldest first), or None.
-        Where a settled step had hindsight regret of at least ``cover.min_regret``, a proposal (with its
-        chain) is recorded."""
-        lc, G, dev = self.cfg.learn, self.G, self.pool.device
-        ro, sl, kg = self.rollout, self._slice(p), self.pool.keyed
-        lower = ro.lower.dist_t[sl]
-        entry = SettleStep(step.pos[sl], step.heading[sl], succ.pos[sl], succ.heading[sl], succ.blocked[sl], share,
-                           taken, step.running[sl], step.codes[sl] if self.covers[p] else None,
-                           kg.key[p] if kg is not None else None)
-        buffer = self.buffers[p]
-        due = buffer.push(entry)
-        settled = ([due] if due is not None else []) + buffer.drain(ro.state.done[sl] & step.running[sl])
-        if not settled:
-            return None
-        E, R = len(settled), self.R
-        one = E == 1
-
-        def joined(name):  # the settled steps' field, entry-major: [E * R, ...]
-            return getattr(settled[0], name) if one else torch.cat([getattr(en, name) for en in settled])
-
-        pos, heading, valid, taken = joined("pos"), joined("heading"), joined("valid"), joined("taken")
-        robots = None if one else torch.arange(R, device=lower.device).repeat(E)
-        rho0 = field_at(lower, self.world.start[sl], self.world.start_heading[sl])
-        r3 = field_at3(lower, joined("pos3"), joined("head3"), robots)
-        dc3 = action_delta_cost(field_at(lower, pos, heading, robots), r3, rho0 if one else rho0.repeat(E),
-                                joined("blocked"), lc.blocked_cost)
-        dc3 = (dc3.to(dev) * valid.to(dev)[:, None]).view(E, R, 3)
-        share = joined("share").view(E, R, -1)
-        if kg is not None:  # a keyed slot reused since the step was taken: its new gene gets nothing
-            keys = settled[0].keys[None] if one else torch.stack([en.keys for en in settled])
-            same = torch.cat([torch.ones(E, G, dtype=torch.bool, device=dev), kg.key[p][None] == keys], 1)
-            share = share * same[:, None, :].to(share.dtype)
-        if self.covers[p]:
-            self._propose_in_hindsight(p, pos, heading, r3, taken, valid, joined("codes"), lower)
-        return share, dc3, taken.view(E, R)
-
-    def _propose_in_hindsight(self, p: int, pos, heading, r3, taken, valid, codes, lower: torch.Tensor) -> None:
+    def propose_in_hindsight(self, learner: LearnerState, p: int, pos, heading, r3, taken, valid, codes, lower: torch.Tensor) -> None:
         """Record proposals (chains along the settle-time field) where a settled step's action wasted
         ``cover.min_regret`` steps or more in hindsight. The ``E`` settled steps of the pool's ``R``
         robots come entry-major: ``pos [E * R, 2]``, ``heading, taken, codes [E * R]``, ``valid [E * R]
-        bool``, ``r3 [E * R, 3]`` the field at their successors; proposals are made entry by entry,
-        robots in order."""
+        bool``, ``r3 [E * R, 3]`` the field at their successors, ``lower [R, H, W, 4]`` the pool's
+        settle-time field; proposals are made entry by entry, robots in order."""
         cover, R, ro = self.cfg.learn.cover, self.R, self.rollout
         regret, best = regret_and_best(r3)
         bad = valid.to(regret.device) & (regret.gather(1, taken.to(regret.device)[:, None])[:, 0] >= cover.min_regret)
@@ -437,10 +379,10 @@ class LearningEpisode:
                                             ro.state.memory[b].cpu(), lower[i % R], int(ro.fingerprint[b]),
                                             pos[i].tolist(), int(heading[i]), int(best[i]), cover.chain)
             rows = torch.tensor(rows, dtype=torch.int64, device=best.device)
-            self.proposals += self._proposals(p, rows - e * R + p * R, codes[rows.to(codes.device)], best[rows],
+            self.proposals += self._proposals(learner, p, rows - e * R + p * R, codes[rows.to(codes.device)], best[rows],
                                               limited=True, chains=chains)
 
-    def _proposals(self, p: int, robots, codes, best, limited: bool, chains=None) -> list[Proposal]:
+    def _proposals(self, learner: LearnerState, p: int, robots, codes, best, limited: bool, chains=None) -> list[Proposal]:
         """New proposals (not tabu, key not covered or proposed yet) for ``robots`` (batch indices) of pool
         ``p``; at most ``cover.per_episode`` per robot and episode where ``limited``. ``chains {robot:
         [(code, action), ...]}``: the rest of each robot's proposal (taken whole or not at all)."""
@@ -449,7 +391,7 @@ class LearningEpisode:
         out = []
         if not len(robots):
             return out
-        proposable = proposable_in(self.rollout.pool.keyed, self.ledger, p)
+        proposable = proposable_in(learner.pool.keyed, learner.ledger, p)
         for b, code, a in zip(robots.tolist(), codes.tolist(), best.tolist()):
             if limited and limit and int(self.n_proposed[b]) >= limit:
                 continue
@@ -466,43 +408,5 @@ class LearningEpisode:
         return out
 
 
-class CycleGuard:
-    """Finds robots back at a state ``(row, col, heading)`` whose memory has not changed since their last
-    visit there: a deterministic, memoryless policy would go round the same cycle until the step cap, so
-    the covering learner ends such an episode as a failure (its untested genes then fail their test)."""
-
-    def __init__(self, world: World, device):
-        B, H, W = world.occupied.shape
-        self.W = W
-        self.last_visit = torch.full((B, H * W * 4), -1, dtype=torch.int32, device=device)  # step of the last visit
-        self.last_change = torch.zeros(B, dtype=torch.int32, device=device)  # step of the last memory change
-        self.robots = torch.arange(B, device=device)
-        self.failed = torch.zeros(B, dtype=torch.bool, device=device)
-
-    def check(self, step: Decision, steps: torch.Tensor) -> torch.Tensor:
-        """``[B] bool`` the running robots that repeat a state with unchanged memory (they fail in
-        :meth:`take_failures`); records this step's visits (``steps [B]`` each robot's step count)."""
-        dev = self.last_visit.device
-        now = steps.to(torch.int32).to(dev)
-        cell = ((step.pos[:, 0] * self.W + step.pos[:, 1]) * 4 + step.heading).to(dev)
-        last = self.last_visit[self.robots, cell]
-        running = step.running.to(dev)
-        repeat = running & (last >= 0) & (last >= self.last_change)
-        if bool(repeat.any()):
-            self.failed = repeat
-        self.last_visit[self.robots[running], cell[running]] = now[running]
-        return repeat
-
-    def take_failures(self) -> torch.Tensor:
-        """``[B] bool`` the robots found repeating since the last call (then cleared)."""
-        out, self.failed = self.failed, torch.zeros_like(self.failed)
-        return out
-
-    def note_memory(self, seen, steps: torch.Tensor) -> None:
-        """Record the step at which each robot's memory last changed (``seen``: this step's new cells)."""
-        changed = (seen.new_occupied | seen.new_free).any(-1).to(self.last_change.device)
-        self.last_change = torch.where(changed, steps.to(torch.int32).to(self.last_change.device), self.last_change)
-
-
-__all__ = ["CycleGuard", "Decision", "EpisodeResult", "EpisodeStats", "LearningEpisode", "SettleStep", "Successors",
-           "learning_episode", "seed_mask", "with_zones"]
+__all__ = ["Decision", "EpisodeResult", "EpisodeStats", "LearningEpisode", "SettleStep", "Successors",
+           "learner_of", "learning_episode", "seed_mask"]

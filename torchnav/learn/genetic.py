@@ -1,9 +1,11 @@
-"""Selection and genetic operators (docs/model.md, section 6): the active zone, death, and the operators that
-add, mutate and cross genes once per generation.
+"""The genetic operators (docs/model.md, section 6): once per generation, new random genes, alpha
+mutation, action mutation and crossover. Which genes breed and which slots the children take is the
+learning rule's (:meth:`~torchnav.learn.rules.LearningRule.parent_weight`, ``free_slots``,
+``newborn``); the per-step rules (zones, death) are the rule's too (:mod:`torchnav.learn.rules`).
 
 Randomness is drawn from an explicit ``torch.Generator`` (``pick_parents``, the draws in
 :func:`evolve`) and applied by pure transforms (:func:`mutate_alpha`, :func:`crossover_alpha`), so
-tests and notebooks can pass hand-made noise.
+tests and notebooks can pass hand-made noise. Tested in tests/learn/test_genetic.py.
 """
 
 from __future__ import annotations
@@ -13,54 +15,9 @@ from dataclasses import replace
 import torch
 
 from torchnav.learn.config import LearnConfig
-from torchnav.policy.genes import GenePool, sample_alpha
-
-# --------------------------------------------------------------------------------------------------
-# zones and death
-# --------------------------------------------------------------------------------------------------
-def select_zones(weight: torch.Tensor, age: torch.Tensor, alive: torch.Tensor, N: int, min_life: int,
-                 keep: torch.Tensor | None = None) -> torch.Tensor:
-    """``[P, G] bool`` active zone: the top ``N`` by weight among alive genes with ``age >= min_life``
-    (ties: the lower slot).
-
-    ``keep [P, G] bool`` (optional, see :attr:`LearnConfig.keep_seeds`): genes that are always in the
-    zone (when alive); they take their places among the ``N`` first and the rest of the zone is the top
-    ``N - (kept genes)`` of the others.
-    """
-    eligible = alive & (age >= min_life)
-    if keep is not None:
-        keep = keep.to(alive.device) & alive
-        eligible = eligible & ~keep
-    score = torch.where(eligible, weight, torch.tensor(float("-inf"), device=weight.device))
-    # stable descending sort so equal weights keep slot order
-    order = torch.sort(score, dim=-1, descending=True, stable=True).indices
-    rank = torch.empty_like(order)
-    rank.scatter_(1, order, torch.arange(order.shape[1], device=order.device).expand_as(order))
-    if keep is None:
-        return eligible & (rank < N)
-    room = (N - keep.sum(-1, keepdim=True)).clamp(min=0)
-    return keep | (eligible & (rank < room))
-
-
-def apply_death(pool: GenePool, w_min: float, keep: torch.Tensor | None = None) -> GenePool:
-    """Genes with ``weight <= w_min`` die (slot freed, alpha zeroed).
-
-    ``keep [P, G] bool`` (optional, see :attr:`LearnConfig.keep_seeds`): genes that never die; their
-    weight is held at ``w_min`` instead (so it stays positive, as ``pi_2`` needs).
-    """
-    low = pool.alive & (pool.weight <= w_min)
-    if keep is not None:
-        keep = keep.to(low.device)
-        held = low & keep
-        low = low & ~keep
-        if bool(held.any()):
-            pool = replace(pool, weight=torch.where(held, torch.full_like(pool.weight, w_min), pool.weight))
-    dead = low
-    if not bool(dead.any()):
-        return pool
-    alive = pool.alive & ~dead
-    return replace(pool, alive=alive, active=pool.active & alive, alpha=torch.where(dead[..., None], 0.0, pool.alpha))
-
+from torchnav.learn.rules import LearningRule, make_rule
+from torchnav.learn.state import LearnerState
+from torchnav.policy.genes import sample_alpha
 
 # --------------------------------------------------------------------------------------------------
 # genetic operators: draws (sample_*) separated from transforms
@@ -93,56 +50,55 @@ def pick_parents(generator: torch.Generator, weight: torch.Tensor, alive: torch.
     return torch.multinomial(w, k, replacement=True, generator=generator).to(weight.device)
 
 
-def free_slots(pool: GenePool, p: int, k: int) -> torch.Tensor:
-    """Up to ``k`` slots of pool ``p`` for children: dead slots first, then the weakest incubating genes."""
-    dead = torch.nonzero(~pool.alive[p]).flatten()
-    if len(dead) >= k:
-        return dead[:k]
-    inc = torch.nonzero(pool.alive[p] & ~pool.active[p]).flatten()
-    inc = inc[torch.argsort(pool.weight[p, inc], stable=True)]
-    return torch.cat([dead, inc])[:k]
-
-
-def evolve(pool: GenePool, cfg: LearnConfig, generator: torch.Generator, allowed: torch.Tensor | None) -> tuple[GenePool, dict]:
+def evolve(learner: LearnerState, cfg: LearnConfig, generator: torch.Generator, allowed: torch.Tensor | None,
+           rule: LearningRule | None = None) -> tuple[LearnerState, dict]:
     """One generation of genetic operators on every pool: new random genes, alpha mutation, action
-    mutation and crossover. Children get weight ``w0`` and age 0. Returns ``(pool, counts)``."""
+    mutation and crossover, parents drawn by ``rule`` (default: the one ``cfg.rule`` names), children in
+    its free slots, with its newborn statistics. ``allowed [n] bool``: the predicates new terms may use.
+    Returns ``(learner, counts)``."""
+    rule = make_rule(cfg) if rule is None else rule
+    pool = learner.pool
     P, G, n = pool.shape
-    alpha, action, weight = pool.alpha.clone(), pool.action.clone(), pool.weight.clone()
-    age, alive, active = pool.age.clone(), pool.alive.clone(), pool.active.clone()
-    born = 0
+    alpha, action = pool.alpha.clone(), pool.action.clone()
+    alive, active = pool.alive.clone(), pool.active.clone()
+    born = torch.zeros(P, G, dtype=torch.bool, device=pool.device)
     for p in range(P):
         children_a, children_act = [], []
+        weight = rule.parent_weight(learner, p)
         if cfg.n_new:
             children_a.append(sample_alpha(generator, cfg.n_new, n, cfg.n_terms, allowed, pool.device))
             children_act.append(torch.randint(0, 3, (cfg.n_new,), generator=generator).to(pool.device))
         if cfg.n_mutate:
-            par = pick_parents(generator, weight[p], alive[p], cfg.n_mutate)
+            par = pick_parents(generator, weight, alive[p], cfg.n_mutate)
             noise = torch.randn(cfg.n_mutate, n, generator=generator).to(pool.device) * cfg.sigma
             add = sample_alpha(generator, cfg.n_mutate, n, 1, allowed, pool.device)
             add = add * (torch.rand(cfg.n_mutate, 1, generator=generator).to(pool.device) < cfg.p_add_term)
             children_a.append(mutate_alpha(alpha[p, par], noise, add))
             children_act.append(action[p, par])
         if cfg.n_action_mutate:
-            par = pick_parents(generator, weight[p], alive[p], cfg.n_action_mutate)
+            par = pick_parents(generator, weight, alive[p], cfg.n_action_mutate)
             shift = torch.randint(1, 3, (cfg.n_action_mutate,), generator=generator).to(pool.device)
             children_a.append(alpha[p, par])
             children_act.append((action[p, par] + shift) % 3)
         if cfg.n_crossover:
-            pa = pick_parents(generator, weight[p], alive[p], cfg.n_crossover)
-            pb = pick_parents(generator, weight[p], alive[p], cfg.n_crossover)
+            pa = pick_parents(generator, weight, alive[p], cfg.n_crossover)
+            pb = pick_parents(generator, weight, alive[p], cfg.n_crossover)
             mask = torch.rand(cfg.n_crossover, n, generator=generator).to(pool.device) < 0.5
             children_a.append(crossover_alpha(alpha[p, pa], alpha[p, pb], mask))
             children_act.append(action[p, pa])
         if not children_a:
             continue
         ca, cact = torch.cat(children_a), torch.cat(children_act)
-        slots = free_slots(replace(pool, alive=alive, active=active, weight=weight), p, len(ca))
+        slots = rule.free_slots(learner, p, len(ca))
         k = len(slots)
         alpha[p, slots], action[p, slots] = ca[:k], cact[:k]
-        weight[p, slots] = cfg.w0
-        age[p, slots] = 0
         alive[p, slots] = True
         active[p, slots] = False
-        born += k
-    out = replace(pool, alpha=alpha, action=action, weight=weight, age=age, alive=alive, active=active)
-    return out, {"born": born}
+        born[p, slots] = True
+    if not bool(born.any()):
+        return learner, {"born": 0}
+    learner = learner.replace(pool=replace(pool, alpha=alpha, action=action, alive=alive, active=active))
+    return rule.newborn(learner, born), {"born": int(born.sum())}
+
+
+__all__ = ["crossover_alpha", "evolve", "mutate_alpha", "pick_parents"]

@@ -11,6 +11,7 @@ pool file given directly) into one :class:`Run` record.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,15 +19,18 @@ from pathlib import Path
 from torchnav.errors import ConfigError
 from torchnav.files import read_torch_file
 from torchnav.learn.config import TrainConfig, from_dict, to_dict
+from torchnav.learn.state import upgrade_checkpoint_v2
 from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict
 from torchnav.world.sets import sets_shape
 
 CHECKPOINT = "checkpoint.pt"
 CKPT_FORMAT = "torchnav-checkpoint"
-CKPT_VERSION = 2  # 2: the covering learner's ledger beside the pool (torchnav 0.2)
+CKPT_VERSION = 3  # 2: the covering learner's ledger beside the pool; 3: the learning statistics beside it
 POOL_FILE = "pool.pt"
 TUNE_CHECKPOINT = "tune-checkpoint.pt"
 TUNE_FORMAT = "torchnav-tune-checkpoint"
+#: the checkpoint a run of each command keeps (what ``--resume`` continues from)
+RUN_CHECKPOINTS = {"train": CHECKPOINT, "tune": TUNE_CHECKPOINT}
 
 
 def check_run_name(name: str, field: str = "--name") -> str:
@@ -44,6 +48,8 @@ def load_checkpoint(path) -> dict:
     """Read and check a checkpoint file; a missing, truncated or foreign file, or one of another format
     version (an older torchnav's), raises ConfigError naming it."""
     ck = read_torch_file(path, "checkpoint", CKPT_FORMAT)
+    if ck.get("version") == 2:  # ages in the pool: they move to the learning statistics
+        ck = upgrade_checkpoint_v2(ck)
     if ck.get("version") != CKPT_VERSION:
         raise ConfigError("checkpoint.version", f"is {ck.get('version')!r}; this torchnav reads version {CKPT_VERSION} "
                           "(the run was made by an older torchnav: train it again)", str(path))
@@ -86,6 +92,46 @@ def check_run_dir(run_dir, resume: bool, overwrite: bool) -> Path:
     if resume and not exists:
         raise ConfigError("--resume", f"no run at {run_dir} to resume")
     return run_dir
+
+
+def lock_run_dir(run_dir, command: str):
+    """Hold an exclusive lock on the run folder ``run_dir`` while ``torchnav COMMAND`` works in it (train,
+    tune, sweep); returns the open lock file, whose ``close()`` (or the process's end) releases it.
+
+    The lock is the file ``.NAME.lock`` beside the folder (which ``--overwrite`` removes), holding
+    ``torchnav COMMAND`` and the process id. A second start on the same folder (the same ``--name``
+    twice, or a ``--resume`` of a run still training) raises ConfigError saying who holds it, before
+    anything is read or written. Where ``fcntl`` is missing (Windows) nothing is locked.
+    """
+    run_dir = Path(run_dir)
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    f = open(run_dir.parent / f".{run_dir.name}.lock", "a+")  # "a+": the holder's line is kept until we hold it
+    try:
+        import fcntl
+    except ImportError:
+        return f
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder, _, pid = f.read().partition("\n")
+        f.close()
+        raise ConfigError("--name", f"another {holder or 'torchnav process'} is running in {run_dir} (pid "
+                          f"{pid.strip() or '?'}: wait for it, or stop it before --resume)") from None
+    f.truncate(0)
+    f.write(f"torchnav {command}\n{os.getpid()}\n")
+    f.flush()
+    return f
+
+
+def check_resume(run_dir, command: str) -> None:
+    """``--resume`` of ``torchnav COMMAND`` (``train``, ``tune``) needs its own checkpoint in ``run_dir``
+    (:data:`RUN_CHECKPOINTS`): a folder of the other command, of an older torchnav, or of a run that
+    never finished a generation raises ConfigError rather than being started again in place."""
+    ckpt = RUN_CHECKPOINTS[command]
+    if not (Path(run_dir) / ckpt).exists():
+        raise ConfigError("--resume", f"{run_dir} has no {ckpt} to resume "
+                          f"(not a {command} run, or none of it finished; use --overwrite to start again)")
 
 
 def prepare_run_dir(run_dir, resume: bool, overwrite: bool) -> Path:

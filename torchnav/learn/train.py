@@ -19,9 +19,11 @@ import torch
 from torchnav.errors import ConfigError
 from torchnav.learn.config import TrainConfig, from_dict, to_dict
 from torchnav.learn.covering import CoverLedger, accept_covers, add_covers, frozen_zone, seed_margin_alpha
-from torchnav.learn.episode import EpisodeResult, EpisodeStats, learning_episode
+from torchnav.learn.episode import EpisodeResult, EpisodeStats, learner_of, learning_episode
 from torchnav.learn.genetic import evolve
 from torchnav.learn.prior import train_prior
+from torchnav.learn.rules import make_rule
+from torchnav.learn.state import GeneStats, LearnerState
 from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, CKPT_VERSION, check_resumable, load_checkpoint, load_prior_weights
 from torchnav.files import atomic_save
 from torchnav.policy.genes import GenePool, empty_keyed, empty_pool, pool_from_state_dict, seed_naive, seed_prior, set_pool_slice
@@ -39,8 +41,15 @@ from torchnav.world.sets import load_sets
 PRIOR_SEED_MARGIN = 0.05
 
 
+def initial_learner(cfg: TrainConfig, pset, device) -> LearnerState:
+    """The learner a run starts with: :func:`initial_pool`, its rule's statistics (the seeds mature: age
+    ``min_life``) and, with the covering learner, an empty ledger."""
+    pool = initial_pool(cfg, pset, device)
+    return learner_of(pool, make_rule(cfg.learn), age=cfg.learn.min_life)
+
+
 def initial_pool(cfg: TrainConfig, pset, device) -> GenePool:
-    """``P`` pools with the 3 naive genes (mature, active, weight ``w_seed``) where the pool asks for them;
+    """``P`` pools with the 3 naive genes (active, weight ``w_seed``) where the pool asks for them;
     with the covering learner (``learn.cover``), the seeds carry the tie-break margin and each pool gets an
     empty keyed block of ``learn.cover.capacity`` slots. Pools with ``seed_prior`` also get the 3
     learned-planner genes in slots 3..5 (:func:`~torchnav.policy.genes.seed_prior`)."""
@@ -58,7 +67,7 @@ def initial_pool(cfg: TrainConfig, pset, device) -> GenePool:
         if lc.cover.seed_margin:
             alpha = seed_margin_alpha(pool.alpha, pset.names, lc.cover.seed_margin)
         keyed = empty_keyed(P, lc.cover.capacity, keyed_columns(pset), device)
-    return replace(pool, alive=alive, active=pool.active & keep, age=torch.where(alive, lc.min_life, 0),
+    return replace(pool, alive=alive, active=pool.active & keep,
                    alpha=torch.where(alive[..., None], alpha, 0.0), keyed=keyed)
 
 
@@ -91,14 +100,15 @@ class Trainer:
         self.pset = cfg.predicate_set(self.shape)
         self.allowed = self.pset.family_mask(cfg.learn.gene_families)
         self.generator = torch.Generator().manual_seed(cfg.seed)
-        self.pool = initial_pool(cfg, self.pset, self.device)
+        self.rule = make_rule(cfg.learn)
+        self.learner = initial_learner(cfg, self.pset, self.device)
         P, D = len(cfg.pools), len(self.train_domains)
-        self.ledger = CoverLedger.empty(P, self.pool.K, self.device) if self.pool.keyed is not None else None
         self.generation = 0
         self.history: list[dict] = []
         # the best frozen pool so far, per pool (lowest frozen mean cost on the training domains at an
         # evaluation): its genes, and {"generation", "mean_cost", "success_rate"} per pool
         self.best_pool: GenePool | None = None
+        self.best_stats: GeneStats | None = None  # the best pools' learning statistics (for elitist)
         self.best: list[dict | None] = [None] * P
         # the covering learner's length test: the best accepted episode length per pool and training domain
         self.best_len = torch.full((P, D), float("inf"), dtype=torch.float64)
@@ -113,6 +123,27 @@ class Trainer:
         # its own, with its final costs, instead
         self.log_hparams = True
 
+    # -------------------------------------------------------------------------------- the learner
+    @property
+    def pool(self) -> GenePool:
+        """The pools as they are now (``self.learner.pool``); set by hand (a notebook, a test), it keeps
+        the learner's statistics as they are."""
+        return self.learner.pool
+
+    @pool.setter
+    def pool(self, pool: GenePool) -> None:
+        self.learner = self.learner.replace(pool=pool)
+
+    @property
+    def ledger(self):
+        """The covering learner's ledger (``self.learner.ledger``; None without keyed genes)."""
+        return self.learner.ledger
+
+    @property
+    def gene_stats(self) -> GeneStats:
+        """The learning rule's per-gene statistics (``self.learner.stats``)."""
+        return self.learner.stats
+
     # ---------------------------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:
         return {
@@ -121,10 +152,12 @@ class Trainer:
             "config": to_dict(self.cfg),
             "generation": self.generation,
             "pool": self.pool.state_dict(),
+            "gene_stats": self.gene_stats.state_dict(),
             "cover_ledger": None if self.ledger is None else self.ledger.state_dict(),
             "rng": self.generator.get_state(),
             "history": self.history,
             "best_pool": None if self.best_pool is None else self.best_pool.state_dict(),
+            "best_stats": None if self.best_stats is None else self.best_stats.state_dict(),
             "best": self.best,
             "best_len": self.best_len.clone(),
             "prior": None if self.pset.family("prior") is None else self.pset.family("prior").state_dict(),
@@ -146,16 +179,19 @@ class Trainer:
         tr = cls(cfg, run_dir if run_dir.is_dir() else run_dir.parent, log=log, progress=progress)
         pool = pool_from_state_dict(ck["pool"], source=source)
         tr.pset.check_spec(pool.spec, source=source)
-        tr.pool = pool.to(tr.device)
-        if (ck["cover_ledger"] is None) != (tr.pool.keyed is None):
+        pool = pool.to(tr.device)
+        if (ck["cover_ledger"] is None) != (pool.keyed is None):
             raise ConfigError("cover_ledger", "does not match the checkpoint's pool (a keyed block needs its ledger)", source)
+        ledger = None
         if ck["cover_ledger"] is not None:
-            tr.ledger = CoverLedger.from_state_dict(ck["cover_ledger"], tr.pool.keyed, source).to(tr.device)
+            ledger = CoverLedger.from_state_dict(ck["cover_ledger"], pool.keyed, source).to(tr.device)
+        tr.learner = LearnerState(pool, GeneStats.from_state_dict(ck["gene_stats"], pool, source), ledger)
         tr.generator.set_state(ck["rng"])
         tr.generation = int(ck["generation"])
         tr.history = list(ck["history"])
         if ck["best_pool"] is not None:
             tr.best_pool = pool_from_state_dict(ck["best_pool"], source=source).to(tr.device)
+            tr.best_stats = GeneStats.from_state_dict(ck["best_stats"], tr.best_pool, source)
             tr.best = list(ck["best"])
         tr.best_len = ck["best_len"].clone()
         if ck.get("prior") is not None:
@@ -214,7 +250,7 @@ class Trainer:
         if start is not None:
             for name, r in start.items():
                 metrics["pools"][name]["start"] = r
-        self.pool, _ = evolve(self.pool, self.cfg.learn, self.generator, self.allowed)
+        self.learner, _ = evolve(self.learner, self.cfg.learn, self.generator, self.allowed, self.rule)
         paths = self.evaluate_frozen(metrics)
         self.log(metrics, paths)
         self.generation += 1
@@ -234,7 +270,7 @@ class Trainer:
         if cfg.mode == "batch":
             if self._views is None and cut:
                 self._views = view_hash_map(self.world)  # the same world every generation: hash it once
-            ep = learning_episode(self.world, self.pset, self.pool, self.ledger, cfg, g,
+            ep = learning_episode(self.world, self.pset, self.learner, cfg, g,
                                   max_len=self.best_len.reshape(-1) if cut else None, views=self._views)
             results = domain_results(self.world, ep.state)
             self.absorb(ep, results, list(range(D)), stats)
@@ -242,7 +278,7 @@ class Trainer:
         results, robot_steps, path0 = [None] * (P * D), 0, None
         for i in torch.randperm(D, generator=self.generator).tolist():
             world = make_world(pool_major([self.train_domains[i]], P), cfg.env, self.device, shape=self.shape)
-            ep = learning_episode(world, self.pset, self.pool, self.ledger, cfg, g, domains=torch.tensor([i]),
+            ep = learning_episode(world, self.pset, self.learner, cfg, g, domains=torch.tensor([i]),
                                   max_len=self.best_len[:, i].clone() if cut else None)
             res_i = domain_results(world, ep.state)
             self.absorb(ep, res_i, [i], stats)
@@ -253,27 +289,27 @@ class Trainer:
         return Generation(results, stats, path0, robot_steps)
 
     def absorb(self, ep: EpisodeResult, results: list, doms: list[int], stats: EpisodeStats) -> None:
-        """Take an episode's pool, ledger and counts; with the covering learner, run the length test on the
+        """Take an episode's learner and counts; with the covering learner, run the length test on the
         domains ``doms`` that just ran, then add the episode's proposals of the domains that passed (the
         others were made in a context that is gone)."""
-        self.pool, self.ledger = ep.pool, ep.ledger
+        self.learner = ep.learner
         stats.add(ep.stats)
         if self.pool.keyed is None:
             return
         g, P = self.generation, len(self.cfg.pools)
         lengths = {(p, d): results[p * len(doms) + j]["length"] for p in range(P) for j, d in enumerate(doms)}
         kg, ledger, self.best_len, acc, rej, passed = accept_covers(self.pool.keyed, self.ledger, g, lengths, self.best_len)
+        learner = self.learner.replace(pool=replace(self.pool, keyed=kg), ledger=ledger)
         stats.cover_accepted += acc.cpu()
         stats.cover_rejected += rej.cpu()
         for p in range(P):
             new = [x for x in ep.proposals if x.pool == p and passed.get((p, x.domain), True)]
             if new:
-                kg, ledger, added, full = add_covers(kg, ledger, self.cfg.learn.cover, new, test_gen=g + 1,
-                                                     min_idle=ep.steps + 1)
+                learner, added, full = add_covers(learner, self.cfg.learn.cover, new, test_gen=g + 1, min_idle=ep.steps + 1)
                 stats.covered[p] += added
                 stats.cover_skipped[p] += full
-        self.pool = replace(self.pool, keyed=replace(kg, active=frozen_zone(kg, ledger)))
-        self.ledger = ledger
+        kg = learner.pool.keyed
+        self.learner = learner.replace(pool=replace(learner.pool, keyed=replace(kg, active=frozen_zone(kg, learner.ledger))))
 
     def generation_metrics(self, gen: Generation, seconds: float) -> dict:
         """The history record of a generation's learning episodes (per pool: costs, zones, credit,
@@ -327,7 +363,8 @@ class Trainer:
                 if cfg.elitist:
                     m["reverted"] = m["frozen"]["mean_cost"] > self.best[p]["mean_cost"]
                     if m["reverted"]:  # back to the best pool: this pool's changes since then made it worse
-                        self.pool = set_pool_slice(self.pool, p, self.best_pool)
+                        self.learner = LearnerState(set_pool_slice(self.pool, p, self.best_pool),
+                                                    self.gene_stats.set_pool_slice(p, self.best_stats), self.ledger)
             if do_held:
                 m["heldout"] = summarize(rs[D:] if do_frozen else rs)
         if not record:
@@ -345,7 +382,7 @@ class Trainer:
             s = res[spec.name]["summary"]
             self.best[p] = {"generation": -1, "mean_cost": s["mean_cost"], "success_rate": s["success_rate"]}
             out[spec.name] = dict(s)
-        self.best_pool = self.pool
+        self.best_pool, self.best_stats = self.pool, self.gene_stats
         return out
 
     def _keep_if_best(self, p: int, frozen: dict) -> None:
@@ -354,6 +391,7 @@ class Trainer:
             self.best[p] = {"generation": self.generation, "mean_cost": frozen["mean_cost"],
                             "success_rate": frozen["success_rate"]}
             self.best_pool = set_pool_slice(self.pool if self.best_pool is None else self.best_pool, p, self.pool)
+            self.best_stats = (self.gene_stats if self.best_stats is None else self.best_stats).set_pool_slice(p, self.gene_stats)
 
     def _paths_due(self) -> bool:
         return self.logger is not None and bool(self.cfg.paths_every) and (self.generation + 1) % self.cfg.paths_every == 0
@@ -390,4 +428,4 @@ class Trainer:
         return {spec.name: r for spec, r in zip(self.cfg.pools, res)}
 
 
-__all__ = ["Generation", "Trainer", "initial_pool"]
+__all__ = ["Generation", "Trainer", "initial_learner", "initial_pool"]

@@ -27,8 +27,8 @@ class GenePool:
     Attributes:
         alpha: ``[P, G, n] float32`` condition weights (a live gene has ``||alpha||_1 > 0``).
         action: ``[P, G] int64`` in ``0..2``.
-        weight: ``[P, G] float32`` the gene's fitness ``w > 0`` (learned).
-        age: ``[P, G] int64`` steps lived.
+        weight: ``[P, G] float32`` the gene's vote weight ``w > 0`` (what fusion reads; set by the
+            learning rule from its statistics, :mod:`torchnav.learn.state`).
         alive: ``[P, G] bool`` slot in use.
         active: ``[P, G] bool`` gene is in the active zone (acts); alive but inactive genes incubate.
         spec: the predicate set's :meth:`~torchnav.policy.predicates.PredicateSet.spec` (checked on load).
@@ -41,7 +41,6 @@ class GenePool:
     alpha: torch.Tensor
     action: torch.Tensor
     weight: torch.Tensor
-    age: torch.Tensor
     alive: torch.Tensor
     active: torch.Tensor
     spec: dict
@@ -76,7 +75,7 @@ class GenePool:
         return out
 
 
-KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "age", "alive", "active")
+KEYED_TENSORS = ("key", "key_alpha", "alpha", "action", "weight", "alive", "active")
 
 
 @dataclass(frozen=True)
@@ -93,10 +92,11 @@ class KeyedGenes:
     than the gene (a pool of 1,000 of them: 40 MB per pool, plus the vision factor and every checkpoint).
 
     Attributes (``[P, K]`` unless stated): ``key`` int64 (``-1`` = empty slot), ``key_alpha`` float32,
-    ``alpha [P, K, ns]`` float32 over ``columns``, ``action`` int64, ``weight`` float32, ``age`` int64,
-    ``alive``, ``active`` bool; ``columns`` the ``ns`` predicate names. ``active`` is the zone of the
-    *evaluated* (frozen) pool. What the covering learner keeps about each slot (tests, tabu) is its own
-    record, :class:`torchnav.learn.covering.CoverLedger`.
+    ``alpha [P, K, ns]`` float32 over ``columns``, ``action`` int64, ``weight`` float32 (the vote
+    weight), ``alive``, ``active`` bool; ``columns`` the ``ns`` predicate names. ``active`` is the zone of
+    the *evaluated* (frozen) pool. What the covering learner keeps about each slot (tests, tabu) is its
+    own record, :class:`torchnav.learn.covering.CoverLedger`; the learning statistics (ages, strengths)
+    are :class:`torchnav.learn.state.GeneStats`.
     """
 
     key: torch.Tensor
@@ -104,7 +104,6 @@ class KeyedGenes:
     alpha: torch.Tensor
     action: torch.Tensor
     weight: torch.Tensor
-    age: torch.Tensor
     alive: torch.Tensor
     active: torch.Tensor
     columns: tuple
@@ -131,7 +130,7 @@ def empty_keyed(P: int, K: int, columns, device="cpu") -> KeyedGenes:
     return KeyedGenes(
         key=torch.full((P, K), -1, dtype=torch.int64, **z), key_alpha=torch.zeros(P, K, **z),
         alpha=torch.zeros(P, K, len(columns), **z), action=torch.zeros(P, K, dtype=torch.int64, **z),
-        weight=torch.zeros(P, K, **z), age=torch.zeros(P, K, dtype=torch.int64, **z),
+        weight=torch.zeros(P, K, **z),
         alive=torch.zeros(P, K, dtype=torch.bool, **z), active=torch.zeros(P, K, dtype=torch.bool, **z),
         columns=tuple(columns),
     )
@@ -196,7 +195,6 @@ def empty_pool(P: int, G: int, spec: dict, device="cpu") -> GenePool:
         alpha=torch.zeros(P, G, n, **z),
         action=torch.zeros(P, G, dtype=torch.int64, **z),
         weight=torch.zeros(P, G, **z),
-        age=torch.zeros(P, G, dtype=torch.int64, **z),
         alive=torch.zeros(P, G, dtype=torch.bool, **z),
         active=torch.zeros(P, G, dtype=torch.bool, **z),
         spec=dict(spec),
@@ -214,51 +212,59 @@ def naive_alpha(names: list[str]) -> torch.Tensor:
     return out
 
 
-def seed_naive(pool: GenePool, names: list[str], weight: float = 1.0) -> GenePool:
-    """Put the 3 naive genes in slots 0..2 of every pool (alive, active, age 0): the policy is then pi_0."""
-    P, G, n = pool.shape
-    if G < 3:
-        raise ConfigError("capacity", f"need at least 3 slots for the naive genes, got {G}")
-    alpha = pool.alpha.clone()
-    alpha[:, :3] = naive_alpha(names).to(pool.device)
-    action = pool.action.clone()
-    action[:, :3] = torch.arange(3, device=pool.device)
-    w = pool.weight.clone()
-    w[:, :3] = weight
-    age = pool.age.clone()
-    age[:, :3] = 0
-    alive = pool.alive.clone()
-    alive[:, :3] = True
-    active = pool.active.clone()
-    active[:, :3] = True
-    return replace(pool, alpha=alpha, action=action, weight=w, age=age, alive=alive, active=active)
+#: the seed slots: the three naive genes ``naive[a] -> a`` and, in pools seeded with the learned
+#: planner, its three genes ``prior[a] -> a`` (forward, left, right in that order)
+NAIVE_SLOTS = range(0, 3)
+PRIOR_SLOTS = range(3, 6)
 
 
-def seed_prior(pool: GenePool, names: list[str], pools: list[bool], weight: float = 1.0) -> GenePool:
-    """Put the 3 learned-planner genes ``prior[a] -> a`` (``alpha`` = 1 on ``prior[a]``; alive, active,
-    age 0) in slots 3..5 of the pools flagged in ``pools [P]``. Their conditions are exactly 1 on
-    ``pi_L``'s action, so under vote they win every disagreement with margin-carrying naive seeds."""
-    P, G, n = pool.shape
-    if G < 6:
-        raise ConfigError("capacity", f"need at least 6 slots for the naive and learned-planner genes, got {G}")
-    try:
-        cols = [names.index(f"prior[{a}]") for a in ("forward", "left", "right")]
-    except ValueError:
-        raise ConfigError("pools.seed_prior", "the predicate set has no prior family (prior[forward] ...)") from None
-    rows = torch.tensor(pools, dtype=torch.bool, device=pool.device)
+def seed_slots(G: int, naive, prior, device="cpu") -> torch.Tensor:
+    """``[P, G] bool`` the slots of the seed genes: :data:`NAIVE_SLOTS` of the pools with ``naive [P]``
+    true, :data:`PRIOR_SLOTS` of those with ``prior [P]`` true."""
+    P = len(naive)
+    m = torch.zeros(P, G, dtype=torch.bool, device=device)
+    m[:, NAIVE_SLOTS.start : NAIVE_SLOTS.stop] = torch.tensor(list(naive), dtype=torch.bool, device=device)[:, None]
+    if any(prior):
+        m[:, PRIOR_SLOTS.start : PRIOR_SLOTS.stop] = torch.tensor(list(prior), dtype=torch.bool, device=device)[:, None]
+    return m
+
+
+def _put_seeds(pool: GenePool, rows: torch.Tensor, slots: range, columns: list[int], weight: float) -> GenePool:
+    """``pool`` with gene ``slots[a]`` of the pools ``rows [P] bool`` set to ``alpha`` one-hot on
+    ``columns[a]``, action ``a``, ``weight``, alive and active."""
+    n = pool.shape[2]
     alpha, action, w = pool.alpha.clone(), pool.action.clone(), pool.weight.clone()
-    age, alive, active = pool.age.clone(), pool.alive.clone(), pool.active.clone()
-    for k, col in enumerate(cols):
-        g = 3 + k
+    alive, active = pool.alive.clone(), pool.active.clone()
+    for a, (g, col) in enumerate(zip(slots, columns)):
         row = torch.zeros(n, device=pool.device)
         row[col] = 1.0
         alpha[rows, g] = row
-        action[rows, g] = k
+        action[rows, g] = a
         w[rows, g] = weight
-        age[rows, g] = 0
         alive[rows, g] = True
         active[rows, g] = True
-    return replace(pool, alpha=alpha, action=action, weight=w, age=age, alive=alive, active=active)
+    return replace(pool, alpha=alpha, action=action, weight=w, alive=alive, active=active)
+
+
+def seed_naive(pool: GenePool, names: list[str], weight: float = 1.0) -> GenePool:
+    """Put the 3 naive genes in :data:`NAIVE_SLOTS` of every pool (alive, active): the policy is then pi_0."""
+    if pool.shape[1] < NAIVE_SLOTS.stop:
+        raise ConfigError("capacity", f"need at least 3 slots for the naive genes, got {pool.shape[1]}")
+    cols = [int(torch.nonzero(row)[0]) for row in naive_alpha(names)]
+    return _put_seeds(pool, torch.ones(pool.shape[0], dtype=torch.bool, device=pool.device), NAIVE_SLOTS, cols, weight)
+
+
+def seed_prior(pool: GenePool, names: list[str], pools: list[bool], weight: float = 1.0) -> GenePool:
+    """Put the 3 learned-planner genes ``prior[a] -> a`` (``alpha`` = 1 on ``prior[a]``; alive, active)
+    in :data:`PRIOR_SLOTS` of the pools flagged in ``pools [P]``. Their conditions are exactly 1 on
+    ``pi_L``'s action, so under vote they win every disagreement with margin-carrying naive seeds."""
+    if pool.shape[1] < PRIOR_SLOTS.stop:
+        raise ConfigError("capacity", f"need at least 6 slots for the naive and learned-planner genes, got {pool.shape[1]}")
+    try:
+        cols = [names.index(f"prior[{a}]") for a in ACTIONS]
+    except ValueError:
+        raise ConfigError("pools.seed_prior", "the predicate set has no prior family (prior[forward] ...)") from None
+    return _put_seeds(pool, torch.tensor(pools, dtype=torch.bool, device=pool.device), PRIOR_SLOTS, cols, weight)
 
 
 def prior_pool(pset, G: int = 6, device="cpu") -> GenePool:
@@ -310,7 +316,7 @@ def check_pool(pool: GenePool, n: int | None = None) -> None:
     P, G, nn = pool.shape
     if n is not None and nn != n:
         raise ConfigError("alpha", f"pool has n = {nn} predicates, the predicate set has {n}")
-    for name in ("action", "weight", "age", "alive", "active"):
+    for name in ("action", "weight", "alive", "active"):
         t = getattr(pool, name)
         if tuple(t.shape) != (P, G):
             raise ConfigError(name, f"expected shape {(P, G)}, got {tuple(t.shape)}")
@@ -395,11 +401,14 @@ def transfer_pool(pool: GenePool, names_from: list[str], pset_to) -> GenePool:
     return replace(pool, alpha=alpha, alive=alive, active=pool.active & alive, spec=pset_to.spec(), keyed=keyed)
 
 
-def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: int = 4) -> str:
+def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: int = 4,
+             age: torch.Tensor | None = None) -> str:
     """The top ``k`` live genes of pool ``p`` by weight, one line each::
 
         IF 0.62 naive[forward] + 0.21 obstacle[ahead] - 0.17 vision[3,4] THEN forward   (w = 3.41, age 1,200, active)
 
+    ``age [P, G]`` (optional): the genes' ages (a learner's statistics,
+    :class:`torchnav.learn.state.GeneStats`), printed where given.
     Coefficients are ``alpha / ||alpha||_1`` (they sum to 1 in absolute value), largest ``|alpha|``
     first; at most ``terms`` are printed and the rest are counted.
     """
@@ -423,8 +432,8 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
         more = len(nz) - terms
         cond = "".join(parts) + (f" + ... ({more} more)" if more > 0 else "")
         zone = "active" if bool(pool.active[p, g]) else "incubating"
-        age = int(pool.age[p, g])
-        lines.append(f"IF {cond} THEN {ACTIONS[int(pool.action[p, g])]}   (w = {float(pool.weight[p, g]):.2f}, age {age:,}, {zone})")
+        aged = "" if age is None else f"age {int(age[p, g]):,}, "
+        lines.append(f"IF {cond} THEN {ACTIONS[int(pool.action[p, g])]}   (w = {float(pool.weight[p, g]):.2f}, {aged}{zone})")
     if pool.keyed is not None:
         kg = pool.keyed
         cov = kg.alive[p]
@@ -436,8 +445,8 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
 
 
 __all__ = [
-    "GenePool", "KeyedGenes", "cat_pools", "check_pool", "check_spec", "describe",
+    "GenePool", "KeyedGenes", "NAIVE_SLOTS", "PRIOR_SLOTS", "cat_pools", "check_pool", "check_spec", "describe",
     "empty_keyed", "empty_pool", "joint", "keyed_from_state_dict", "load_pool", "naive_alpha", "naive_pool",
-    "pool_from_state_dict", "prior_pool", "sample_alpha", "save_pool", "seed_naive", "seed_prior", "set_pool_slice",
+    "pool_from_state_dict", "prior_pool", "sample_alpha", "save_pool", "seed_naive", "seed_prior", "seed_slots", "set_pool_slice",
     "transfer_pool",
 ]

@@ -3,9 +3,9 @@
 A frozen pool is a deterministic function of the robot's state ``(row, col, heading)`` and memory, so
 a robot back at a state whose memory has not changed since it was there will go round the same cycle
 until the step cap. :class:`LoopGuard` makes that impossible: at such a repeated state the pool's
-action is replaced by pi_0's. The training-time :class:`torchnav.learn.episode.CycleGuard` ends such an
-episode as a failure instead (it is the length test's signal); this guard is part of the evaluated
-policy.
+action is replaced by pi_0's (:meth:`LoopGuard.apply`): that makes it part of the evaluated policy. The
+covering learner's episodes (:mod:`torchnav.learn.episode`) use the same guard's :meth:`~LoopGuard.check`
+to end such an episode as a failure instead (it is the length test's signal).
 
 Why it is complete. Take a robot after its last memory change, at step ``t0`` (its memory, and with
 it the lower-bound field ``L``, is fixed from there on; a change clears the visited set, so the argument
