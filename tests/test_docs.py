@@ -287,11 +287,35 @@ def test_the_links_between_pages_resolve():
                 assert anchor in slugs, f"{page.name} links to {target}#{anchor}: no such heading in {dest.name}"
 
 
-def test_pyprojects_pointers_into_the_docs_name_real_sections():
-    """``(docs/design.md, "The world")``-style comments in pyproject.toml name a heading of that page."""
-    for page, title in re.findall(r"((?:docs/)?[\w.]+\.md), \"([^\"]+)\"", (REPO / "pyproject.toml").read_text()):
-        text = (REPO / page).read_text()
-        assert re.search(rf"^#+ {re.escape(title)}$", text, re.M), f"pyproject.toml: {page} has no section {title!r}"
+def _sources():
+    """The text files that point into the docs: the package, its configs, the tests, the benchmarks, the
+    notebooks' builder, pyproject.toml and the pages themselves."""
+    for folder in ("torchnav", "tests", "benchmarks", "notebooks", "docs"):
+        for f in sorted((REPO / folder).rglob("*")):
+            if f.suffix in (".py", ".toml", ".md") and "__pycache__" not in f.parts:
+                yield f
+    yield from (REPO / "pyproject.toml", README, CHANGELOG)
+
+
+def test_pointers_into_the_docs_name_real_sections():
+    """``(docs/design.md, "The world")``, ``README, "..."`` and ``docs/model.md, section 6c`` in a
+    docstring, comment or page name a heading of that page (a title may be a heading's beginning)."""
+    pages = {"README": README, "README.md": README, "design.md": DESIGN, "results.md": RESULTS,
+             "model.md": REPO / "docs" / "model.md", "sweeps.md": REPO / "docs" / "sweeps.md"}
+    heads = {k: re.findall(r"^#+ (.*)$", v.read_text(), re.M) for k, v in pages.items()}
+    bad = []
+    for f in _sources():
+        if f == REPO / "tests" / "test_docs.py":
+            continue
+        text = f.read_text()
+        for page, title in re.findall(r"(?<![\w/])(README(?:\.md)?|(?:docs/)?(?:design|results|model|sweeps)\.md),? \"([^\"]+)\"", text):
+            if not any(h.startswith(title) for h in heads[page.split("/")[-1]]):
+                bad.append(f"{f.relative_to(REPO)}: {page}, {title!r}")
+        for page, nums in re.findall(r"(model\.md)\)?,? sections? ([0-9][a-z]?(?:(?:-| and |, )[0-9]?[a-z])*)", text):
+            for num in re.findall(r"[0-9]+[a-z]?", nums):
+                if not any(h.startswith(f"{num}. ") for h in heads["model.md"]):
+                    bad.append(f"{f.relative_to(REPO)}: model.md, section {num}")
+    assert not bad, "pointers to no section: " + "; ".join(bad)
 
 
 def test_the_changelog_names_the_checkpoint_version_the_code_writes():
