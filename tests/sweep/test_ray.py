@@ -1,7 +1,8 @@
 """Real sweeps on a local Ray with 2 CPUs (the ``[sweep]`` extra; CI installs it): the tiny sweep with its
 driver killed by SIGKILL and resumed, its table against trials trained one by one, the report, the
 TensorBoard HParams sessions; and the faults: a killed worker is retried, a crashing trial is
-reported without stopping the others."""
+reported without stopping the others, and its time is all its attempts'. The slow tier: each starts
+a Ray (tests/sweep/test_runner.py tests the runner's own parts without one)."""
 
 from __future__ import annotations
 
@@ -22,6 +23,11 @@ from conftest import REPO  # noqa: E402
 from torchnav.learn.config import from_dict  # noqa: E402
 from torchnav.learn.train import Trainer  # noqa: E402
 from torchnav.world.metrics import summarize  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+#: what Ray Tune's ExperimentAnalysis logs for each trial folder without Tune's result.json
+FETCH_WARNING = "Failed to fetch metrics"
 
 
 def _start(args, log: Path) -> subprocess.Popen:
@@ -122,6 +128,10 @@ def test_the_report_prints_the_same_table_without_running_anything(resumed):
     out = subprocess.run([sys.executable, "-m", "torchnav", "sweep", "--report", str(resumed["sweep"])],
                          capture_output=True, text=True, cwd=REPO, timeout=120)
     assert out.returncode == 0, out.stderr
+    # a complete sweep: no warning from Tune's results (it read a ray/TRIAL/result.json for every trial)
+    assert FETCH_WARNING not in out.stdout + out.stderr and FETCH_WARNING not in resumed["log"]
+    assert all((resumed["sweep"] / "ray" / r["trial"] / "result.json").exists()
+               for r in json.loads((resumed["sweep"] / "results.json").read_text())["trials"])
     keep = lambda text: [ln for ln in text.splitlines() if ln.startswith(("sweep sweep-tiny: 2", "setting", "learn."))]  # noqa: E731
     table = keep(resumed["log"])
     assert len(table) == 2 + 6 and keep(out.stdout) == table
@@ -182,6 +192,10 @@ def test_a_killed_worker_is_retried_and_a_crashing_trial_is_reported(tmp_path):
     res = json.loads((sweep / "results.json").read_text())
     done, failed = res["trials"]
     assert (done["status"], done["attempts"], done["generations"]) == ("finished", 2, 4), log
+    # its time: the killed attempt's (up to its first generation's end) and the retry's
+    first_s = json.loads((sweep / done["trial"] / "attempt.json").read_text())["before_s"]
+    assert first_s > 0 and done["wall_s"] == pytest.approx(first_s + done["wall_s_last"], abs=1e-9)
+    assert f"{done['trial']} finished in {done['wall_s']:.0f} s (2 attempts, the last {done['wall_s_last']:.0f} s)" in log
     assert (failed["status"], failed["attempts"]) == ("failed", 2), log
     assert "broken.map" in failed["error"], failed["error"]
     assert f"failed: {failed['trial']} after 2 attempt(s)" in log and "retrying" in log

@@ -28,7 +28,7 @@ from torchnav.files import atomic_write_json
 TUNE_DIR = "ray"  # runs/<sweep>/ray/: Ray Tune's experiment state
 PLAN = "sweep.json"  # runs/<sweep>/sweep.json: the sweep's trials, as checked before the start
 RESULTS = "results"  # runs/<sweep>/results.csv and results.json
-ATTEMPT = "attempt.json"  # runs/<sweep>/<trial>/attempt.json: how many times the trial started, its pid
+ATTEMPT = "attempt.json"  # runs/<sweep>/<trial>/attempt.json: the trial's starts, its pid, their wall time
 
 
 def import_ray():
@@ -43,15 +43,37 @@ def import_ray():
 
 
 # ---------------------------------------------------------------------------------------------- trial
-def _start_attempt(run_dir: Path) -> int:
-    """Count this start of a trial in ``attempt.json``; a trial without a checkpoint starts afresh."""
+def read_attempt(run_dir: Path) -> dict:
+    """The trial's ``attempt.json``: ``{"attempt": its starts, "pid": the last one's process, "before_s":
+    the wall time of the attempts before the last, "last_s": the last one's so far}`` (zeros, pid None,
+    before the first start; a file of an older torchnav without the times counts them as 0)."""
+    try:
+        rec = json.loads((run_dir / ATTEMPT).read_text())
+        return {"attempt": int(rec["attempt"]), "pid": rec.get("pid"), "before_s": float(rec.get("before_s", 0.0)),
+                "last_s": float(rec.get("last_s", 0.0))}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {"attempt": 0, "pid": None, "before_s": 0.0, "last_s": 0.0}
+
+
+def start_attempt(run_dir: Path) -> dict:
+    """Count this start of a trial in ``attempt.json`` and return its record (:func:`read_attempt`): the
+    earlier attempts' time is added up into ``before_s`` (a killed attempt counts up to its last
+    :func:`clock`, the end of its last finished generation); a trial without a checkpoint starts afresh."""
     from torchnav.learn.runs import CHECKPOINT, prepare_run_dir
 
-    n = _attempts(run_dir)
+    old = read_attempt(run_dir)
     if not (run_dir / CHECKPOINT).exists():
         prepare_run_dir(run_dir, resume=False, overwrite=True)  # nothing finished: no half-written events kept
-    atomic_write_json({"attempt": n + 1, "pid": os.getpid()}, run_dir / ATTEMPT)
-    return n + 1
+    rec = {"attempt": old["attempt"] + 1, "pid": os.getpid(), "before_s": old["before_s"] + old["last_s"], "last_s": 0.0}
+    atomic_write_json(rec, run_dir / ATTEMPT)
+    return rec
+
+
+def clock(run_dir: Path, attempt: dict, elapsed: float) -> None:
+    """Record ``elapsed``, the wall seconds of this attempt so far, in ``attempt`` and ``attempt.json``
+    (after each generation and when the attempt ends or raises), so that a retry adds it up."""
+    attempt["last_s"] = elapsed
+    atomic_write_json(attempt, run_dir / ATTEMPT)
 
 
 def _write_hparams(run_dir: Path, trial: dict, record: dict) -> None:
@@ -60,7 +82,7 @@ def _write_hparams(run_dir: Path, trial: dict, record: dict) -> None:
 
     hp = {k: (v if isinstance(v, (int, float, str, bool)) else json.dumps(v))
           for k, v in {**trial["values"], **trial["seeds"], "setting": trial["setting"]}.items()}
-    metrics = {"sweep/wall_s": record["wall_s"]}
+    metrics = {"sweep/wall_s": record["wall_s"], "sweep/wall_s_last": record["wall_s_last"]}
     for pool, r in record["pools"].items():
         for split in ("train", "heldout"):
             if r.get(split):
@@ -101,19 +123,27 @@ def run_trial(config: dict, plan: dict) -> None:
         return
     threads = max(1, int(plan["cpus_per_trial"]))
     torch.set_num_threads(threads)  # and numba's kernels (NUMBA_NUM_THREADS, below): one trial per CPU share
-    attempt = _start_attempt(run_dir)
-    cfg = from_dict(trial["config"], source=str(run_dir))
-    tr = Trainer.resume(run_dir, cfg) if (run_dir / CHECKPOINT).exists() else Trainer(cfg, run_dir)
-    tr.log_hparams = False  # the sweep writes the trial's HParams session, with its results, at the end
-    tr.train(callback=lambda m: tune.report({"generation": m["generation"] + 1, "finished": False}))
-    pools = {}
-    train = tr.evaluate(tr.train_domains)
-    held = tr.evaluate(tr.heldout_domains) if tr.heldout_domains else None
-    for spec in cfg.pools:
-        pools[spec.name] = {"train": summarize(train[spec.name]["domains"]),
-                            "heldout": summarize(held[spec.name]["domains"]) if held else None}
+    attempt = start_attempt(run_dir)
+
+    def generation(m):
+        clock(run_dir, attempt, time.perf_counter() - t0)
+        tune.report({"generation": m["generation"] + 1, "finished": False})
+
+    try:
+        cfg = from_dict(trial["config"], source=str(run_dir))
+        tr = Trainer.resume(run_dir, cfg) if (run_dir / CHECKPOINT).exists() else Trainer(cfg, run_dir)
+        tr.log_hparams = False  # the sweep writes the trial's HParams session, with its results, at the end
+        tr.train(callback=generation)
+        pools = {}
+        train = tr.evaluate(tr.train_domains)
+        held = tr.evaluate(tr.heldout_domains) if tr.heldout_domains else None
+        for spec in cfg.pools:
+            pools[spec.name] = {"train": summarize(train[spec.name]["domains"]),
+                                "heldout": summarize(held[spec.name]["domains"]) if held else None}
+    finally:
+        clock(run_dir, attempt, time.perf_counter() - t0)
     record = {"trial": trial["name"], "setting": trial["setting"], "replicate": trial["replicate"],
-              "status": "finished", "attempts": attempt, "wall_s": time.perf_counter() - t0,
+              "status": "finished", "attempts": attempt["attempt"], **wall_times(attempt),
               "generations": tr.generation, "error": None, "pools": pools}
     _write_hparams(run_dir, trial, record)
     atomic_write_json(record, run_dir / "result.json")
@@ -124,12 +154,12 @@ def _trial_name(trial) -> str:
     return trial.config["trial"]
 
 
-def _attempts(run_dir: Path) -> int:
-    """How many times the trial in ``run_dir`` has started (0 before its first start)."""
-    try:
-        return int(json.loads((run_dir / ATTEMPT).read_text())["attempt"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return 0
+def wall_times(attempt: dict) -> dict:
+    """A record's wall times from an :func:`read_attempt` record: ``wall_s`` all attempts' seconds,
+    ``wall_s_last`` the last attempt's (both None before the first start)."""
+    if attempt["attempt"] == 0:
+        return {"wall_s": None, "wall_s_last": None}
+    return {"wall_s": attempt["before_s"] + attempt["last_s"], "wall_s_last": attempt["last_s"]}
 
 
 # --------------------------------------------------------------------------------------------- driver
@@ -173,13 +203,16 @@ def _records(grid, plan: dict, sweep_dir: Path) -> list[dict]:
 
 
 def _unfinished(name: str, plan: dict, sweep_dir: Path, status: str, error: str) -> dict:
-    t = plan["trials"][name]
+    t, a = plan["trials"][name], read_attempt(sweep_dir / name)
     return {"trial": name, "setting": t["setting"], "replicate": t["replicate"], "status": status,
-            "attempts": _attempts(sweep_dir / name), "wall_s": None, "generations": None, "error": error, "pools": {}}
+            "attempts": a["attempt"], **wall_times(a), "generations": None, "error": error, "pools": {}}
 
 
 def _quiet_env() -> None:
-    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")  # no CSV/JSON/TBX loggers of Tune's own
+    # no CSV/TBX loggers of Tune's own; its JSON logger is passed to the Tuner (run_sweep): Tune's results
+    # (ResultGrid, ExperimentAnalysis) read each trial's ray/TRIAL/result.json and warn "Failed to fetch
+    # metrics" for every trial without it
+    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's older, quiet output at verbose = 0
     os.environ.setdefault("RAY_CHDIR_TO_TRIAL_DIR", "0")  # trials run in the driver's working folder
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "100")
@@ -206,6 +239,7 @@ def run_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int
     _quiet_env()
     ray, tune = import_ray()
     from ray.tune import Callback
+    from ray.tune.logger import JsonLoggerCallback
 
     class Echo(Callback):
         def on_trial_result(self, iteration, trials, trial, result, **info):
@@ -214,7 +248,9 @@ def run_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int
                 costs = "  ".join(f"{p} {r['train']['mean_cost']:.3f}" + (f" h{r['heldout']['mean_cost']:.3f}"
                                                                          if r.get("heldout") else "")
                                   for p, r in rec["pools"].items())
-                echo(f"trial {rec['trial']} finished in {rec['wall_s']:.0f} s: C {costs}")
+                took = f"{rec['wall_s']:.0f} s" + (f" ({rec['attempts']} attempts, the last {rec['wall_s_last']:.0f} s)"
+                                                   if rec["attempts"] > 1 and rec.get("wall_s_last") is not None else "")
+                echo(f"trial {rec['trial']} finished in {took}: C {costs}")
 
         def on_trial_recover(self, iteration, trials, trial, **info):
             echo(f"trial {_trial_name(trial)} crashed; retrying it from its last checkpoint")
@@ -241,7 +277,7 @@ def run_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int
                 tune_config=tune.TuneConfig(trial_name_creator=_trial_name, trial_dirname_creator=_trial_name),
                 run_config=tune.RunConfig(name=TUNE_DIR, storage_path=str(sweep_dir.resolve()), verbose=0,
                                           failure_config=tune.FailureConfig(max_failures=plan["max_failures"]),
-                                          callbacks=[Echo()]))
+                                          callbacks=[Echo(), JsonLoggerCallback()]))
         grid = tuner.fit()
         return _records(grid, payload, sweep_dir)
     finally:
@@ -275,5 +311,5 @@ def read_plan(sweep_dir: Path) -> dict:
         raise ConfigError("sweep", f"cannot read {f}: {e}") from None
 
 
-__all__ = ["ATTEMPT", "PLAN", "RESULTS", "TUNE_DIR", "import_ray", "read_plan", "run_sweep", "run_trial",
-           "sweep_records"]
+__all__ = ["ATTEMPT", "PLAN", "RESULTS", "TUNE_DIR", "clock", "import_ray", "read_attempt", "read_plan", "run_sweep",
+           "run_trial", "start_attempt", "sweep_records", "wall_times"]

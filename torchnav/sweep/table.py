@@ -1,15 +1,18 @@
 """A sweep's results table: per setting and pool, over the seeds (replicates), the mean and 95%
-interval of the final pools' training and held-out cost, success and wall time; printed, and written
-as CSV and JSON. Nothing here imports Ray.
+interval of the final pools' training and held-out cost, success and wall time (of all a trial's
+attempts, and of the last one); printed, and written as CSV and JSON. Nothing here imports Ray.
 
 A trial's record (what each trial reports, :func:`torchnav.sweep.runner.run_trial`)::
 
     {"trial": name, "setting": label, "replicate": k, "status": "finished" | "failed" | "unfinished",
-     "attempts": n, "wall_s": seconds, "generations": G, "error": None | "one line",
+     "attempts": n, "wall_s": seconds, "wall_s_last": seconds, "generations": G, "error": None | "one line",
      "pools": {pool: {"train": summary, "heldout": summary | None}}}
 
 where a summary is :func:`torchnav.world.metrics.summarize` of the final (frozen) pool on the run's
-training or held-out domains, exactly what ``torchnav eval RUN --json`` (``--heldout``) reports.
+training or held-out domains, exactly what ``torchnav eval RUN --json`` (``--heldout``) reports;
+``wall_s`` is the wall time of all the trial's attempts (a retried or resumed trial's earlier attempts
+added, each up to the end of its last finished generation), ``wall_s_last`` that of the last attempt
+(the one that finished a finished trial); both None before a trial's first start.
 """
 
 from __future__ import annotations
@@ -61,6 +64,8 @@ def rows(records: list[dict], settings: list[tuple[str, dict]], pools: list[str]
                 row[f"{split}_cost"], row[f"{split}_cost_ci95"] = mean_ci([h["mean_cost"] for h in have])
                 row[f"{split}_success"] = mean_ci([h["success_rate"] for h in have])[0]
             row["wall_s"], row["wall_s_ci95"] = mean_ci([r["wall_s"] for r in done])
+            # a record of an older torchnav has wall_s only, the time of its last attempt
+            row["wall_s_last"] = mean_ci([r.get("wall_s_last", r["wall_s"]) for r in done])[0]
             out.append(row)
     return out
 
@@ -77,10 +82,11 @@ def _pct(x: float) -> str:
 
 def format_table(table: list[dict], records: list[dict], title: str) -> str:
     """The table as text, then one line per failed trial."""
-    head = ["setting", "pool", "n", "train C (95% CI)", "held-out C (95% CI)", "success train/held-out", "wall s"]
+    head = ["setting", "pool", "n", "train C (95% CI)", "held-out C (95% CI)", "success train/held-out", "wall s",
+            "last attempt s"]
     body = [[r["setting"], r["pool"], str(r["n"]) + (f" ({r['not_finished']} not finished)" if r["not_finished"] else ""),
              _pm(r["train_cost"], r["train_cost_ci95"]), _pm(r["heldout_cost"], r["heldout_cost_ci95"]),
-             f"{_pct(r['train_success'])} / {_pct(r['heldout_success'])}", _pm(r["wall_s"], r["wall_s_ci95"], 0)]
+             f"{_pct(r['train_success'])} / {_pct(r['heldout_success'])}", _pm(r["wall_s"], r["wall_s_ci95"], 0), _pm(r["wall_s_last"], math.nan, 0)]
             for r in table]
     widths = [max(len(x) for x in col) for col in zip(head, *body)]
     line = lambda cells: "  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
@@ -95,7 +101,7 @@ def to_csv(table: list[dict]) -> str:
     """The table as CSV (the setting's values as one column per key)."""
     keys = sorted({k for r in table for k in r["values"]})
     cols = ["setting", *keys, "pool", "n", "not_finished", "train_cost", "train_cost_ci95", "heldout_cost",
-            "heldout_cost_ci95", "train_success", "heldout_success", "wall_s", "wall_s_ci95"]
+            "heldout_cost_ci95", "train_success", "heldout_success", "wall_s", "wall_s_ci95", "wall_s_last"]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
