@@ -181,10 +181,47 @@ def test_tune_then_eval_the_pool(tmp_path):
         (["eval", "naive", "--n", "1", "--device", "meta"], "'meta' holds no data"),
         (["train", "--config", "quick", "--device", "meta"], "'meta' holds no data"),
         (["eval", "naive", "--n", "1", "--best"], "--best: needs a training run"),
+        (["train", "--config", "quick", "--set", "generations=0"], "generations: is 0: torchnav train needs at least 1"),
+        (["render", "--n", "1", "--out", "/nonexistent/dir/x.png"], "/nonexistent/dir does not exist"),
     ],
 )
 def test_bad_input_exits_2_with_a_message(args, needle, tmp_path):
     assert_one_line_error(run(*args, ok=False, cwd=REPO), needle)
+    assert not os.path.exists("/nonexistent")  # refused, not made
+
+
+def test_a_run_folder_is_locked_while_it_trains(tmp_path):
+    """Two starts of the same run (the same --name twice, or a --resume of a run still training): the second
+    is refused in one line naming the holder, before it reads or writes anything; once the first ends the
+    folder is free again."""
+    from torchnav.learn.runs import lock_run_dir
+
+    runs = tmp_path / "runs"
+    args = ["--runs", str(runs), "--name", "same", *_tiny("--set", "generations=1")]
+    held = lock_run_dir(runs / "same", "train")  # as a first `torchnav train --name same` holds it
+    try:
+        for cmd in (["train", "--config", "quick"], ["tune", "--set", "tune.rounds=1", "--set", "tune.steps=2"]):
+            p = run(*cmd, *args, ok=False)
+            assert_one_line_error(p, f"another torchnav train is running in {runs / 'same'} (pid {os.getpid()}")
+        assert not (runs / "same").exists()
+    finally:
+        held.close()
+    run("train", "--config", "quick", *args)  # free again
+    before = sorted(f.name for f in (runs / "same").iterdir())
+    code = ("import sys, time\nfrom torchnav.learn.runs import lock_run_dir\nf = lock_run_dir(sys.argv[1], 'train')\n"
+            "print('held', flush=True)\ntime.sleep(60)")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(runs / "same")], stdout=subprocess.PIPE, text=True, env=ENV)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        p = run("train", "--config", "quick", *args, "--resume", "--set", "generations=2", ok=False)
+        assert_one_line_error(p, f"another torchnav train is running in {runs / 'same'} (pid {holder.pid}")
+    finally:
+        holder.kill()
+        holder.wait()
+    assert sorted(f.name for f in (runs / "same").iterdir()) == before
+    from torchnav.learn.runs import load_checkpoint
+
+    assert load_checkpoint(runs / "same" / "checkpoint.pt")["generation"] == 1  # nothing trained alongside
 
 
 def assert_one_line_error(p, needle):
@@ -270,7 +307,18 @@ def test_eval_of_runs_shows_naive_and_genes_prints_rules(tmp_path):
     assert p.returncode == 2 and "own world settings" in p.stderr
     genes = run("genes", str(runs / "t"), "--pool", "supervised", "--top", "2").stdout
     assert "supervised:" in genes and genes.count("IF ") == 2 and "THEN" in genes
-    assert run("genes", str(runs / "g")).stdout.count("THEN") >= 3
+    # a training run's genes with their ages, read from the checkpoint's learning statistics
+    from torchnav.learn.runs import load_run
+
+    t = load_run(runs / "t")
+    ages = t.gene_stats.age[0]
+    w = t.pool.weight[0].masked_fill(~t.pool.alive[0], float("-inf"))
+    top = sorted(range(len(w)), key=lambda g: -float(w[g]))[:2]  # the heaviest two, as genes prints them
+    rules = [line for line in genes.splitlines() if line.startswith("IF ")]
+    assert [f"age {int(ages[g]):,}, " in r for g, r in zip(top, rules)] == [True, True], (rules, ages)
+    tuned = run("genes", str(runs / "g")).stdout
+    assert tuned.count("THEN") >= 3 and "age " not in tuned  # a tuning run keeps no learning statistics
+    assert "age " not in run("genes", str(runs / "g" / "pool.pt")).stdout  # nor does a pool file
     bad = run("genes", str(runs / "t"), "--pool", "nope", ok=False)
     assert bad.returncode == 2 and "supervised" in bad.stderr
 
@@ -359,8 +407,8 @@ def test_fusion_max_over_covering_genes_is_refused():
 
     import torch
 
-    from torchnav.cli import _refuse_max_over_keyed
     from torchnav.errors import ConfigError
+    from torchnav.evaluation import check_fusion
     from torchnav.policy.genes import empty_keyed, naive_pool
     from torchnav.policy.predicates import predicate_set
 
@@ -370,9 +418,9 @@ def test_fusion_max_over_covering_genes_is_refused():
     kg = replace(kg, alive=torch.tensor([[True, False, False, False]]), weight=torch.tensor([[1.5, 0.0, 0.0, 0.0]]))
     keyed = replace(pool, keyed=kg)
     with pytest.raises(ConfigError, match="act exactly as pi_0.*26.90.*1.50"):
-        _refuse_max_over_keyed(keyed, "max")
-    _refuse_max_over_keyed(keyed, "vote")
-    _refuse_max_over_keyed(pool, "max")  # no covering genes: max is the paper's pi_1
+        check_fusion(keyed, "max")
+    check_fusion(keyed, "vote")
+    check_fusion(pool, "max")  # no covering genes: max is the paper's pi_1
 
 
 def _tiny(*extra):

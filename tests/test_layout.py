@@ -14,8 +14,8 @@ from conftest import REPO
 
 
 #: bottom to top; a module may import its own layer (without circles) and the layers below it
-LAYERS = {"errors": 0, "files": 0, "world": 1, "policy": 2, "report": 3, "envs": 4, "learn": 5, "baselines": 6, "sweep": 6, "cli": 7,
-          "__main__": 7, "__init__": 7}
+LAYERS = {"errors": 0, "files": 0, "world": 1, "policy": 2, "report": 3, "envs": 4, "learn": 5, "baselines": 6, "sweep": 6,
+          "evaluation": 6, "cli": 7, "__main__": 7, "__init__": 7}
 
 
 def _module_name(path: Path, root: Path) -> str:

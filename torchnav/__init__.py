@@ -18,6 +18,7 @@ Layers (each imports only its own layer and the ones above it in this list, with
 * :mod:`torchnav.baselines`  the other learners (PPO, DAgger, EvoTorch, XCSF) on the same task
 * :mod:`torchnav.sweep`   sweeps over seeds and settings on Ray Tune (the ``[sweep]`` extra; only
   ``torchnav sweep`` imports Ray, and only its runner module)
+* :mod:`torchnav.evaluation`  a pool, a run or a planner evaluated on maps, as per-map records
 * :mod:`torchnav.cli`     the ``torchnav`` command (and this package face, which loads the names below)
 
 The common names are importable from here (``from torchnav import office, make_world, Trainer``);
@@ -167,6 +168,8 @@ _PUBLIC = {
     "PoolSpec": "torchnav.learn.config", "load_config": "torchnav.learn.config",
     "Trainer": "torchnav.learn.train", "Tuner": "torchnav.learn.gradient",
     "load_run": "torchnav.learn.runs", "prepare_run_dir": "torchnav.learn.runs",
+    # evaluation
+    "evaluate": "torchnav.evaluation", "Evaluation": "torchnav.evaluation", "MapRecord": "torchnav.evaluation",
 }
 
 __all__ = ["ConfigError", "MapFormatError", "TorchnavError", "__version__", *sorted(_PUBLIC)]

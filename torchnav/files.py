@@ -3,15 +3,18 @@
 Every file torchnav writes goes through :func:`atomic_save` (torch objects: pools, checkpoints) or
 :func:`atomic_write_text` / :func:`atomic_write_json` (map files, run configs): the bytes go to a
 temporary file in the target's folder, which is then renamed over the target, so a crash never leaves
-half a file. :func:`read_torch_file` reads a torch file back and turns every way it can fail into one
-:class:`~torchnav.errors.ConfigError` line naming the file.
+half a file. The file gets the mode of any file the user creates (``0o666`` less the umask), as the
+TensorBoard event files beside it do. :func:`read_torch_file` reads a torch file back and turns every
+way it can fail into one :class:`~torchnav.errors.ConfigError` line naming the file.
+:func:`check_out` refuses an output path that cannot be written before any work is done, and
+:func:`config_file` finds the run or sweep file that ``--config`` names. Tested in ``tests/test_files.py``.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
+import uuid
 from pathlib import Path
 from typing import Callable
 
@@ -32,7 +35,9 @@ def _atomic_write(path, write: Callable, mode: str) -> Path:
     """Call ``write(f)`` on a temporary file (opened with ``mode``) in ``path``'s folder, then rename it to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
+    # os.open applies the umask to 0o666, as open() does (tempfile.mkstemp would make it 0o600)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
     try:
         with os.fdopen(fd, mode) as f:
             write(f)
@@ -63,6 +68,43 @@ def atomic_write_json(obj, path, indent: int = 2) -> Path:
     return atomic_write_text(json.dumps(obj, indent=indent), path)
 
 
+def check_out(path, field: str, folder: bool) -> Path:
+    """Refuse an output path that cannot be written, before any work is done: a folder (``folder``) that
+    exists as a file, a file name that is a folder or whose folder does not exist (a folder to write
+    into is created, with its parents), or a path under a file (``/dev/null/x``) or under a folder this
+    user cannot write. Raises ConfigError naming ``field``; returns ``Path(path)``."""
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        raise ConfigError(field, f"{path} exists and is not a folder (expected a folder to write into)")
+    if not folder and path.is_dir():
+        raise ConfigError(field, f"{path} is a folder (expected a file name)")
+    if not folder and not path.parent.is_dir():
+        what = "is not a folder" if path.parent.exists() else "does not exist"
+        raise ConfigError(field, f"cannot write {path}: {path.parent} {what} (expected a file in an existing folder)")
+    above = path if folder else path.parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise ConfigError(field, f"cannot write {path}: {above} is not a folder")
+    if not os.access(above, os.W_OK):
+        raise ConfigError(field, f"cannot write {path}: {above} is not writable")
+    return path
+
+
+def config_file(arg: str | None, default: str, kind: str = "run") -> Path:
+    """The file ``--config`` names: none, the built-in ``default``; a built-in name (``paper``,
+    ``quick``, ...; ``kind`` as in :func:`builtin_configs`), the packaged file; anything else, a path
+    (a bare word that is neither raises ConfigError listing the built-in names)."""
+    builtin = builtin_configs(kind)
+    if arg is None or arg in builtin:
+        return builtin[arg or default]
+    path = Path(arg)
+    if path.suffix != ".toml" and "/" not in arg and os.sep not in arg and not path.exists():
+        raise ConfigError("--config", f"unknown {'sweep ' if kind == 'sweep' else ''}config {arg!r} (expected a TOML "
+                          f"file or a built-in name: {', '.join(builtin)})")
+    return path
+
+
 def read_torch_file(path, what: str, fmt) -> dict:
     """Read a torchnav file written by :func:`atomic_save` and check its ``format`` tag (``fmt``: one
     tag, or a tuple of accepted tags).
@@ -86,4 +128,5 @@ def read_torch_file(path, what: str, fmt) -> dict:
     return obj
 
 
-__all__ = ["atomic_save", "atomic_write_json", "atomic_write_text", "read_torch_file"]
+__all__ = ["atomic_save", "atomic_write_json", "atomic_write_text", "builtin_configs", "check_out", "config_file",
+           "read_torch_file"]

@@ -5,7 +5,11 @@ A training run holds ``checkpoint.pt`` (the whole training state, :data:`CHECKPO
 events and ``config.json``; a tuning run holds ``pool.pt`` (the best round's pools, :data:`POOL_FILE`),
 ``history.json``, ``config.json``, events and ``tune-checkpoint.pt`` (the tuner's state after its last
 finished round, :data:`TUNE_CHECKPOINT`). :func:`load_run` reads either (or a ``checkpoint.pt`` /
-pool file given directly) into one :class:`Run` record.
+pool file given directly) into one :class:`Run` record. :func:`run_config` and :func:`open_run` start a
+run the way ``torchnav train`` and ``tune`` do: every refusal before anything is written, and the folder
+locked (:func:`lock_run_dir`) while the run works in it. Every file of a run gets the user's umask
+(:mod:`torchnav.files`). Tested in ``tests/learn/test_runs.py`` (and through the CLI in
+``tests/test_cli.py``).
 """
 
 from __future__ import annotations
@@ -13,13 +17,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from dataclasses import dataclass
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from torchnav.errors import ConfigError
-from torchnav.files import read_torch_file
-from torchnav.learn.config import TrainConfig, from_dict, to_dict
-from torchnav.learn.state import upgrade_checkpoint_v2
+from torchnav.files import check_out, read_torch_file
+from torchnav.learn.config import TrainConfig, from_dict, load_config, to_dict
+from torchnav.learn.state import GeneStats, upgrade_checkpoint_v2
 from torchnav.policy.genes import GenePool, POOL_FORMAT, pool_from_state_dict
 from torchnav.world.sets import sets_shape
 
@@ -144,6 +149,41 @@ def prepare_run_dir(run_dir, resume: bool, overwrite: bool) -> Path:
     return run_dir
 
 
+def run_config(command: str, path, overrides=(), name: str | None = None, runs="runs", resume: bool = False,
+               overwrite: bool = False) -> tuple[TrainConfig, Path]:
+    """``(config, run folder)`` of a ``torchnav COMMAND`` run (``train``, ``tune``): the run file ``path`` with
+    ``overrides`` (``KEY=VALUE`` strings, as ``--set``), named ``name`` (default: the config's; a plain
+    folder name) inside the folder ``runs``. Writes nothing; raises ConfigError for a bad name, a folder
+    that cannot be written, an existing run without ``resume`` or ``overwrite`` (:func:`check_run_dir`),
+    a ``resume`` without the command's own checkpoint (:func:`check_resume`), and a training run of no
+    generations (it would train nothing and write no checkpoint to evaluate or resume)."""
+    cfg = load_config(path, list(overrides))
+    if command == "train" and cfg.generations < 1:
+        raise ConfigError("generations", f"is {cfg.generations}: torchnav train needs at least 1 (a run of 0 "
+                          "generations trains nothing and writes no checkpoint to evaluate or resume)")
+    name = check_run_name(name if name is not None else cfg.name, "--name" if name is not None else "name")
+    run_dir = check_out(Path(runs) / name, "--runs", folder=True)
+    check_run_dir(run_dir, resume, overwrite)
+    if resume:
+        check_resume(run_dir, command)
+    return replace(cfg, name=name), run_dir
+
+
+@contextmanager
+def open_run(learner, cfg: TrainConfig, run_dir, command: str, resume: bool = False, overwrite: bool = False):
+    """The learner of a run, in its locked folder: ``with open_run(Trainer, cfg, run_dir, "train") as tr``.
+
+    The folder is locked first (:func:`lock_run_dir`: a second start on it raises ConfigError), then the
+    learner made (``learner.resume(run_dir, cfg)`` with ``resume``, else ``learner(cfg, run_dir)``: it checks
+    the config and loads the maps, writing nothing), then the folder prepared (:func:`prepare_run_dir`:
+    kept, cleared with ``overwrite``, or created). The lock is released when the block ends.
+    """
+    with lock_run_dir(run_dir, command):
+        made = learner.resume(run_dir, cfg) if resume else learner(cfg, run_dir)
+        prepare_run_dir(run_dir, resume, overwrite)
+        yield made
+
+
 @dataclass
 class Run:
     """A run read back from disk.
@@ -172,6 +212,14 @@ class Run:
     @property
     def pool_names(self) -> list[str]:
         return [s.name for s in self.cfg.pools]
+
+    @property
+    def gene_stats(self) -> GeneStats | None:
+        """The learning statistics of :attr:`pool` (ages, strengths, ...; a training run's checkpoint keeps
+        them, for its last pools and, with ``best``, its best ones); None for a tuning run."""
+        ck = self.checkpoint or {}
+        sd = ck.get("best_stats") if self.best is not None else ck.get("gene_stats")
+        return None if sd is None else GeneStats.from_state_dict(sd, self.pool, str(self.path))
 
     @property
     def shape(self) -> tuple[int, int]:

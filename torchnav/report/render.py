@@ -98,11 +98,15 @@ def domain_figure(occupied, start=None, goal=None, paths=(), triangles=False, ti
     return fig
 
 
-def save_png(fig, out) -> Path:
-    """Save ``fig`` as a PNG at ``out`` (a missing ``.png`` suffix is added); returns the path written."""
+def png_name(out) -> Path:
+    """``out`` with ``.png`` added when it has another suffix or none: the file :func:`save_png` writes."""
     out = Path(out)
-    if out.suffix.lower() != ".png":
-        out = out.with_name(out.name + ".png")
+    return out if out.suffix.lower() == ".png" else out.with_name(out.name + ".png")
+
+
+def save_png(fig, out) -> Path:
+    """Save ``fig`` as a PNG at :func:`png_name` ``(out)`` (its folder is created); returns the path written."""
+    out = png_name(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120, format="png")
     return out
@@ -112,3 +116,22 @@ def save_domain_png(out, occupied, start=None, goal=None, paths=(), triangles=Fa
     """Draw one domain (see :func:`draw_domain`) into the PNG file ``out``; returns the path written
     (``out``, with ``.png`` added when it has another suffix or none)."""
     return save_png(domain_figure(occupied, start, goal, paths, triangles, title, memory, size), out)
+
+
+def save_naive_png(domain, out, env=None, device="cpu", shortest=False, triangles=False, memory=False) -> Path:
+    """Draw pi_0's path on ``domain`` (a :class:`~torchnav.world.domain.Domain`; the paper's Figure 2) into
+    the PNG file ``out`` (see :func:`save_png`), titled with its ``C``: with ``shortest`` a shortest path
+    too, with ``memory`` the cells the robot never saw shaded, under the world settings ``env``
+    (an :class:`~torchnav.world.env.EnvConfig`, default the paper's). Returns the path written."""
+    from torchnav.world.env import EnvConfig, make_world
+    from torchnav.world.planning import naive_rollout, shortest_path
+
+    world = make_world([domain], env or EnvConfig(), device)
+    state, traj = naive_rollout(world, record=True)
+    paths = [{"path": traj[:, 0].cpu().numpy(), "label": f"naive |p| = {int(state.steps[0])}", "color": "tab:red"}]
+    if shortest:
+        paths.append({"path": shortest_path(world, 0), "label": f"shortest |p*| = {int(world.pstar[0])}", "color": "tab:blue"})
+    cost = float(state.steps[0]) / float(world.pstar[0])
+    return save_domain_png(out, domain.occupied, domain.start, domain.goal, paths=paths, triangles=triangles,
+                           memory=state.memory[0].cpu().numpy() if memory else None,
+                           title=f"{domain.name}: naive path, C = {cost:.2f}")
