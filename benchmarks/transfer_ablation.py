@@ -32,7 +32,7 @@ import torch  # noqa: E402
 
 from torchnav.learn.runs import load_run  # noqa: E402
 from torchnav.learn.train import Trainer  # noqa: E402
-from torchnav.policy.prior import prior_rollout  # noqa: E402
+from torchnav.policy.planner import prior_rollout  # noqa: E402
 from torchnav.policy.rollout import evaluate_pools  # noqa: E402
 from torchnav.world.env import make_world  # noqa: E402
 from torchnav.world.metrics import domain_results, paired  # noqa: E402

@@ -12,7 +12,7 @@ from torchnav.learn.config import from_dict, load_config
 from torchnav.learn.prior import PriorConfig, collect_snapshots, fit_prior, train_prior
 from torchnav.learn.runs import load_run
 from torchnav.learn.train import Trainer
-from torchnav.policy.prior import prior_rollout
+from torchnav.policy.planner import prior_rollout
 from torchnav.world.domain import make_domain
 from torchnav.world.env import EnvConfig, make_world
 from torchnav.world.office import office
@@ -35,7 +35,8 @@ def tiny_run(tmp_path, name="t", **over):
         "train_domains": {"n": 2, "seed": 0, "start": 50, **SMALL}, "heldout_domains": {"n": 2, "seed": 1, **SMALL},
         "prior": {"channels": 4, "every": 5, "epochs": 1, "batch": 8, "domains": {"n": 3, "seed": 0, **SMALL}},
         "learn": {"capacity": 8, "active_size": 8, "n_new": 1, "n_mutate": 1, "n_crossover": 0, "n_action_mutate": 0,
-                  "keep_seeds": True, "gene_families": ["prior", "naive", "obstacle"], "loop_guard": True},
+                  "keep_seeds": True, "gene_families": ["prior", "naive", "obstacle"], "loop_guard": True,
+                  "beta": 1.0, "p_add_term": 0.3, "cover": False},
         "pools": [{"name": "supervised", "potential": "supervised", "seed_prior": True}],
     }
     for k, v in over.items():
@@ -75,7 +76,7 @@ def test_bad_prior_settings_name_the_field(data, field):
 def test_the_planners_settings_reach_the_family_and_its_saved_spec(tmp_path):
     """``[prior] price`` and ``trust`` reach the family's planner, its spec (what a checkpoint keeps)
     and the family rebuilt from that spec (what ``torchnav eval`` runs); the defaults are not written."""
-    from torchnav.policy.predicates import predicate_set, prior_settings
+    from torchnav.policy.predicates import family_settings, predicate_set
 
     cfg = tiny_run(tmp_path, prior={"channels": 4, "trust": "skill", "price": "excess"})
     pset = cfg.predicate_set((40, 40))
@@ -83,7 +84,7 @@ def test_the_planners_settings_reach_the_family_and_its_saved_spec(tmp_path):
     assert (fam.trust, fam.price) == ("skill", "excess")
     world = make_world(office(1, seed=0, **SMALL), EnvConfig())
     assert fam.planner(world).trust_mode == "skill"
-    again = predicate_set("transfer", 40, 40, prior=prior_settings(pset.spec())).family("prior")
+    again = predicate_set("transfer", 40, 40, settings=family_settings(pset.spec())).family("prior")
     assert (again.trust, again.price) == ("skill", "excess")
     plain = tiny_run(tmp_path).predicate_set((40, 40)).spec()
     assert all("trust" not in f and "price" not in f for f in plain["families"])
@@ -119,7 +120,7 @@ def test_fit_prior_uses_only_the_given_floors_labels():
     data = collect_snapshots(make_world(doms, EnvConfig()), every=5)
     cfg = tiny_prior()
     torch.manual_seed(0)
-    from torchnav.policy.prior import OccupancyPrior
+    from torchnav.policy.occupancy import OccupancyPrior
 
     m1, m2 = OccupancyPrior(4), OccupancyPrior(4)
     m2.load_state_dict(m1.state_dict())

@@ -24,6 +24,7 @@ from torchnav.policy.predicates import (
     DeadEnd,
     Distance,
     Egocentric,
+    Family,
     Goal,
     Heading,
     Naive,
@@ -541,3 +542,121 @@ def test_deadend_parallel_and_serial_kernels_agree(monkeypatch):
         serial = de(obs)
         monkeypatch.setattr(predicates, "DEADEND_SERIAL_MAX", -1)
         assert torch.equal(serial, de(obs))
+
+
+# --- a family with an input of its own ------------------------------------------------------------
+class _Clock:
+    """A source: ``view(state)`` is ``[B] int64``, how many states it has been asked about (the step)."""
+
+    built = 0
+
+    def __init__(self, B):
+        type(self).built += 1
+        self.t, self.B, self._last = 0, B, None
+
+    def view(self, state):
+        if self._last is not state:  # asked once per state, as the observation does
+            self._last, self.t = state, self.t + 1
+        return torch.full((self.B,), self.t - 1, dtype=torch.int64)
+
+
+class _Elapsed(Family):
+    """``elapsed = 2 min(t, horizon) / horizon - 1``, ``t`` the step (from its own input ``clock``)."""
+
+    family_name = "elapsed"
+    SETTINGS = ("horizon",)
+
+    def __init__(self, horizon: int = 4):
+        super().__init__()
+        self.horizon = horizon
+        self.names = ["elapsed"]
+
+    def inputs(self, world):
+        return {"clock": _Clock(world.batch_size)}
+
+    def forward(self, obs):
+        t = obs.inputs["clock"].to(obs.memory.device, torch.float32)
+        return (2.0 * t.clamp(max=self.horizon) / self.horizon - 1.0)[:, None]
+
+
+def test_a_family_with_its_own_input_runs_through_the_rollout_unchanged():
+    """The rollout builds the family's declared source at each episode's start and the observation
+    carries its view: the gene conditioned on ``elapsed`` alone reads ``2 min(t, 4) / 4 - 1`` at step
+    ``t`` (by hand), with the incremental and the dense conditions, and again from 0 after a reset."""
+    from torchnav.policy.genes import naive_pool
+    from torchnav.policy.rollout import Rollout
+
+    rng = np.random.default_rng(5)
+    doms = [random_domain(rng, 9, 10, 0.2, name=f"r{i}") for i in range(3)]
+    world = make_world(doms, EnvConfig())
+    pset = PredicateSet([Naive(), _Elapsed(4)], 9, 10)
+    pool = naive_pool(pset, G=4)
+    alpha = pool.alpha.clone()
+    alpha[0, 3, pset.index("elapsed")] = 1.0
+    pool = dataclasses.replace(pool, alpha=alpha)
+    for dense in (False, True):
+        built = _Clock.built
+        ro = Rollout(world, pset, pool, dense=dense)
+        for episode in range(2):
+            t = 0
+            while not bool(ro.state.done.all()) and t < 12:
+                obs, c, actions, _ = ro.decide()
+                want = 2 * min(t, 4) / 4 - 1
+                assert torch.allclose(c[0, :, 3], torch.full((3,), want)), (dense, episode, t)
+                assert torch.equal(obs.take(torch.tensor([2, 0])).inputs["clock"], torch.full((2,), t))
+                assert torch.equal(actions, obs.naive)  # the naive genes decide; the new one only conditions
+                ro.advance(actions)
+                t += 1
+            assert t > 4
+            ro.reset()
+        assert _Clock.built == built + 3  # one source per episode (two run, one begun by the last reset)
+
+
+def test_a_family_is_built_rebuilt_and_resized_from_its_settings(monkeypatch):
+    """A preset with the new family: its settings reach it by name, the set reports them, and a
+    resized set (as evaluation on bigger maps builds) keeps them; bad settings are named."""
+    monkeypatch.setitem(PRESETS, "naive+elapsed", (Naive, _Elapsed))
+    ps = predicate_set("naive+elapsed", 6, 7, settings={"elapsed": {"horizon": 9}})
+    assert ps.family("elapsed").horizon == 9 and ps.settings() == {"elapsed": {"horizon": 9}}
+    big = ps.resized(12, 11)
+    assert (big.H, big.W) == (12, 11) and big.family("elapsed").horizon == 9 and big.names == ps.names
+    assert predicate_set("naive+elapsed", 6, 7).family("elapsed").horizon == 4  # the default
+    with pytest.raises(ConfigError, match="does not have") as e:
+        predicate_set("naive+elapsed", 6, 7, settings={"prior": {"lam": 1.0}})
+    assert e.value.field == "predicates"
+    with pytest.raises(ConfigError, match="horizn") as e:
+        predicate_set("naive+elapsed", 6, 7, settings={"elapsed": {"horizn": 9}})
+    assert e.value.field == "predicates.elapsed"
+
+
+def test_two_families_may_not_declare_the_same_input():
+    class _Again(_Elapsed):
+        family_name = "elapsed_again"
+
+        def __init__(self):
+            super().__init__()
+            self.names = ["elapsed_again"]
+
+    world = make_world([random_domain(np.random.default_rng(0), 5, 5, 0.1)], EnvConfig())
+    with pytest.raises(ConfigError, match="both declare the input 'clock'"):
+        PredicateSet([_Elapsed(), _Again()], 5, 5).inputs(world)
+    assert list(PredicateSet([Naive(), _Elapsed()], 5, 5).inputs(world)) == ["clock"]
+    assert predicate_set("paper", 5, 5).inputs(world) == {}
+
+
+def test_every_preset_rebuilds_from_its_spec_and_resizes_to_the_same_layout():
+    """``family_settings(spec)`` gives back each family's settings (what a saved spec rebuilds from),
+    and ``resized`` keeps every family's settings: a custom radius or window survives it."""
+    from torchnav.policy.predicates import family_settings
+
+    for name in PRESETS:
+        ps = predicate_set(name, 7, 8, radius=3)
+        again = predicate_set(name, 7, 8, radius=3, settings=family_settings(ps.spec()))
+        assert again.spec() == ps.spec(), name
+        big = ps.resized(9, 10)
+        assert big.settings() == ps.settings() and big.spec()["radius"] == 3.0, name
+    odd = PredicateSet([Egocentric(2), Obstacles(3), DeadEnd(2, max_cells=64)], 7, 8, radius=5)
+    big = odd.resized(9, 10)
+    assert big.family("ego").window == 2 and big.family("obstacle").radius == 3.0
+    assert (big.family("deadend").radius, big.family("deadend").max_cells) == (2.0, 64)
+    assert big.spec()["families"] == odd.spec()["families"]

@@ -17,18 +17,15 @@ import torch
 
 from torchnav.baselines.common import Budget
 from torchnav.policy.genes import empty_pool, seed_naive
-from torchnav.policy.predicates import predicate_set
+from torchnav.policy.predicates import DEFAULT_GENE_FAMILIES, predicate_set
 from torchnav.policy.rollout import pool_major, rollout_pool
 from torchnav.world.env import episode_cost, make_world
 from torchnav.world.sets import common_shape
 
-FAMILIES = ("naive", "deadend", "obstacle", "distance", "heading")
-
-
 class AlphaSpace:
     """Solutions ``x [N, L]`` <-> pools of ``N`` (``L = 3 * extra_per_action * k``, ``k`` family columns)."""
 
-    def __init__(self, pset, extra_per_action: int = 4, families=FAMILIES, w_extra: float = 0.5):
+    def __init__(self, pset, extra_per_action: int = 4, families=DEFAULT_GENE_FAMILIES, w_extra: float = 0.5):
         self.pset = pset
         self.cols = torch.nonzero(pset.family_mask(tuple(families), "families")).flatten()
         self.E = extra_per_action
@@ -59,7 +56,7 @@ class AlphaSpace:
 
 
 def train_evo(domains: list, env_config, seconds: float, seed: int = 0, popsize: int = 16, extra_per_action: int = 4,
-              stdev: float = 0.3, families=FAMILIES, device="cpu", generations: int | None = None):
+              stdev: float = 0.3, families=DEFAULT_GENE_FAMILIES, device="cpu", generations: int | None = None):
     """Run EvoTorch's ``GeneticAlgorithm`` for about ``seconds`` (or exactly ``generations``); returns
     ``(pool, pset, robot steps, generations)`` with the best pool found (one pool, ``P = 1``)."""
     from evotorch import Problem  # local: an optional extra ([baselines])

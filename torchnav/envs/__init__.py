@@ -4,6 +4,7 @@ Built on :mod:`torchnav.world`, :mod:`torchnav.policy` and :mod:`torchnav.report
 :mod:`torchnav.learn`, which never needs it:
 
 * :mod:`~torchnav.envs.core`    the batched core: ``B`` robots over a domain set, restartable per robot
+* :mod:`~torchnav.envs.common`  what both environments build from their options (domains, spaces, the core)
 * :mod:`~torchnav.envs.nav`     :class:`NavEnv`, one robot (``torchnav/Office-v0``, ``torchnav/Map-v0``)
 * :mod:`~torchnav.envs.vector`  :class:`NavVectorEnv`, the native batched vector environment
 

@@ -45,50 +45,9 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from torchnav.envs.core import NavBatch
+from torchnav.envs.common import make_batch, observation_space
 from torchnav.errors import ConfigError
 from torchnav.report.render import domain_figure, figure_rgb
-from torchnav.world.env import EnvConfig
-from torchnav.world.maps import load_many
-from torchnav.world.office import office
-
-
-def load_domains(domains=None, maps=None, recursive: bool = False, n: int = 20, seed: int = 0, height: int = 100,
-                 width: int = 100) -> list:
-    """The domain list of an environment: ``domains`` as given, else the map files ``maps``, else the
-    office set ``office(n, seed, height, width)``."""
-    if domains is not None:
-        return list(domains)
-    if maps is not None:
-        return load_many([maps] if isinstance(maps, (str,)) else list(maps), recursive=recursive)
-
-    if n < 1:
-        raise ConfigError("n", f"must be >= 1, got {n}")
-    return office(n=n, seed=seed, height=height, width=width)
-
-
-def observation_space(shape: tuple[int, int], window: int, full_memory: bool) -> spaces.Dict:
-    """The single-robot observation space (see the module docstring)."""
-    k = 2 * window + 1
-    reach = float(max(shape))
-    d = {
-        "window": spaces.Box(-1, 1, (k, k), np.int8),
-        "heading": spaces.Discrete(4),
-        "goal": spaces.Box(-reach, reach, (2,), np.float32),
-        "naive": spaces.Discrete(3),
-    }
-    if full_memory:
-        d["memory"] = spaces.Box(-1, 1, tuple(shape), np.int8)
-    return spaces.Dict(d)
-
-
-def make_batch(num: int, domains=None, maps=None, recursive=False, n=20, seed=0, height=100, width=100,
-               vision="paper", radius=5, cap_factor=10.0, reward="cost", beta=1.0, window=5, full_memory=False,
-               device="cpu") -> NavBatch:
-    """The :class:`NavBatch` behind both environments, from the environments' keyword options."""
-    doms = load_domains(domains, maps, recursive, n, seed, height, width)
-    return NavBatch(doms, EnvConfig(radius=radius, vision=vision, cap_factor=cap_factor), num=num, window=window,
-                    reward=reward, beta=beta, full_memory=full_memory, device=device)
 
 
 def has_display() -> bool:
@@ -97,7 +56,7 @@ def has_display() -> bool:
 
 
 class NavEnv(gym.Env):
-    """One robot (see the module docstring); keyword options as :func:`make_batch` plus ``render_mode``
+    """One robot (see the module docstring); keyword options as :func:`~torchnav.envs.common.make_batch` plus ``render_mode``
     (``"human"`` is offered only where a display exists)."""
 
     metadata = {"render_modes": ["rgb_array"] + (["human"] if has_display() else []), "render_fps": 8}
@@ -213,4 +172,4 @@ def map_env(maps=None, **options) -> NavEnv:
     return NavEnv(maps=maps, **options)
 
 
-__all__ = ["NavEnv", "load_domains", "make_batch", "map_env", "observation_space"]
+__all__ = ["NavEnv", "map_env"]

@@ -20,7 +20,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from torchnav.envs.nav import make_batch, observation_space
+from torchnav.envs.common import make_batch, observation_space
 from torchnav.errors import ConfigError
 
 INFO_KEYS = ("pstar", "length", "cost", "success", "domain", "naive_action")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from torchnav.errors import ConfigError
 from torchnav.learn.prior import PriorConfig
-from torchnav.policy.predicates import LEARNED_PRESETS, PRESETS, predicate_set
+from torchnav.policy.predicates import LEARNED_PRESETS, PRESETS, Prior, predicate_set
 from torchnav.world.env import EnvConfig
 from torchnav.world.sets import DomainsConfig
 
@@ -357,18 +357,18 @@ class TrainConfig:
             raise ConfigError("pools.seed_prior", f"needs a predicate set with the prior family (e.g. predicates = "
                               f"\"transfer\"), got {self.predicates!r}")
 
-    def prior_settings(self) -> dict | None:
-        """The learned family's settings (:class:`~torchnav.policy.predicates.Prior` arguments), or None."""
+    def family_settings(self) -> dict[str, dict]:
+        """The predicate families' own settings from the run file, by family name (the ``settings`` of
+        :func:`~torchnav.policy.predicates.predicate_set`): the learned family's are the ``[prior]``
+        fields its class names (:attr:`Prior.SETTINGS <torchnav.policy.predicates.Family.SETTINGS>`)."""
         if self.predicates not in LEARNED_PRESETS:
-            return None
-        p = self.prior
-        return {"channels": p.channels, "lam": p.lam, "refresh": p.refresh, "reach": p.reach, "price": p.price,
-                "trust": p.trust}
+            return {}
+        return {Prior.family_name: {k: getattr(self.prior, k) for k in Prior.SETTINGS}}
 
     def predicate_set(self, shape: tuple[int, int]):
-        """The run's predicate set (preset ``predicates``, radius ``env.radius``, the ``[prior]``
-        settings) for ``shape = (H, W)``; a learned family starts untrained."""
-        return predicate_set(self.predicates, *shape, radius=self.env.radius, prior=self.prior_settings())
+        """The run's predicate set (preset ``predicates``, radius ``env.radius``, the families' settings,
+        :meth:`family_settings`) for ``shape = (H, W)``; a learned family starts untrained."""
+        return predicate_set(self.predicates, *shape, radius=self.env.radius, settings=self.family_settings())
 
 
 _SUB = {"env": EnvConfig, "train_domains": DomainsConfig, "heldout_domains": DomainsConfig, "learn": LearnConfig,

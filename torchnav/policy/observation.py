@@ -3,7 +3,8 @@
 :class:`Observation` is a frozen record of tensors: the memory map ``[B, H, W] int8`` (``-1 free /
 0 unknown / +1 occupied``), the pose ``pos [B, 2] int64`` ``(row, col)`` and ``heading [B] int64``,
 the goal ``[B, 2] int64``, the naive planner's action ``naive [B] int64``, the distance fields
-``lower`` / ``upper`` ``[B, H, W, 4] int32`` and each robot's domain size ``size [B, 2] int64``.
+``lower`` / ``upper`` ``[B, H, W, 4] int32``, each robot's domain size ``size [B, 2] int64`` and the
+``inputs`` that predicate families declare (a learned planner's view, say).
 :func:`make_observation` builds it from the world, the state and the
 :class:`~torchnav.world.planning.MemoryField` s; the predicate families of
 :mod:`torchnav.policy.predicates` read it.
@@ -11,7 +12,8 @@ the goal ``[B, 2] int64``, the naive planner's action ``naive [B] int64``, the d
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Mapping
 
 import torch
 
@@ -40,8 +42,11 @@ class Observation:
             padded domain), or None for unpadded ``(H, W)``. The position, goal and distance
             predicates normalise by it, as the paper's formulas do by the domain's size, so a domain's
             predicates do not depend on the batch it is padded into.
-        prior: the learned planner's :class:`~torchnav.policy.prior.PriorView` (``action [B]``,
-            ``q [B, H, W]``), or None. Only the ``prior`` family reads it.
+        inputs: what the predicate families read beyond these fields, by name: each value is the
+            ``view(state)`` of a *source* a family declared (:meth:`Family.inputs
+            <torchnav.policy.predicates.Family.inputs>`), e.g. ``inputs["prior"]``, the learned
+            planner's :class:`~torchnav.world.dial.PriorView` (``action [B]``, ``q [B, H, W]``). Each
+            value is a ``[B, ...]`` tensor or has ``take(idx)`` (robot selection, as :meth:`take`).
 
     ``memory, pos, heading, goal, naive`` share one device; ``lower``/``upper`` may live on the CPU.
     :meth:`take` selects robots (every predicate of robot ``b`` depends on row ``b`` only, so
@@ -56,7 +61,7 @@ class Observation:
     lower: torch.Tensor
     upper: torch.Tensor | None = None
     size: torch.Tensor | None = None
-    prior: object | None = None
+    inputs: Mapping[str, object] = field(default_factory=dict)
 
     @property
     def batch_size(self) -> int:
@@ -92,12 +97,11 @@ class Observation:
         return Observation(
             memory=sel(self.memory), pos=sel(self.pos), heading=sel(self.heading), goal=sel(self.goal),
             naive=sel(self.naive), lower=sel(self.lower), upper=sel(self.upper), size=sel(self.size),
-            prior=None if self.prior is None else self.prior.take(idx if not isinstance(idx, torch.Tensor)
-                                                                  else idx.to(self.prior.action.device)),
+            inputs={k: sel(v) if isinstance(v, torch.Tensor) else v.take(idx) for k, v in self.inputs.items()},
         )
 
 
-def make_observation(world, state, lower_field, upper_field=None, prior_planner=None) -> Observation:
+def make_observation(world, state, lower_field, upper_field=None, inputs: Mapping[str, object] | None = None) -> Observation:
     """Build the :class:`Observation` of every robot of ``state``.
 
     Args:
@@ -106,8 +110,10 @@ def make_observation(world, state, lower_field, upper_field=None, prior_planner=
         lower_field: the :class:`~torchnav.world.planning.MemoryField` with ``unknown="free"`` (``L``); it
             also gives ``pi_0``'s actions (:meth:`~torchnav.world.planning.MemoryField.naive_actions`).
         upper_field: the field with ``unknown="occupied"`` (``U``), needed by :class:`Predictive` only.
-        prior_planner: the learned planner (:class:`~torchnav.policy.prior.PriorPlanner`), needed by the
-            ``prior`` family only.
+        inputs: the sources the predicate families read, by name (:meth:`PredicateSet.inputs
+            <torchnav.policy.predicates.PredicateSet.inputs>` of the world, built at the episode's
+            start): each source's ``view(state)`` becomes ``Observation.inputs[name]``. Call once per
+            state, before the world steps (a source may count its calls, as the learned planner does).
 
     ``lower``/``upper`` are the fields' own CPU tensors (no copy); everything else is on
     ``world.device``.
@@ -128,5 +134,5 @@ def make_observation(world, state, lower_field, upper_field=None, prior_planner=
         lower=lower_field.dist_t,
         upper=None if upper_field is None else upper_field.dist_t,
         size=world.size.to(dev),
-        prior=None if prior_planner is None else prior_planner.view(state),
+        inputs={name: source.view(state) for name, source in (inputs or {}).items()},
     )

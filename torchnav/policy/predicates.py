@@ -7,6 +7,14 @@ name per predicate) and ``forward(obs: Observation) -> [B, n_i] float32``, every
 A :class:`PredicateSet` concatenates families in a fixed order into ``b [B, n]``; genes are
 ``alpha [G, n]`` vectors over that layout. :func:`predicate_set` builds the configured presets.
 
+A family declares what it needs, and the set and the rollout provide it without knowing the family
+(:class:`Family`): :meth:`Family.build` makes it for ``H x W`` maps and a vision radius from its own
+settings (:attr:`Family.SETTINGS`, given to :func:`predicate_set` by family name), and
+:meth:`Family.inputs` names the *sources* it reads beyond the observation proper (the ``prior``
+family's learned planner): :class:`~torchnav.policy.rollout.Rollout` builds them from
+:meth:`PredicateSet.inputs` at each episode's start and the observation carries their views
+(``obs.inputs[name]``).
+
 Conventions (see :mod:`torchnav`): the memory map is ``[B, H, W] int8`` with ``-1 free / 0 unknown /
 +1 occupied``; positions are ``(row, col)``, the paper's ``(x, y)`` is ``(col, row)``; headings
 ``0 = N (row - 1), 1 = E, 2 = S, 3 = W``; actions ``0 forward, 1 left, 2 right``. Off the grid counts
@@ -29,10 +37,12 @@ family         names (``n``)                              value
 ``obstacle``   ``obstacle[ahead|left|right]`` (3)         ``1 - 2 (k - 1) / r``, or -1
 ``ego``        ``ego[dr,dc]``, row-major ((2w+1)^2)       see :class:`Egocentric`
 ``prior``      ``prior[forward|left|right]`` then         ``2 [pi_L = a] - 1``; ``2 qbar - 1``
-               ``prior.occupied[ahead|left|right]`` (6)   (learned: see :class:`Prior`)
+               ``prior.occupied[ahead|left|right]`` (6)   (learned: see :class:`Prior`; input
+                                                          ``obs.inputs["prior"]``)
 =============  =========================================  =========================================
 
-Presets (:data:`PRESETS`; the family order is part of the gene layout and never changes):
+Presets (:data:`PRESETS`, preset name -> family classes; the family order is part of the gene layout
+and never changes):
 
 * ``"B0"``: vision, position, heading, goal (the paper's base model ``G_0``);
 * ``"heuristic"``: distance, naive, predictive, deadend, obstacle (every heuristic predicate);
@@ -46,7 +56,7 @@ Presets (:data:`PRESETS`; the family order is part of the gene layout and never 
   same on any floor (no absolute cells), with the learned family (rules that transfer to unseen floors).
 
 ``radius`` (default 5, the paper's vision radius) is the ``r`` of the obstacle and dead-end
-predicates and sets the egocentric window.
+predicates and sets the egocentric window, unless a family's own settings give another (:attr:`Family.SETTINGS`).
 
 Devices: the memory, pose and goal tensors of an :class:`Observation` live on ``world.device``; the
 distance fields ``lower``/``upper`` stay where the :class:`~torchnav.world.planning.MemoryField` keeps them
@@ -68,14 +78,17 @@ from torch import nn
 from torchnav.errors import ConfigError
 from torchnav.policy import predicate_kernels
 from torchnav.policy.observation import Observation
-from torchnav.policy.prior import OccupancyPrior, PriorPlanner, check_planner, prior_rollout
+from torchnav.policy.occupancy import OccupancyPrior
+from torchnav.policy.planner import prior_rollout
+from torchnav.world.dial import PriorPlanner, check_planner
 from torchnav.world.headings import ACTIONS, DC, DR, HEADINGS, heading_steps, left_of, right_of
 
 __all__ = [
+    "DEFAULT_GENE_FAMILIES",
     "DeadEnd",
     "Distance",
     "Egocentric",
-    "FAMILIES",
+    "FAMILY_CLASSES",
     "Family",
     "Goal",
     "Heading",
@@ -86,8 +99,8 @@ __all__ = [
     "PredicateSet",
     "Predictive",
     "Prior",
-    "prior_settings",
     "Vision",
+    "family_settings",
     "predicate_set",
 ]
 
@@ -124,17 +137,50 @@ def _check_obs(obs: Observation, H: int, W: int, family: str):
 class Family(nn.Module):
     """Base class of a predicate family: ``names`` and ``forward(obs) -> [B, n] float32``.
 
-    Class attributes: ``family_name`` (the key in :attr:`PredicateSet.slices`), ``needs_upper``
-    (reads ``obs.upper``), ``needs_prior`` (reads ``obs.prior``, the learned planner's view).
+    A family declares what it is built from and what it reads, so that :func:`predicate_set`,
+    :meth:`PredicateSet.resized` and the rollout provide it without knowing the family (a new family
+    with inputs of its own edits no generic code; ``tests/policy/test_predicates.py`` builds one):
+
+    * :meth:`build` makes it for a set of ``H x W`` maps with vision radius ``radius`` from its own
+      settings, the keyword arguments named in :attr:`SETTINGS` (read back by :meth:`settings`, so
+      ``type(f).build(H, W, radius, **f.settings())`` is ``f`` for other maps);
+    * :meth:`inputs` names the sources it reads beyond the observation's own fields (a planner, a
+      model's output, anything built from the world): each is built for the robots of a world at an
+      episode's start, and its ``view(state)``, asked once per state, is ``obs.inputs[name]``
+      (:func:`~torchnav.policy.observation.make_observation`);
+    * ``needs_upper``: it reads ``obs.upper``, the upper-bound field of the observation proper;
+    * ``learned``: it owns trained weights (in the set's ``state_dict``), which a run trains or loads.
+
+    ``family_name`` is the key in :attr:`PredicateSet.slices` and in :data:`FAMILY_CLASSES`.
     """
 
     family_name = "family"
+    #: the keyword arguments of :meth:`build` that are this family's own settings
+    SETTINGS: tuple[str, ...] = ()
     needs_upper = False
-    needs_prior = False
+    learned = False
 
     def __init__(self):
         super().__init__()
         self.names: list[str] = []
+
+    @classmethod
+    def build(cls, H: int, W: int, radius: float, /, **settings) -> "Family":
+        """This family for a set of ``H x W`` maps with vision radius ``radius`` and ``settings`` (names
+        from :attr:`SETTINGS`; the set's arguments are positional, so a family may have a setting
+        called ``radius`` of its own); a family that depends on the map size or the radius overrides it."""
+        return cls(**settings)
+
+    def settings(self) -> dict:
+        """This family's own settings (:attr:`SETTINGS`), as :meth:`build` takes them."""
+        return {k: getattr(self, k) for k in self.SETTINGS}
+
+    def inputs(self, world) -> dict[str, object]:
+        """The sources this family reads for the robots of ``world`` (a
+        :class:`~torchnav.world.env.World`), by name; none by default. A source has ``view(state)``,
+        whose value (a ``[B, ...]`` tensor, or an object with ``take(idx)``) the observation carries as
+        ``obs.inputs[name]``; it is asked once per state, in the episode's order."""
+        return {}
 
     @property
     def n(self) -> int:
@@ -171,6 +217,10 @@ class Vision(Family):
         self.H, self.W = _check_hw(H, W)
         self.names = [f"vision[{r},{c}]" for r in range(self.H) for c in range(self.W)]
 
+    @classmethod
+    def build(cls, H, W, radius, /, **settings):
+        return cls(H, W, **settings)
+
     def forward(self, obs: Observation) -> torch.Tensor:
         """``[B, H * W] float32``."""
         _check_obs(obs, self.H, self.W, "vision")
@@ -195,6 +245,10 @@ class _Coords(Family):
         self.names = [f"{p}.x[{x}]" for x in range(self.W)] + [f"{p}.y[{y}]" for y in range(self.H)]
         self.register_buffer("xs", torch.arange(self.W, dtype=torch.float32), persistent=False)
         self.register_buffer("ys", torch.arange(self.H, dtype=torch.float32), persistent=False)
+
+    @classmethod
+    def build(cls, H, W, radius, /, **settings):
+        return cls(H, W, **settings)
 
     def _point(self, obs: Observation) -> torch.Tensor:
         raise NotImplementedError
@@ -269,6 +323,10 @@ class Distance(Family):
         super().__init__()
         self.H, self.W = _check_hw(H, W)
         self.names = ["distance"]
+
+    @classmethod
+    def build(cls, H, W, radius, /, **settings):
+        return cls(H, W, **settings)
 
     def forward(self, obs: Observation) -> torch.Tensor:
         """``[B, 1] float32``."""
@@ -391,6 +449,12 @@ class DeadEnd(Family):
     """
 
     family_name = "deadend"
+    SETTINGS = ("radius", "max_cells")
+
+    @classmethod
+    def build(cls, H, W, radius, /, **settings):
+        """The set's ``radius`` unless ``settings`` gives one."""
+        return cls(**{"radius": radius, **settings})
 
     def __init__(self, radius: float = 5, max_cells: int = 2048):
         super().__init__()
@@ -450,6 +514,12 @@ class Obstacles(Family):
     """
 
     family_name = "obstacle"
+    SETTINGS = ("radius",)
+
+    @classmethod
+    def build(cls, H, W, radius, /, **settings):
+        """The set's ``radius`` unless ``settings`` gives one."""
+        return cls(**{"radius": radius, **settings})
 
     def __init__(self, radius: float = 5):
         super().__init__()
@@ -494,6 +564,12 @@ class Egocentric(Family):
     """
 
     family_name = "ego"
+    SETTINGS = ("window",)
+
+    @classmethod
+    def build(cls, H, W, radius, /, **settings):
+        """The window ``w = floor(radius)`` (the vision radius's reach) unless ``settings`` gives one."""
+        return cls(**{"window": int(math.floor(radius)), **settings})
 
     def __init__(self, window: int = 5):
         super().__init__()
@@ -540,14 +616,17 @@ class Prior(Family):
       occupancy ``q`` (exact on known cells) averaged over the ``reach`` cells in that direction from
       the robot; off the grid counts as occupied.
 
-    The module owns the network (:class:`~torchnav.policy.prior.OccupancyPrior`, ``self.model``), so
-    its weights are in the predicate set's ``state_dict`` and a run's checkpoint. ``lam`` and
-    ``refresh`` configure the planner (:class:`~torchnav.policy.prior.PriorPlanner`) that the rollout
-    builds from :meth:`planner` and keeps in ``obs.prior``. ``[B, 6]``.
+    The module owns the network (:class:`~torchnav.policy.occupancy.OccupancyPrior`, ``self.model``), so
+    its weights are in the predicate set's ``state_dict`` and a run's checkpoint. ``lam``, ``refresh``,
+    ``price`` and ``trust`` configure the planner (:class:`~torchnav.world.dial.PriorPlanner`): the
+    family's one input (:meth:`inputs`), which the rollout builds at each episode's start and whose
+    view (a :class:`~torchnav.world.dial.PriorView`) the family reads in ``obs.inputs["prior"]``.
+    ``[B, 6]``.
     """
 
     family_name = "prior"
-    needs_prior = True
+    SETTINGS = ("channels", "lam", "refresh", "reach", "price", "trust")
+    learned = True
 
     def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5, price: str = "absolute",
                  trust: str = "always"):
@@ -560,24 +639,39 @@ class Prior(Family):
         self.lam, self.refresh, self.reach = float(lam), int(refresh), int(reach)
         self.names = [f"prior[{a}]" for a in ACTIONS] + [f"prior.occupied[{d}]" for d in ("ahead", "left", "right")]
 
-    def planner(self, world):
-        """A :class:`~torchnav.policy.prior.PriorPlanner` for the robots of ``world``."""
-        return PriorPlanner(self.model, world, self.lam, self.refresh, self.price, trust=self.trust)
+    @property
+    def channels(self) -> int:
+        return self.model.channels
+
+    @property
+    def planner_settings(self) -> dict:
+        """``lam``, ``refresh``, ``price`` and ``trust``: the keyword arguments of this family's planner
+        (:class:`~torchnav.world.dial.PriorPlanner`, :func:`~torchnav.policy.planner.prior_rollout`)."""
+        return {"lam": self.lam, "refresh": self.refresh, "price": self.price, "trust": self.trust}
+
+    def planner(self, world) -> PriorPlanner:
+        """A :class:`~torchnav.world.dial.PriorPlanner` for the robots of ``world``."""
+        return PriorPlanner(self.model, world, **self.planner_settings)
+
+    def inputs(self, world) -> dict[str, object]:
+        """``{"prior": self.planner(world)}``."""
+        return {"prior": self.planner(world)}
 
     def rollout(self, world, record: bool = False, guard: bool = True, stats: dict | None = None):
         """The learned planner alone on every robot of ``world``, with this family's settings
-        (:func:`~torchnav.policy.prior.prior_rollout`): ``(state, trajectory [T + 1, B, 3] or None)``."""
-        return prior_rollout(world, self.model, self.lam, self.refresh, record=record, guard=guard, stats=stats,
-                             price=self.price, trust=self.trust)
+        (:func:`~torchnav.policy.planner.prior_rollout`): ``(state, trajectory [T + 1, B, 3] or None)``."""
+        return prior_rollout(world, self.model, record=record, guard=guard, stats=stats, **self.planner_settings)
 
     def forward(self, obs: Observation) -> torch.Tensor:
         """``[B, 6] float32``."""
-        if obs.prior is None:
-            raise ConfigError("predicates", "the prior family needs obs.prior (build the observation with a "
-                              "PriorPlanner: torchnav.policy.rollout.Rollout does)")
-        a = obs.prior.action.to(obs.memory.device, torch.int64)
+        view = obs.inputs.get("prior")
+        if view is None:
+            raise ConfigError("predicates", "the prior family needs obs.inputs['prior'] (build the observation "
+                              "with the set's inputs, make_observation(..., inputs=pset.inputs(world)): "
+                              "torchnav.policy.rollout.Rollout does)")
+        a = view.action.to(obs.memory.device, torch.int64)
         act = 2.0 * torch.nn.functional.one_hot(a, 3).to(torch.float32) - 1.0
-        q = obs.prior.q.to(obs.memory.device, torch.float32)
+        q = view.q.to(obs.memory.device, torch.float32)
         B, H, W = q.shape
         DR_T, DC_T = heading_steps(obs.memory.device)
         k = torch.arange(1, self.reach + 1, device=obs.memory.device)
@@ -616,6 +710,8 @@ class PredicateSet(nn.Module):
         n: the number of predicates.
         needs_upper: some family reads ``obs.upper`` (build the observation with an upper field).
         preset, H, W, radius: how the set was built (see :meth:`spec`).
+
+    What its families read beyond the observation proper, :meth:`inputs` builds for a world.
     """
 
     def __init__(self, families: Sequence[Family], H: int, W: int, radius: float = 5, preset: str | None = None):
@@ -645,23 +741,32 @@ class PredicateSet(nn.Module):
     def needs_upper(self) -> bool:
         return any(f.needs_upper for f in self.families.values())
 
-    @property
-    def needs_prior(self) -> bool:
-        return any(f.needs_prior for f in self.families.values())
+    def inputs(self, world) -> dict[str, object]:
+        """The sources every family reads for the robots of ``world`` (:meth:`Family.inputs`), by name:
+        build them at an episode's start and pass them to
+        :func:`~torchnav.policy.observation.make_observation`. Raises ConfigError if two families
+        declare the same name."""
+        out: dict[str, object] = {}
+        owner: dict[str, str] = {}
+        for key, fam in self.families.items():
+            for name, source in fam.inputs(world).items():
+                if name in out:
+                    raise ConfigError("predicates", f"families {owner[name]!r} and {key!r} both declare the input "
+                                      f"{name!r} (expected one source per name)")
+                out[name], owner[name] = source, key
+        return out
 
-    def prior_planner(self, world):
-        """The learned planner of the ``prior`` family for ``world``'s robots, or None without one."""
-        fam = self.family("prior")
-        return None if fam is None else fam.planner(world)
+    def settings(self) -> dict[str, dict]:
+        """Each family's own settings (:meth:`Family.settings`) by family name, for those that have any."""
+        return {key: fam.settings() for key, fam in self.families.items() if fam.SETTINGS}
 
     def resized(self, H: int, W: int) -> "PredicateSet":
-        """The same preset for ``H x W`` maps, with this set's learned weights (the prior's network is
-        fully convolutional, so it applies at any size)."""
-        spec = self.spec()
-        out = predicate_set(self.preset, H, W, radius=self.radius, prior=prior_settings(spec))
-        fam = self.family("prior")
-        if fam is not None:
-            out.family("prior").load_state_dict(fam.state_dict())
+        """The same families, with the same settings and weights, for ``H x W`` maps (each rebuilt by
+        :meth:`Family.build`; the weights of a learned family must not depend on the map size, as the
+        prior's fully convolutional network does not)."""
+        fams = [type(f).build(H, W, self.radius, **f.settings()) for f in self.families.values()]
+        out = PredicateSet(fams, H, W, radius=self.radius, preset=self.preset)
+        out.load_state_dict(self.state_dict())
         return out
 
     def family(self, name: str) -> Family | None:
@@ -671,13 +776,13 @@ class PredicateSet(nn.Module):
     def family_mask(self, families, field: str = "learn.gene_families") -> torch.Tensor | None:
         """``[n] bool`` the columns of the named families (None for an empty list: every predicate).
 
-        A name that is no predicate family at all (neither one of :data:`FAMILIES` nor a family of
+        A name that is no predicate family at all (neither one of :data:`FAMILY_CLASSES` nor a family of
         this set; a typo such as ``"obstacles"`` for ``"obstacle"``) raises ConfigError naming
         ``field``; a real family that this set lacks is skipped, but at least one must be present.
         """
         if not families:
             return None
-        known = set(FAMILIES) | set(self.families)
+        known = set(FAMILY_CLASSES) | set(self.families)
         unknown = [f for f in families if f not in known]
         if unknown:
             raise ConfigError(field, f"unknown predicate famil{'ies' if len(unknown) > 1 else 'y'} "
@@ -742,30 +847,6 @@ class PredicateSet(nn.Module):
         return f"preset={self.preset!r}, H={self.H}, W={self.W}, radius={self.radius:g}, n={self.n}"
 
 
-def _b0(H, W, radius):
-    return [Vision(H, W), Position(H, W), Heading(), Goal(H, W)]
-
-
-def _heuristic(H, W, radius):
-    return [Distance(H, W), Naive(), Predictive(), DeadEnd(radius), Obstacles(radius)]
-
-
-def _paper(H, W, radius):
-    return _b0(H, W, radius) + [Naive(), DeadEnd(radius), Distance(H, W), Obstacles(radius)]
-
-
-def _paper_predictive(H, W, radius):
-    return _paper(H, W, radius) + [Predictive()]
-
-
-def _ego(H, W, radius):
-    return [Egocentric(int(math.floor(radius))), Heading(), Naive(), DeadEnd(radius), Distance(H, W), Obstacles(radius)]
-
-
-def _transfer(H, W, radius, prior=None):
-    return [Heading(), Naive(), Prior(**(prior or {})), DeadEnd(radius), Distance(H, W), Obstacles(radius)]
-
-
 #: the families :class:`~torchnav.policy.conditions.Conditions` evaluates incrementally or in closed form
 #: (the others are evaluated densely each step)
 FACTORED = ("vision", "position", "goal")
@@ -778,45 +859,73 @@ def keyed_columns(pset) -> list[str]:
 
 
 #: family name -> class: every predicate family torchnav defines.
-FAMILIES = {cls.family_name: cls for cls in (Vision, Position, Heading, Goal, Distance, Naive, Predictive, DeadEnd,
-                                             Obstacles, Egocentric, Prior)}
+FAMILY_CLASSES = {cls.family_name: cls for cls in (Vision, Position, Heading, Goal, Distance, Naive, Predictive,
+                                                   DeadEnd, Obstacles, Egocentric, Prior)}
 
-#: preset name -> family builder ``(H, W, radius) -> list of families`` (order = gene layout).
-PRESETS = {
-    "B0": _b0,
-    "heuristic": _heuristic,
-    "paper": _paper,
-    "paper+predictive": _paper_predictive,
-    "ego": _ego,
-    "transfer": _transfer,
+#: the families new genes condition on by default (``learn.gene_families``, the tuner's ``families``, the
+#: evolution baseline's extra genes): the heuristic predicates and heading, which mean the same on any map
+DEFAULT_GENE_FAMILIES = ("naive", "deadend", "obstacle", "distance", "heading")
+
+_B0 = (Vision, Position, Heading, Goal)
+_PAPER = _B0 + (Naive, DeadEnd, Distance, Obstacles)
+
+#: preset name -> its family classes, in layout order (the gene layout), each built by :meth:`Family.build`
+PRESETS: dict[str, tuple[type[Family], ...]] = {
+    "B0": _B0,
+    "heuristic": (Distance, Naive, Predictive, DeadEnd, Obstacles),
+    "paper": _PAPER,
+    "paper+predictive": _PAPER + (Predictive,),
+    "ego": (Egocentric, Heading, Naive, DeadEnd, Distance, Obstacles),
+    "transfer": (Heading, Naive, Prior, DeadEnd, Distance, Obstacles),
 }
 
-#: the presets with a learned family (their builder takes ``prior``: the :class:`Prior` settings)
-LEARNED_PRESETS = ("transfer",)
+#: the presets with a learned family (one whose weights a run trains or loads)
+LEARNED_PRESETS = tuple(name for name, classes in PRESETS.items() if any(c.learned for c in classes))
 
 
-def prior_settings(spec: dict) -> dict | None:
-    """The :class:`Prior` settings (``channels``, ``lam``, ``refresh``, ``reach``) recorded in a
-    predicate set's ``spec``, or None when it has no learned family."""
+def family_settings(spec: dict) -> dict[str, dict]:
+    """Each family's own settings (:attr:`Family.SETTINGS`) as recorded in a predicate set's ``spec``
+    (:meth:`PredicateSet.spec`), by family name: ``predicate_set(spec["preset"], H, W, spec["radius"],
+    settings=family_settings(spec))`` builds that set again (untrained) for ``H x W`` maps."""
+    out = {}
     for fam in spec.get("families", []):
-        if fam.get("family") == "prior":
-            return {k: fam[k] for k in ("channels", "lam", "refresh", "reach", "price", "trust") if k in fam}
-    return None
+        cls = FAMILY_CLASSES.get(fam.get("family"))
+        if cls is None:
+            raise ConfigError("predicates", f"unknown predicate family {fam.get('family')!r} in the spec "
+                              f"(expected one of {sorted(FAMILY_CLASSES)})")
+        if cls.SETTINGS:
+            out[cls.family_name] = {k: fam[k] for k in cls.SETTINGS if k in fam}
+    return out
 
 
-def predicate_set(name: str, H: int, W: int, radius: float = 5, prior: dict | None = None) -> PredicateSet:
+def predicate_set(name: str, H: int, W: int, radius: float = 5, settings: dict[str, dict] | None = None) -> PredicateSet:
     """The preset predicate set ``name`` (see :data:`PRESETS` and the module docstring) for ``H x W`` maps.
 
-    ``prior``: settings of the learned family (:class:`Prior` keyword arguments) for a preset that has
-    one (:data:`LEARNED_PRESETS`); its network starts untrained (load weights with
-    ``load_state_dict``, or train them: :func:`torchnav.learn.prior.train_prior`).
+    ``settings``: family name -> that family's own settings (keyword arguments of its
+    :meth:`Family.build`, names from its :attr:`Family.SETTINGS`), e.g. ``{"prior": {"lam": 5.0}}``;
+    a family without an entry gets its defaults. A learned family's network starts untrained (load
+    weights with ``load_state_dict``, or train them: :func:`torchnav.learn.prior.train_prior`).
 
-    Raises :class:`~torchnav.errors.ConfigError` (field ``predicates``) for an unknown name, and for a
-    bad ``H``, ``W`` or ``radius``.
+    Raises :class:`~torchnav.errors.ConfigError` (field ``predicates``) for an unknown name, for
+    settings of a family the preset lacks or of a setting the family lacks, and for a bad ``H``,
+    ``W`` or ``radius``.
     """
     if name not in PRESETS:
         raise ConfigError("predicates", f"unknown predicate set {name!r} (expected one of {', '.join(PRESETS)})")
     H, W = _check_hw(H, W)
     radius = _check_radius(radius)
-    fams = PRESETS[name](H, W, radius, prior) if name in LEARNED_PRESETS else PRESETS[name](H, W, radius)
+    classes = PRESETS[name]
+    settings = dict(settings or {})
+    extra = [f for f in settings if f not in {c.family_name for c in classes}]
+    if extra:
+        raise ConfigError("predicates", f"settings for {extra}, which preset {name!r} does not have (expected some "
+                          f"of {[c.family_name for c in classes]})")
+    fams = []
+    for cls in classes:
+        own = dict(settings.get(cls.family_name) or {})
+        bad = [k for k in own if k not in cls.SETTINGS]
+        if bad:
+            raise ConfigError(f"predicates.{cls.family_name}", f"unknown setting(s) {bad} (expected some of "
+                              f"{list(cls.SETTINGS)})")
+        fams.append(cls.build(H, W, radius, **own))
     return PredicateSet(fams, H, W, radius, preset=name)

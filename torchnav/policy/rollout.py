@@ -3,7 +3,13 @@
 A world of ``B = P * R`` robots runs ``P`` pools, pool-major (:func:`pool_major`; see
 :mod:`torchnav.policy.conditions`). :class:`Rollout` drives an episode step by step (the learners use
 it), :func:`rollout_pool` runs a fixed pool to the end, :func:`evaluate_pools` runs pools on any list
-of maps and returns their costs.
+of maps and returns their costs. The learned planner ``pi_L`` alone under the same loop guard is
+:func:`torchnav.policy.planner.prior_rollout`.
+
+What the predicate families read beyond the observation proper (:meth:`Family.inputs
+<torchnav.policy.predicates.Family.inputs>`) the rollout builds at each episode's start from
+:meth:`PredicateSet.inputs <torchnav.policy.predicates.PredicateSet.inputs>` and hands to every
+observation, whatever the families are.
 """
 
 from __future__ import annotations
@@ -30,7 +36,9 @@ class Rollout:
 
     Attributes: ``world``, ``state``, ``seen``, ``lower`` / ``upper`` (:class:`MemoryField`),
     ``cond`` (:class:`Conditions`), ``fingerprint [B] int64`` (the origin fingerprints,
-    :func:`torchnav.policy.keys.origin_fingerprint`). With a keyed block in ``pool`` (``pool.keyed``),
+    :func:`torchnav.policy.keys.origin_fingerprint`), ``inputs`` (the sources the families read,
+    :meth:`PredicateSet.inputs <torchnav.policy.predicates.PredicateSet.inputs>`, built anew at each
+    :meth:`reset`). With a keyed block in ``pool`` (``pool.keyed``),
     conditions, fusion and :meth:`codes` cover the ``G + K`` genes. ``views [B, H, W] int64`` (optional):
     :func:`torchnav.policy.keys.view_hash_map` of ``world``, for a caller that runs many episodes on one
     world (the trainer); built on first use otherwise. ``guard`` (opt-in): the loop guard is part of the
@@ -58,7 +66,7 @@ class Rollout:
         self.state, self.seen = reset(self.world)
         self.lower = MemoryField(self.world, self.state, "free")
         self.upper = MemoryField(self.world, self.state, "occupied") if self.pset.needs_upper else None
-        self.prior = self.pset.prior_planner(self.world) if self.pset.needs_prior else None
+        self.inputs = self.pset.inputs(self.world)
         self.cond.reset(self.state.memory)
         self.fingerprint = origin_fingerprint(self.world, self.state)
         self._views = self.views  # keys.view_hash_map, built on first use unless given
@@ -80,7 +88,7 @@ class Rollout:
         return out
 
     def observation(self):
-        return make_observation(self.world, self.state, self.lower, self.upper, self.prior)
+        return make_observation(self.world, self.state, self.lower, self.upper, self.inputs)
 
     def decide(self, obs=None):
         """``(obs, c [P, R, G], actions [B], info)`` for the current state under the current pool.
@@ -195,3 +203,4 @@ def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion:
         if record:
             out[-1]["trajectory"] = traj[:, p * D : (p + 1) * D]
     return out
+

@@ -11,5 +11,6 @@ The first layer above :mod:`torchnav.errors` and :mod:`torchnav.files` (it impor
 * :mod:`~torchnav.world.env`      ``World``/``State``, ``reset``/``step``: the batched simulator
 * :mod:`~torchnav.world.kernels`  compiled (numba) BFS, incremental distance repair, fused planners
 * :mod:`~torchnav.world.planning` memory-map distance fields, the naive planner pi_0, the cautious planner
+* :mod:`~torchnav.world.dial`     the learned planner pi_L: Dial's search priced by an occupancy model
 * :mod:`~torchnav.world.metrics`  episode costs and their summaries
 """

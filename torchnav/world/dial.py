@@ -1,172 +1,41 @@
-"""The learned occupancy prior and the planner that uses it (docs/model.md, section 4b).
+"""The learned planner ``pi_L``: Dial's search on a memory map priced by an occupancy map (docs/model.md, 4b).
 
-:class:`OccupancyPrior` is a small fully convolutional network over what a robot knows: its memory
-map, where the goal lies and how far the domain extends. It predicts, for every cell, the probability
-``q`` that the cell is occupied. It is trained by gradient on training floors only
-(:mod:`torchnav.learn.prior`, labels from the true map); at evaluation it sees nothing but the memory.
-
-:class:`PriorPlanner` is the learned planner ``pi_L``: like ``pi_0`` it takes the first action of a
-cheapest path to the goal on the memory map, but entering an unknown cell costs ``1 + lam * q`` instead
-of 1 (known free cells and turns cost 1, known obstacles cannot be entered). Every unknown cell keeps
-a finite cost, so a path exists on the memory map wherever ``pi_0`` has one; with the policy's loop
-guard (:mod:`torchnav.policy.guard`) the robot arrives wherever ``pi_0`` does (tested on edited floors).
+:class:`PriorPlanner` is a sibling of ``pi_0`` (:mod:`torchnav.world.planning`): like ``pi_0`` it takes
+the first action of a cheapest path to the goal on the memory map, but entering an unknown cell costs
+``1 + lam * q`` instead of 1 (known free cells and turns cost 1, known obstacles cannot be entered),
+``q [B, H, W]`` the predicted occupancy of an *occupancy model*: any object with
+``occupancy(memory [b, H, W] int8, goal [b, 2], size [b, 2]) -> q [b, H, W] float32`` (the learned
+one is :class:`torchnav.policy.occupancy.OccupancyPrior`). Every unknown cell keeps a finite cost,
+so a path exists on the memory map wherever ``pi_0`` has one; with the policy's loop guard
+(:mod:`torchnav.policy.guard`) the robot arrives wherever ``pi_0`` does (tested on edited floors).
 ``lam = 0`` is ``pi_0`` exactly (tested). With ``trust="skill"`` the planner prices with ``lam`` times its
 trust in the prior, from the prior's Brier skill on the cells the robot has revealed so far (0 where it
 predicts them no better than the robot's own obstacle rate: the planner is then ``pi_0``).
 
 Costs are integers in units of 1/:data:`~torchnav.world.kernels.UNIT` (``q`` rounded to that grid)
 so that the search is Dial's bucket queue (:func:`torchnav.world.kernels.weighted_actions`). The
-network runs every ``refresh`` steps (default 8; the memory changes by a few cells per step); the
-search runs every step on the current memory.
+model runs every ``refresh`` steps (default 8; the memory changes by a few cells per step); the
+search runs every step on the current memory. The planner alone on a world is
+:func:`torchnav.policy.rollout.prior_rollout` (it needs the policy's loop guard).
 
 Shapes: ``memory [B, H, W] int8`` (``-1 free / 0 unknown / +1 occupied``), ``goal [B, 2] int64``,
 ``size [B, 2] int64`` (each domain's own rows and columns; the padding beyond is known occupied).
+Tested in ``tests/world/test_dial.py`` (the planner, its twins and its trust) and
+``tests/policy/test_prior.py`` (with the learned network, alone and as a predicate family).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 import torch
-import torch.nn.functional as F
-from torch import nn
 
 from torchnav.errors import ConfigError
-from torchnav.policy.guard import LoopGuard
 from torchnav.world import kernels
-from torchnav.world.env import reset, step
-from torchnav.world.planning import MemoryField
 
-__all__ = ["OccupancyPrior", "PriorPlanner", "PriorView", "Twins", "prior_features", "prior_rollout"]
-
-#: the most maps :meth:`OccupancyPrior.occupancy` runs the network on at once (see there)
-CHUNK = 8
-
-#: input channels of :func:`prior_features`
-FEATURES = ("free", "occupied", "unknown", "row", "goal_drow", "goal_dcol")
-
-
-def prior_features(memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
-    """``[B, 6, H, W] float32`` the network's input (:data:`FEATURES`): the three memory states as
-    indicator maps, each cell's row as a share of its domain's height, and the goal's row and column
-    offset from the cell as shares of the domain's height and width; 0 outside each domain (its
-    padding). Only what the robot knows."""
-    B, H, W = memory.shape
-    dev = memory.device
-    if size is None:
-        size = torch.tensor([[H, W]], device=dev).expand(B, 2)
-    hs = size[:, 0].to(dev, torch.float32)[:, None, None]
-    ws = size[:, 1].to(dev, torch.float32)[:, None, None]
-    r = torch.arange(H, device=dev, dtype=torch.float32)[None, :, None]
-    c = torch.arange(W, device=dev, dtype=torch.float32)[None, None, :]
-    g = goal.to(dev, torch.float32)
-    row = (r / hs).expand(B, H, W)
-    dr = ((g[:, 0, None, None] - r) / hs).expand(B, H, W)
-    dc = ((g[:, 1, None, None] - c) / ws).expand(B, H, W)
-    x = torch.stack([(memory == -1).float(), (memory == 1).float(), (memory == 0).float(), row, dr, dc], 1)
-    # outside each domain's own grid (its padding in a batch) every channel is 0, as the convolutions'
-    # own zero padding is at the edge of an unpadded map: a domain's q does not depend on its batch
-    inside = (r < hs) & (c < ws)
-    return x * inside[:, None].to(x.dtype)
-
-
-class OccupancyPrior(nn.Module):
-    """``logit [B, H, W]`` of each cell being occupied, from :func:`prior_features`.
-
-    An encoder of two stride-2 convolutions (to ``H / 4``), four residual dilated convolutions there
-    (dilations 1, 2, 4, 8: the receptive field spans about 130 cells, the whole of a 100 x 100 floor),
-    a decoder back to ``H / 2`` with a skip connection, and a head at full resolution that mixes the
-    decoder's features with the cell's own input (two 1 x 1 convolutions). About 4 ms per 100 x 100
-    map at inference on 2 cores. A cheaper variant (a 1 x 1 decoder, the output at ``H / 2``
-    upsampled, a linear full-resolution term) ran in 1.4 ms but its planner was no better than
-    ``pi_0`` on 100 unseen floors (1.013 x naive against 0.90 x): the one-cell detail of the memory
-    (walls are one cell thick, doors one or two wide) matters. ``channels`` sets the width; about
-    30 k parameters at the default 24.
-    """
-
-    def __init__(self, channels: int = 24):
-        super().__init__()
-        if isinstance(channels, bool) or not isinstance(channels, int) or channels < 1:
-            raise ConfigError("prior.channels", f"must be an integer >= 1, got {channels!r}")
-        c = channels
-        n_in = len(FEATURES)
-        self.channels = c
-        self.enc1 = nn.Conv2d(n_in, 16, 3, stride=2, padding=1)
-        self.enc2 = nn.Conv2d(16, c, 3, stride=2, padding=1)
-        self.mid = nn.ModuleList([nn.Conv2d(c, c, 3, padding=d, dilation=d) for d in (1, 2, 4, 8)])
-        self.dec = nn.Conv2d(c + 16, 16, 3, padding=1)
-        self.head = nn.Conv2d(16 + n_in, 8, 1)
-        self.out = nn.Conv2d(8, 1, 1)
-
-    @torch.no_grad()
-    def reset_parameters(self, generator: torch.Generator) -> None:
-        """Draw every weight from ``generator``: each convolution, in the order they were built, as
-        ``nn.Conv2d`` initialises itself (Kaiming-uniform weights with ``a = sqrt(5)``, biases uniform in
-        ``+-1 / sqrt(fan_in)``), so a seed fixes the network without the global RNG."""
-        for m in self.modules():
-            if isinstance(m, nn.Conv2d):
-                nn.init.kaiming_uniform_(m.weight, a=math.sqrt(5), generator=generator)
-                fan_in = m.weight[0].numel()
-                bound = 1.0 / math.sqrt(fan_in)
-                m.bias.uniform_(-bound, bound, generator=generator)
-
-    def forward(self, memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
-        """``[B, H, W] float32`` logits for ``memory [B, H, W] int8``, ``goal [B, 2]``, ``size [B, 2]``.
-
-        Every layer's output is zeroed outside each domain's own grid (at that layer's resolution), as
-        the convolutions' zero padding is at the edge of an unpadded map, so a domain padded into a
-        bigger batch gets the same logits on its own cells as alone (tested)."""
-        x = prior_features(memory, goal, size)
-        B, _, H, W = x.shape
-        if size is None:
-            size = torch.tensor([[H, W]], device=x.device).expand(B, 2)
-        size = size.to(x.device)
-        half, quarter = (size + 1) // 2, (size + 3) // 4  # the stride-2 outputs' own extent
-
-        def inside(t, extent):
-            r = torch.arange(t.shape[-2], device=t.device)[None, :, None] < extent[:, 0, None, None]
-            c = torch.arange(t.shape[-1], device=t.device)[None, None, :] < extent[:, 1, None, None]
-            return t * (r & c)[:, None].to(t.dtype)
-
-        a = inside(F.relu(self.enc1(x)), half)
-        z = inside(F.relu(self.enc2(a)), quarter)
-        for conv in self.mid:
-            z = inside(F.relu(conv(z)) + z, quarter)
-        # upsampling by exactly 2, then cropped: every cell reads the same coarse cell at any map size
-        z = inside(F.interpolate(z, scale_factor=2, mode="nearest")[..., : a.shape[-2], : a.shape[-1]], half)
-        z = inside(F.relu(self.dec(torch.cat([z, a], 1))), half)
-        z = F.interpolate(z, scale_factor=2, mode="nearest")[..., :H, :W]
-        z = F.relu(self.head(torch.cat([z, x], 1)))
-        return self.out(z)[:, 0]
-
-    @torch.no_grad()
-    def occupancy(self, memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
-        """``q [B, H, W] float32`` in ``[0, 1]``: the predicted occupancy of the unknown cells; known
-        cells are exact (0 free, 1 occupied).
-
-        A map's ``q`` is the same in any batch of maps of its size (tested): the network runs on chunks of
-        2 to :data:`CHUNK` maps (a batch of one as two). The CPU convolutions choose their algorithm by
-        batch size (measured: every batch of 2 to 15 maps gives each map the same ``q``, a single map
-        and batches of 16 or more differ from it by 1 ulp), and a robot's plan must not depend on which
-        other robots share its batch: the learned planner computes each group of robots in the same
-        situation once (:class:`Twins`). Chunks of 8 were also the fastest (4.8 ms a 100 x 100 map,
-        against 5.7-6.3 in batches of 2, 32 or 64)."""
-        B = memory.shape[0]
-        if B > CHUNK:
-            cut = lambda t, i: None if t is None else t[i : i + CHUNK]  # noqa: E731
-            return torch.cat([self.occupancy(memory[i : i + CHUNK], goal[i : i + CHUNK], cut(size, i))
-                              for i in range(0, B, CHUNK)])
-        if B == 1:
-            two = lambda t: None if t is None else t.expand(2, *t.shape[1:])  # noqa: E731
-            return self.occupancy(two(memory), two(goal), two(size))[:1]
-        q = torch.sigmoid(self(memory, goal, size))
-        return torch.where(memory == 0, q, (memory == 1).to(q.dtype))
-
-    def spec(self) -> dict:
-        return {"channels": self.channels}
+__all__ = ["FULL_SKILL", "PRICES", "PriorPlanner", "PriorView", "TRUSTS", "Twins", "check_planner"]
 
 
 @dataclass(frozen=True)
@@ -179,6 +48,11 @@ class PriorView:
     q: torch.Tensor
 
     def take(self, idx) -> "PriorView":
+        """The view of the robots ``idx`` (an int, a slice, or ``[B'] int64 / bool`` on any device)."""
+        if isinstance(idx, int):
+            idx = slice(idx, idx + 1)
+        if isinstance(idx, torch.Tensor):
+            idx = idx.to(self.action.device)
         return PriorView(action=self.action[idx], q=self.q[idx])
 
 
@@ -260,9 +134,12 @@ class PriorPlanner:
     ``trust="skill"`` scales ``lam`` per robot by how well the prior has predicted the cells the robot
     has revealed so far (:meth:`skill`, updated at each refresh; ``trust [B] float32`` the factor in
     use). Only the robot's memory and the planner's own past ``q`` enter it.
+
+    ``model``: the occupancy model (see the module doc), run in batches of the live robots'
+    representatives every ``refresh`` steps.
     """
 
-    def __init__(self, model: OccupancyPrior, world, lam: float = 10.0, refresh: int = 8, price: str = "absolute",
+    def __init__(self, model, world, lam: float = 10.0, refresh: int = 8, price: str = "absolute",
                  share: bool = True, trust: str = "always"):
         check_planner(lam, refresh, price, trust)
         self.model, self.world, self.lam, self.refresh, self.price = model, world, float(lam), int(refresh), price
@@ -334,8 +211,6 @@ class PriorPlanner:
 
     def _refresh(self, state) -> None:
         """Re-run the network for the robots still going (a finished robot keeps its last ``q``)."""
-        was = self.model.training
-        self.model.eval()
         alive = ~state.done
         reps = torch.from_numpy(self.twins.is_rep).to(alive.device)
         live = (alive & reps).nonzero()[:, 0]  # computed; the twins copy (below)
@@ -371,7 +246,6 @@ class PriorPlanner:
             t, o = twins.cpu().numpy(), of.cpu().numpy()
             self._cost[t] = self._cost[o]
             self._maxc[t] = self._maxc[o]
-        self.model.train(was)
 
     def view(self, state) -> PriorView:
         """The planner's actions and ``q`` for ``state`` (a :class:`~torchnav.world.env.State`); asked
@@ -394,40 +268,3 @@ class PriorPlanner:
         view = PriorView(action=torch.from_numpy(out).to(state.pos.device), q=self.q)
         self._last = (state, view)
         return view
-
-
-def prior_rollout(world, model: OccupancyPrior, lam: float = 10.0, refresh: int = 8, record: bool = False,
-                  guard: bool = True, stats: dict | None = None, price: str = "absolute", trust: str = "always"):
-    """Run the learned planner alone on every robot of ``world`` until all are done, with the policy's
-    loop guard (:class:`~torchnav.policy.guard.LoopGuard`; ``guard=False`` without: ``q`` changes at each
-    refresh, so the plan can, rarely, send the robot back to a state it left with the same memory).
-
-    Returns ``(state, trajectory)`` like :func:`torchnav.world.planning.naive_rollout`:
-    ``trajectory [T + 1, B, 3] int64`` rows ``(row, col, heading)`` when ``record``, else None.
-    ``stats`` (a dict, optional) receives ``"deviations" [B]`` (steps where pi_L's action differed from
-    pi_0's) and ``"fallbacks" [B]`` (steps where the guard took pi_0's), as for a gene pool, and
-    ``"trust" [B]`` (the planner's factor on ``lam`` at the end, see :class:`PriorPlanner`).
-    """
-    state, seen = reset(world)
-    planner = PriorPlanner(model, world, lam, refresh, price, trust=trust)
-    lower = MemoryField(world, state, "free")
-    lg = LoopGuard(*world.occupied.shape, world.device) if guard else None
-    dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)
-    fell = torch.zeros_like(dev)
-    traj = [torch.cat([state.pos, state.heading[:, None]], dim=1)] if record else None
-    while not bool(state.done.all()):
-        naive = lower.naive_actions(state)
-        a = planner.view(state).action
-        if lg is not None:
-            a, fb = lg.apply(state, a, naive)
-            fell += fb.to(fell.device)
-        dev += ((a != naive) & ~state.done).to(dev.device)
-        state, seen = step(world, state, a)
-        lower.update(seen)
-        if lg is not None:
-            lg.update(seen)
-        if record:
-            traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
-    if stats is not None:
-        stats["deviations"], stats["fallbacks"], stats["trust"] = dev, fell, planner.trust
-    return state, (torch.stack(traj) if record else None)

@@ -1,0 +1,60 @@
+"""The learned planner ``pi_L`` as a policy of its own: alone on every robot of a world, under the
+policy's loop guard (docs/model.md, section 4b).
+
+:func:`prior_rollout` drives the episodes of :class:`~torchnav.world.dial.PriorPlanner` (Dial's search
+priced by an occupancy model, in :mod:`torchnav.world.dial`) as :func:`torchnav.policy.rollout.rollout_pool`
+drives a gene pool's, with the same :class:`~torchnav.policy.guard.LoopGuard` and the same per-robot
+statistics. The ``prior`` predicate family runs it with its own settings
+(:meth:`torchnav.policy.predicates.Prior.rollout`). Tested in ``tests/policy/test_prior.py``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from torchnav.policy.guard import LoopGuard
+from torchnav.world.dial import PriorPlanner
+from torchnav.world.env import World, reset, step
+from torchnav.world.planning import MemoryField
+
+__all__ = ["prior_rollout"]
+
+
+def prior_rollout(world: World, model, lam: float = 10.0, refresh: int = 8, record: bool = False,
+                  guard: bool = True, stats: dict | None = None, price: str = "absolute", trust: str = "always"):
+    """Run the learned planner alone on every robot of ``world`` until all are done, with the policy's
+    loop guard (:class:`~torchnav.policy.guard.LoopGuard`; ``guard=False`` without: ``q`` changes at each
+    refresh, so the plan can, rarely, send the robot back to a state it left with the same memory).
+
+    ``model``: the occupancy model (:class:`~torchnav.policy.occupancy.OccupancyPrior`, or anything with
+    its ``occupancy``); ``lam``, ``refresh``, ``price``, ``trust``: the planner's settings
+    (:class:`~torchnav.world.dial.PriorPlanner`; a ``prior`` family's are its ``planner_settings``).
+    Returns ``(state, trajectory)`` like :func:`torchnav.world.planning.naive_rollout`:
+    ``trajectory [T + 1, B, 3] int64`` rows ``(row, col, heading)`` when ``record``, else None.
+    ``stats`` (a dict, optional) receives ``"deviations" [B]`` (steps where pi_L's action differed from
+    pi_0's) and ``"fallbacks" [B]`` (steps where the guard took pi_0's), as for a gene pool, and
+    ``"trust" [B]`` (the planner's factor on ``lam`` at the end, see :class:`~torchnav.world.dial.PriorPlanner`).
+    """
+    state, seen = reset(world)
+    planner = PriorPlanner(model, world, lam, refresh, price, trust=trust)
+    lower = MemoryField(world, state, "free")
+    lg = LoopGuard(*world.occupied.shape, world.device) if guard else None
+    dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)
+    fell = torch.zeros_like(dev)
+    traj = [torch.cat([state.pos, state.heading[:, None]], dim=1)] if record else None
+    while not bool(state.done.all()):
+        naive = lower.naive_actions(state)
+        a = planner.view(state).action
+        if lg is not None:
+            a, fb = lg.apply(state, a, naive)
+            fell += fb.to(fell.device)
+        dev += ((a != naive) & ~state.done).to(dev.device)
+        state, seen = step(world, state, a)
+        lower.update(seen)
+        if lg is not None:
+            lg.update(seen)
+        if record:
+            traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
+    if stats is not None:
+        stats["deviations"], stats["fallbacks"], stats["trust"] = dev, fell, planner.trust
+    return state, (torch.stack(traj) if record else None)
