@@ -117,3 +117,107 @@ def test_the_package_docstring_lists_the_layers_in_order():
     listed = re.findall(r":mod:`torchnav\.(\w+)`", block)
     layers = [m for m in sorted(LAYERS, key=LAYERS.get) if m not in ("__main__", "__init__")]
     assert listed == layers, f"torchnav/__init__.py lists {listed}, tests/test_layout.py enforces {layers}"
+
+
+def _defines_something(path: Path) -> bool:
+    """Whether a module defines a function or class (a package face of imports only, or ``__main__``,
+    has nothing of its own to test)."""
+    return any(isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))
+               for n in ast.parse(path.read_text(), str(path)).body)
+
+
+def _test_files_for(path: Path, root: Path) -> list[Path]:
+    """Where a reader looks for the tests of ``torchnav/A/B/m.py``: ``test_m.py`` in tests/A/B/ or in
+    tests/A/, or the package's ``test_B.py`` in tests/A/ or tests/A/B/ (a package's ``__init__.py`` is
+    its package's: ``torchnav/A/B/__init__.py`` looks for ``test_B.py``)."""
+    parts = list(path.relative_to(root / "torchnav").with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1] or ["torchnav"]
+        places = {(tuple(parts[:-1]), parts[-1]), (tuple(parts), parts[-1]), (tuple(parts[:1]), parts[-1])}
+    else:
+        places = {(tuple(parts[:-1]), parts[-1]), (tuple(parts[:1]), parts[-1])}
+        if len(parts) > 1:
+            places |= {(tuple(parts[:-2]), parts[-2]), (tuple(parts[:-1]), parts[-2])}
+    return sorted(root.joinpath("tests", *folder, f"test_{name}.py") for folder, name in places)
+
+
+def _named_tests(path: Path, root: Path) -> list[str] | None:
+    """The ``tests/...py`` files the module's docstring names (None: it names none)."""
+    named = re.findall(r"tests/[\w/]+\.py", ast.get_docstring(ast.parse(path.read_text(), str(path))) or "")
+    return named or None
+
+
+def _untested(root: Path = REPO) -> dict[str, str]:
+    """The modules a reader cannot find the tests of: ``{module: why}``."""
+    out = {}
+    for mod, path in sorted(_modules(root).items()):
+        if path.name == "__main__.py" or not _defines_something(path):
+            continue
+        named = _named_tests(path, root)
+        if named is not None:
+            missing = [n for n in named if not (root / n).is_file()]
+            if missing:
+                out[mod] = f"its docstring names {', '.join(missing)}, which does not exist"
+        elif not any(f.is_file() for f in _test_files_for(path, root)):
+            want = " or ".join(str(f.relative_to(root)) for f in _test_files_for(path, root))
+            out[mod] = f"no {want}, and its docstring names no tests/... file"
+    return out
+
+
+#: modules whose tests live under other names and whose docstrings do not name them yet (each listed
+#: with where its tests are today): the list only shrinks (the test below fails for a listed module
+#: that has become findable)
+NOT_YET_FINDABLE = {
+    "torchnav.envs": "tests/envs/test_registration.py, tests/envs/test_gym.py",
+    "torchnav.envs.common": "tests/envs/test_gym.py (through torchnav.envs)",
+    "torchnav.envs.core": "tests/envs/test_gym.py (through torchnav.envs)",
+    "torchnav.envs.nav": "tests/envs/test_gym.py",
+    "torchnav.envs.vector": "tests/envs/test_gym.py, tests/baselines/test_baselines.py",
+    "torchnav.learn.prior": "tests/learn/test_prior_train.py",
+    "torchnav.policy.keys": "tests/learn/test_covering.py, tests/policy/test_guard.py",
+    "torchnav.policy.observation": "tests/policy/test_predicates.py, tests/policy/test_prior.py, tests/world/test_padding.py",
+    "torchnav.policy.predicate_kernels": "tests/policy/test_predicates.py (the families against plain references)",
+    "torchnav.policy.rollout": "tests/policy/test_conditions.py, tests/policy/test_guard.py, tests/world/test_padding.py",
+    "torchnav.report.figures": "tests/envs/test_registration.py, tests/test_cli.py (render)",
+    "torchnav.report.render": "tests/test_cli.py (torchnav render)",
+    "torchnav.report.tblog": "tests/learn/test_train.py (the event files)",
+    "torchnav.world.domain": "tests/world/test_maps.py, tests/world/test_env.py",
+    "torchnav.world.headings": "tests/world/test_env.py",
+    "torchnav.world.kernels": "tests/world/test_planning.py (against tests/world/reference.py)",
+    "torchnav.world.metrics": "tests/test_cli.py, tests/learn/test_gradient.py",
+    "torchnav.world.sets": "tests/learn/test_config.py, tests/test_evaluation.py",
+}
+
+
+def test_every_module_has_a_test_file_of_its_name_or_names_where_it_is_tested():
+    untested = _untested()
+    gone = sorted(set(NOT_YET_FINDABLE) - set(untested))
+    assert not gone, f"now findable, remove from NOT_YET_FINDABLE: {gone}"
+    new = {m: why for m, why in untested.items() if m not in NOT_YET_FINDABLE}
+    assert not new, "modules without a findable test: " + "; ".join(f"{m}: {why}" for m, why in new.items())
+
+
+def test_the_findability_check_by_a_planted_package(tmp_path):
+    fake = tmp_path / "torchnav"
+    (fake / "world" / "maps").mkdir(parents=True)
+    (tmp_path / "tests" / "world").mkdir(parents=True)
+    (fake / "__init__.py").write_text('"""The face."""\nfrom torchnav.world import a\n')  # imports only
+    (fake / "__main__.py").write_text("def main():\n    pass\n")
+    (fake / "world" / "__init__.py").write_text("")
+    (fake / "world" / "a.py").write_text("def f():\n    pass\n")  # tests/world/test_a.py
+    (fake / "world" / "b.py").write_text('"""Tested in tests/world/test_other.py."""\ndef f():\n    pass\n')
+    (fake / "world" / "c.py").write_text('"""Tested in tests/world/test_gone.py."""\nclass C:\n    pass\n')
+    (fake / "world" / "d.py").write_text("X = 1\n")  # nothing of its own
+    (fake / "world" / "e.py").write_text("def f():\n    pass\n")
+    (fake / "world" / "maps" / "__init__.py").write_text("def load():\n    pass\n")  # tests/world/test_maps.py
+    (fake / "world" / "maps" / "ascii.py").write_text("def parse():\n    pass\n")  # tests/world/test_ascii.py
+    (fake / "world" / "maps" / "ros.py").write_text("def parse():\n    pass\n")  # the package's tests/world/test_maps.py
+    (fake / "learn").mkdir()
+    (fake / "learn" / "f.py").write_text("def f():\n    pass\n")  # not tests/world/test_f.py
+    for name in ("test_a.py", "test_other.py", "test_maps.py", "test_ascii.py", "test_f.py"):
+        (tmp_path / "tests" / "world" / name).write_text("")
+    got = _untested(tmp_path)
+    assert sorted(got) == ["torchnav.learn.f", "torchnav.world.c", "torchnav.world.e"]
+    assert "test_gone.py, which does not exist" in got["torchnav.world.c"]
+    assert got["torchnav.world.e"] == ("no tests/test_world.py or tests/world/test_e.py or tests/world/test_world.py, "
+                                       "and its docstring names no tests/... file")
