@@ -153,7 +153,8 @@ def _tiny(rule: str):
         "name": "docs", "generations": 2, "seed": 0, "predicates": "heuristic", "eval_every": 0, "paths_every": 0,
         "train_domains": {"n": 2, "seed": 0, "height": 30, "width": 30}, "heldout_domains": {"n": 0},
         "learn": {"rule": rule, "capacity": 8, "active_size": 6, "min_life": 5, "n_new": 1, "n_mutate": 1,
-                  "n_crossover": 0, "n_action_mutate": 0, "beta": 5.0},
+                  "n_crossover": 0, "n_action_mutate": 0, "beta": 5.0, "p_add_term": 0.3, "keep_seeds": False,
+                  "cover": False},
         "pools": [{"name": "supervised", "potential": "supervised"}],
     })
 

@@ -254,7 +254,7 @@ def test_tune_config_errors_name_the_key_and_file(tmp_path):
     from torchnav.learn.config import LearnConfig
 
     with pytest.raises(ConfigError, match="learn.fusion"):
-        Tuner(replace(_tiny_cfg(), learn=LearnConfig(fusion="max")))
+        Tuner(replace(_tiny_cfg(), learn=LearnConfig(fusion="max", cover=None)))
     assert load_config("configs/tune.toml").tune.families == FAMS
 
 

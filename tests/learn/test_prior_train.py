@@ -35,7 +35,8 @@ def tiny_run(tmp_path, name="t", **over):
         "train_domains": {"n": 2, "seed": 0, "start": 50, **SMALL}, "heldout_domains": {"n": 2, "seed": 1, **SMALL},
         "prior": {"channels": 4, "every": 5, "epochs": 1, "batch": 8, "domains": {"n": 3, "seed": 0, **SMALL}},
         "learn": {"capacity": 8, "active_size": 8, "n_new": 1, "n_mutate": 1, "n_crossover": 0, "n_action_mutate": 0,
-                  "keep_seeds": True, "gene_families": ["prior", "naive", "obstacle"], "loop_guard": True},
+                  "keep_seeds": True, "gene_families": ["prior", "naive", "obstacle"], "loop_guard": True,
+                  "beta": 1.0, "p_add_term": 0.3, "cover": False},
         "pools": [{"name": "supervised", "potential": "supervised", "seed_prior": True}],
     }
     for k, v in over.items():

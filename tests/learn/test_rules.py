@@ -37,7 +37,7 @@ def test_the_strength_step_by_hand():
     """Strengths 1.0, 0.5, 0.2 (+ a dead slot) get dw = +0.25, -0.45, 0.0, 0.7: the second falls to
     0.05 <= w_min = 0.1 and dies; the dead slot stays dead (no strength to it is read); ages count only
     where the pool acted and the gene lives; the zone is the top N = 1 of age >= min_life = 2."""
-    cfg = LearnConfig(w_min=0.1, active_size=1, min_life=2)
+    cfg = LearnConfig(w_min=0.1, active_size=1, min_life=2, keep_seeds=False)
     rule = make_rule(cfg)
     assert isinstance(rule, StrengthRule)
     pool = _pool([1.0, 0.5, 0.2, 0.0], [True, True, True, False])
@@ -57,7 +57,7 @@ def test_the_strength_step_by_hand():
 
 
 def test_a_kept_seed_is_held_at_w_min_not_killed():
-    rule = make_rule(LearnConfig(w_min=0.1, active_size=2, min_life=0))
+    rule = make_rule(LearnConfig(w_min=0.1, active_size=2, min_life=0, keep_seeds=False))
     learner = _learner(_pool([0.3, 0.3], [True, True]), [0, 0])
     keep = torch.tensor([[True, False]])
     out = rule.update(learner, torch.tensor([[-1.0, -1.0]], dtype=torch.float64), torch.tensor([True]), keep)

@@ -1,4 +1,5 @@
-"""Training runs: potentials' equivalences, determinism, resume, TensorBoard events, bad input."""
+"""Training runs: potentials' equivalences, determinism, resume, TensorBoard events, bad input (the run
+file's configs: tests/learn/test_config.py)."""
 
 from __future__ import annotations
 
@@ -7,10 +8,8 @@ from dataclasses import replace
 import pytest
 import torch
 
-from conftest import REPO
-from torchnav.learn.config import DomainsConfig, PoolSpec, TrainConfig, apply_overrides, from_dict, load_config, to_dict
+from torchnav.learn.config import DomainsConfig, LearnConfig, PoolSpec, TrainConfig
 from torchnav.errors import ConfigError
-from torchnav.learn.config import CoverConfig, LearnConfig
 from torchnav.learn.credit import delta_cost, field_at, vote_shares
 from torchnav.policy.rollout import Rollout
 from torchnav.learn.runs import load_checkpoint, prepare_run_dir
@@ -28,7 +27,8 @@ def tiny(generations=2, **kw):
     return TrainConfig(
         name="tiny", generations=generations, train_domains=DomainsConfig(seed=0, **SMALL),
         heldout_domains=DomainsConfig(seed=1, n=2, height=40, width=40), eval_every=1, paths_every=1,
-        learn=LearnConfig(capacity=16, active_size=8, min_life=20, n_new=3, n_mutate=3, n_crossover=2, beta=5.0),
+        learn=LearnConfig(capacity=16, active_size=8, min_life=20, n_new=3, n_mutate=3, n_crossover=2, beta=5.0,
+                          p_add_term=0.3, n_action_mutate=2, keep_seeds=False, cover=None),
         pools=pools, **kw,
     )
 
@@ -149,75 +149,6 @@ def test_tensorboard_events_are_written_and_readable(tmp_path):
     assert any("genes/supervised" in t for t in tags["tensors"]) or "genes/supervised" in str(tags)
 
 
-def test_bad_config_names_the_key_and_file(tmp_path):
-    f = tmp_path / "c.toml"
-    f.write_text('generations = 3\n[learn]\nbta = 2.0\n')
-    with pytest.raises(ConfigError, match=r"c\.toml: learn\.bta: unknown key"):
-        load_config(f)
-    f.write_text('generations = "many"\n')
-    with pytest.raises(ConfigError, match=r"c\.toml: generations: expected int"):
-        load_config(f)
-    f.write_text('[learn]\nactive_size = 500\ncapacity = 10\n')
-    with pytest.raises(ConfigError, match="active_size"):
-        load_config(f)
-    f.write_text('[learn]\nbeta = -1.0\n')
-    with pytest.raises(ConfigError, match="learn.beta"):
-        load_config(f)
-    f.write_text('[[pools]]\nname = "a"\npotential = "magic"\n')
-    with pytest.raises(ConfigError, match="potential"):
-        load_config(f)
-    f.write_text('[learn]\nmin_life = -1\n')
-    with pytest.raises(ConfigError, match="min_life"):
-        load_config(f)
-    with pytest.raises(ConfigError, match="unknown key"):
-        from_dict(apply_overrides({}, ["learn.nope=3"]))
-
-
-def test_shipped_configs_load():
-    root = REPO / "configs"
-    paper = load_config(root / "paper.toml")
-    assert paper.learn.fusion == "vote" and paper.predicates == "paper" and paper.env.radius == 5
-    assert [p.potential for p in paper.pools] == ["supervised", "retrospective", "classical"]
-    assert paper.train_domains.n == 20 and paper.generations == 30
-    quick = load_config(root / "quick.toml", ["generations=1", "learn.beta=3"])
-    assert quick.generations == 1 and quick.learn.beta == 3.0
-    assert from_dict(to_dict(paper)) == paper
-    single = load_config(root / "single.toml")
-    # the same learner; only the keyed block is smaller (one map needs under 40 slots)
-    assert single.train_domains.n == 1 and single.pools == paper.pools
-    assert replace(single.learn, cover=replace(single.learn.cover, capacity=paper.learn.cover.capacity)) == paper.learn
-    # the shipped covering learner is the [learn.cover] table's defaults (all three potentials cover)
-    assert replace(paper.learn.cover, potentials=CoverConfig().potentials) == CoverConfig()
-    assert sorted(paper.learn.cover.potentials) == sorted(CoverConfig().potentials)
-    # the paper's rules as written: no covering, every learner option at its LearnConfig default
-    written = load_config(root / "paper-as-written.toml")
-    assert written.learn.cover is None and written.learn.credit == "voters"
-    assert written.learn == replace(LearnConfig(), beta=10.0, p_add_term=1.0)
-    assert load_config(root / "single-as-written.toml").learn == written.learn
-
-
-def test_the_cover_table_parses_and_overrides():
-    """``[learn.cover]`` turns covering on (an empty table: the defaults); ``--set learn.cover.KEY=V``
-    reaches into it; an unknown key or a wrong type names the dotted field."""
-    assert from_dict({"learn": {"cover": {}}}).learn.cover == CoverConfig()
-    assert from_dict({"learn": {}}).learn.cover is None
-    cfg = from_dict(apply_overrides({"learn": {"cover": {"capacity": 8}}}, ["learn.cover.chain=3", "learn.beta=2"]))
-    assert cfg.learn.cover == CoverConfig(capacity=8, chain=3) and cfg.learn.beta == 2.0
-    assert from_dict(apply_overrides({}, ["learn.cover.chain=2"])).learn.cover == CoverConfig(chain=2)
-    with pytest.raises(ConfigError, match=r"learn\.cover\.nope: unknown key"):
-        from_dict({"learn": {"cover": {"nope": 1}}})
-    with pytest.raises(ConfigError, match=r"learn\.cover\.capacity"):
-        from_dict({"learn": {"cover": {"capacity": "big"}}})
-    with pytest.raises(ConfigError, match=r"learn\.cover\.seed_margin"):
-        from_dict({"learn": {"cover": {"seed_margin": 1.0}}})
-    with pytest.raises(ConfigError, match=r"learn\.cover: .*fusion"):
-        from_dict({"learn": {"fusion": "max", "cover": {}}})
-    with pytest.raises(ConfigError, match=r"learn\.cover: expected a table"):
-        from_dict({"learn": {"cover": 3}})
-    with pytest.raises(ConfigError, match=r"learn\.beta is not a table"):
-        apply_overrides({"learn": {"beta": 1.0}}, ["learn.beta.x=1"])
-
-
 def test_existing_run_is_refused_and_checkpoints_are_checked(tmp_path):
     tr = Trainer(tiny(1), tmp_path / "r", log=False)
     tr.train()
@@ -324,14 +255,3 @@ def test_an_elitist_run_sends_a_pool_that_got_worse_back_to_its_best(tmp_path, e
     else:
         assert "reverted" not in s and "start" not in tr.history[0]["pools"]["supervised"]
         assert not torch.equal(tr.pool.action[0], best0.action[0])
-
-
-def test_elitist_needs_frozen_evaluations_and_no_covering():
-    with pytest.raises(ConfigError, match="elitist: needs frozen_every"):
-        replace(tiny(), frozen_every=0, elitist=True)
-    with pytest.raises(ConfigError, match=r"elitist: cannot be combined with \[learn.cover\]"):
-        replace(tiny(), elitist=True, learn=replace(tiny().learn, cover=CoverConfig()))
-    with pytest.raises(ConfigError, match="elitist: must be true or false"):
-        replace(tiny(), elitist=1)
-    with pytest.raises(ConfigError, match="elitist: expected bool"):
-        from_dict({"elitist": "yes"})

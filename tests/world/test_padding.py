@@ -158,7 +158,8 @@ def test_learning_credit_is_the_same_alone_and_padded(potential):
 
     rng = np.random.default_rng(7)
     d = random_domain(rng, 9, 8, 0.25)
-    cfg = TrainConfig(predicates="heuristic", learn=LearnConfig(min_life=0, beta=10.0),
+    learn = LearnConfig(min_life=0, beta=10.0, capacity=64, active_size=32, keep_seeds=False, cover=None)
+    cfg = TrainConfig(predicates="heuristic", learn=learn,
                       pools=(PoolSpec(name="p", potential=potential, M0=3),))
     out = []
     for shape in ((9, 8), (14, 17)):

@@ -1,21 +1,28 @@
 """Typed configuration records for training runs, read from TOML files with command-line overrides.
 
 A run file has top-level keys (``name``, ``generations``, ...) and the tables ``[env]``,
-``[train_domains]``, ``[heldout_domains]``, ``[learn]`` (the paper's rules) with an optional ``[learn.cover]``
-(the covering learner), an optional ``[prior]`` (the learned occupancy prior, with ``[prior.domains]``),
-``[tune]`` and an array ``[[pools]]``. Unknown keys and
-wrong types raise :class:`~torchnav.errors.ConfigError` naming the key and the file.
+``[train_domains]``, ``[heldout_domains]``, ``[learn]`` (the learner) with ``[learn.cover]`` (the covering
+learner, on by default; ``cover = false`` in ``[learn]`` turns it off), an optional ``[prior]`` (the learned
+occupancy prior, with ``[prior.domains]``), ``[tune]`` and an array ``[[pools]]``.
+
+The defaults are the paper's experiment as ``configs/paper.toml`` ships it (but the run's name), and a run
+file states only what it changes: a table starts from its field's default (``[heldout_domains]`` from seed
+1), a key the file does not name keeps it. Each field's doc is the string under it. Every record checks its
+fields with one helper, :func:`~torchnav.errors.check_fields` (the type hint and the :func:`~torchnav.errors.setting`
+of each field); unknown keys and bad values raise :class:`~torchnav.errors.ConfigError` naming the key, the
+file and what was expected. Tested in ``tests/learn/test_config.py``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 
-from torchnav.errors import ConfigError
+from torchnav.errors import ConfigError, check_fields, field_type, is_kind, setting, tuple_item, type_name
 from torchnav.learn.prior import PriorConfig
+from torchnav.policy.fusion import FUSIONS
 from torchnav.policy.predicates import LEARNED_PRESETS, PRESETS, Prior, predicate_set
 from torchnav.world.env import EnvConfig
 from torchnav.world.sets import DomainsConfig
@@ -26,162 +33,125 @@ CREDITS = ("voters", "counterfactual")
 HEURISTIC_FAMILIES = ("naive", "deadend", "obstacle", "distance", "heading")
 
 
-def _int_at_least(field_name: str, value, lo: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-        raise ConfigError(field_name, f"must be an integer >= {lo}, got {value!r}")
+def _rule_names() -> tuple:
+    from torchnav.learn.rules import RULES  # the rules import this module
 
-
-def _number_at_least(field_name: str, value, lo: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= lo:
-        raise ConfigError(field_name, f"must be a number >= {lo}, got {value!r}")
+    return tuple(RULES)
 
 
 @dataclass(frozen=True)
 class CoverConfig:
-    """The covering learner (the ``[learn.cover]`` table; its presence turns covering on).
+    """The covering learner (the ``[learn.cover]`` table; on by default, ``cover = false`` in ``[learn]``
+    turns it off).
 
     Where the action a robot took had a positive regret under its pool's own potential, a *covering
     gene* (a keyed gene whose key is that state's code, :mod:`torchnav.policy.keys`) proposes the best
     action; it is tested by its domain's next learning episode and kept only if that episode got no
     longer (:mod:`torchnav.learn.covering`). docs/model.md, section 6b, gives the rules and the
-    measurement behind each value. The defaults are the values of ``configs/paper.toml``.
-
-    Attributes:
-        potentials: the potentials whose pools cover.
-        capacity: keyed slots ``K`` per pool (a full block gives the slot of the gene idle longest).
-        per_episode: at most this many new proposals per robot and episode (0 = no limit); the
-            supervised pool's genes, exact and acting at once, are not limited.
-        chain: (classical and retrospective pools) a proposal is a chain of up to this many genes
-            along the settle-time field.
-        min_regret: (classical and retrospective pools) propose only where the taken action wasted
-            at least this many steps in hindsight.
-        seed_margin: the pi_2 tie-break ``m``: the naive seeds carry ``m`` on every naive predicate, so
-            they vote ``(1 - m) / (1 + 3 m) < 1`` and a covering gene's 1 beats them (0 = no tie-break).
-        w_cover: the weight a covering gene is born with.
+    measurement behind each value.
     """
 
-    potentials: tuple = POTENTIALS
-    capacity: int = 320
-    per_episode: int = 1
-    chain: int = 8
-    min_regret: int = 4
-    seed_margin: float = 0.05
-    w_cover: float = 1.0
+    potentials: tuple[str, ...] = setting(("supervised", "retrospective", "classical"), choices=POTENTIALS)
+    """The potentials whose pools cover."""
+    capacity: int = setting(320, ge=1)
+    """Keyed slots ``K`` per pool (a full block gives the slot of the gene idle longest; the paper's run
+    uses at most 275)."""
+    per_episode: int = setting(1, ge=0)
+    """At most this many new proposals per robot and episode (0 = no limit); the supervised pool's genes,
+    exact and acting at once, are not limited."""
+    chain: int = setting(8, ge=1)
+    """(classical and retrospective pools) a proposal is a chain of up to this many genes along the
+    settle-time field."""
+    min_regret: int = setting(4, ge=1)
+    """(classical and retrospective pools) propose only where the taken action wasted at least this many
+    steps in hindsight."""
+    seed_margin: float = setting(0.05, ge=0, lt=1)
+    """The pi_2 tie-break ``m``: the naive seeds carry ``m`` on every naive predicate, so they vote
+    ``(1 - m) / (1 + 3 m) < 1`` and a covering gene's 1 beats them (0 = no tie-break)."""
+    w_cover: float = setting(1.0, ge=0)
+    """The weight a covering gene is born with (above ``learn.w_min``)."""
 
     def __post_init__(self):
-        if not isinstance(self.potentials, tuple) or not all(p in POTENTIALS for p in self.potentials):
-            raise ConfigError("learn.cover.potentials", f"must be a list of {list(POTENTIALS)}, got {self.potentials!r}")
-        _int_at_least("learn.cover.capacity", self.capacity, 1)
-        _int_at_least("learn.cover.per_episode", self.per_episode, 0)
-        _int_at_least("learn.cover.chain", self.chain, 1)
-        _int_at_least("learn.cover.min_regret", self.min_regret, 1)
-        if isinstance(self.seed_margin, bool) or not isinstance(self.seed_margin, (int, float)) or not 0 <= self.seed_margin < 1:
-            raise ConfigError("learn.cover.seed_margin", f"must be a number in [0, 1), got {self.seed_margin!r}")
-        _number_at_least("learn.cover.w_cover", self.w_cover, 0)
+        check_fields(self, "learn.cover.")
 
 
 @dataclass(frozen=True)
 class LearnConfig:
-    """Learner settings shared by every pool of a run: the paper's rules (docs/model.md, section 6),
-    and optionally the covering learner (``cover``). Defaults are the paper's rules.
+    """Learner settings shared by every pool of a run (the ``[learn]`` table): the paper's rules
+    (docs/model.md, section 6) as the paper's experiment ships them: pi_2 over the 3 naive seeds, which
+    never die, ``beta = 10``, the GA off (docs/model.md, section 6c) and the covering learner on
+    (``cover``). The paper's rules as written (every gene may die, the GA on, no covering) are
+    ``configs/paper-as-written.toml``."""
 
-    Attributes:
-        fusion: ``"vote"`` (pi_2, the paper's choice) or ``"max"`` (pi_1).
-        beta: reward scale, ``r = beta * dC``.
-        capacity: dense gene slots ``G`` per pool.
-        active_size: ``N``, the size of the active zone.
-        min_life: steps a gene must live before it may become active.
-        w_seed: initial weight of the 3 naive seed genes (they start mature and active).
-        w0: initial weight of every child gene.
-        w_min: a gene whose weight falls to ``w_min`` or below dies.
-        n_new: random new genes per generation.
-        n_mutate: Gaussian alpha mutations per generation (children of weight-chosen parents).
-        sigma: standard deviation of the alpha mutation, relative to the gene's mean ``|alpha|``.
-        p_add_term: probability that a mutation also adds one new random term.
-        n_action_mutate: action mutations per generation.
-        n_crossover: crossovers per generation (two weight-chosen parents, uniform mask).
-        n_terms: terms of a new random gene.
-        gene_families: predicate families new random genes and added terms draw from (empty = every
-            predicate); an unknown name is an error.
-        blocked_cost: charge for a forward into an obstacle, ``dC = -blocked_cost / rho(s0)`` (0: the
-            paper's reward; docs/model.md, section 8).
-        keep_seeds: the 3 naive seed genes never die and always act (docs/model.md, section 8).
-        credit: ``"voters"`` (the paper: the reward of the action taken goes to the genes that voted for
-            it) or ``"counterfactual"`` (every gene with ``c > 0`` is paid the reward of its own action;
-            needs ``fusion = "vote"``; docs/model.md, section 6).
-        rule: the learning rule, a name in :data:`torchnav.learn.rules.RULES`: how a step's outcome
-            becomes credit and vote weights, and which genes the GA breeds from and replaces
-            (``"strength"``, the paper's; docs/design.md, "Add a learning rule").
-        cover: the covering learner (:class:`CoverConfig`), or None (the paper's learner).
-        loop_guard: the learning episodes run the policy with its loop guard
-            (:class:`~torchnav.policy.guard.LoopGuard`: at a state repeated with unchanged memory the
-            robot takes pi_0's action), as every evaluation does; off, a looping pool runs to the step cap
-            (the covering learner ends such an episode itself). Off by default, so that the shipped
-            paper configs learn exactly as before; on in ``transfer.toml``, whose pools mix two planners.
-    """
-
-    fusion: str = "vote"
-    beta: float = 1.0
-    capacity: int = 64
-    active_size: int = 32
-    min_life: int = 200
-    w_seed: float = 1.0
-    w0: float = 0.2
+    fusion: str = setting("vote", choices=FUSIONS)
+    """``"vote"`` (pi_2, the paper's choice) or ``"max"`` (pi_1)."""
+    beta: float = setting(10.0, ge=0)
+    """Reward scale, ``r = beta * dC``: a generation's credit is about ``beta`` per domain, far above
+    ``w0``, so the seeds dominate their camps."""
+    capacity: int = setting(3, ge=3, why="it holds the 3 naive genes")
+    """Dense gene slots ``G`` per pool; 3 holds only the naive seeds (the GA is off)."""
+    active_size: int = setting(3, ge=1)
+    """``N``, the size of the active zone (the top ``N`` by weight among genes with age >= ``min_life``)."""
+    min_life: int = setting(200, ge=0)
+    """Steps a gene must live before it may become active."""
+    w_seed: float = setting(1.0, ge=0)
+    """Initial weight of the 3 naive seed genes (they start mature and active)."""
+    w0: float = setting(0.2, ge=0)
+    """Initial weight of every child gene."""
     w_min: float = 0.01
-    n_new: int = 6
-    n_mutate: int = 6
-    sigma: float = 0.5
-    p_add_term: float = 0.3
-    n_action_mutate: int = 2
-    n_crossover: int = 4
-    n_terms: int = 2
-    gene_families: tuple = HEURISTIC_FAMILIES
-    blocked_cost: float = 0.0
-    keep_seeds: bool = False
-    credit: str = "voters"
-    rule: str = "strength"
-    cover: CoverConfig | None = None
+    """A gene whose weight falls to ``w_min`` or below dies (below ``w_seed`` and ``w0``)."""
+    n_new: int = setting(0, ge=0)
+    """Random new genes per generation (0: the GA is off; the paper's rules as written: 6)."""
+    n_mutate: int = setting(0, ge=0)
+    """Gaussian alpha mutations per generation (children of weight-chosen parents; as written: 6)."""
+    sigma: float = setting(0.5, ge=0)
+    """Standard deviation of the alpha mutation, relative to the gene's mean ``|alpha|``."""
+    p_add_term: float = setting(1.0, ge=0, le=1)
+    """Probability that a mutation also adds one new random term (noise alone leaves a one-term gene, the
+    seeds, a clone or its negation)."""
+    n_action_mutate: int = setting(0, ge=0)
+    """Action mutations per generation (as written: 2)."""
+    n_crossover: int = setting(0, ge=0)
+    """Crossovers per generation (two weight-chosen parents, uniform mask; as written: 4)."""
+    n_terms: int = setting(2, ge=1)
+    """Terms of a new random gene."""
+    gene_families: tuple[str, ...] = HEURISTIC_FAMILIES
+    """Predicate families new random genes and added terms draw from (empty = every predicate); an unknown
+    name is an error."""
+    blocked_cost: float = setting(0.0, ge=0)
+    """Charge for a forward into an obstacle, ``dC = -blocked_cost / rho(s0)`` (0: the paper's reward,
+    ``R = beta dC`` exactly; docs/model.md, section 8)."""
+    keep_seeds: bool = True
+    """The 3 naive seed genes never die and always act (docs/model.md, sections 6c and 8; false: the paper
+    as written, every gene may die)."""
+    credit: str = setting("voters", choices=CREDITS)
+    """``"voters"`` (the paper: the reward of the action taken goes to the genes that voted for it) or
+    ``"counterfactual"`` (every gene with ``c > 0`` is paid the reward of its own action; needs
+    ``fusion = "vote"``; docs/model.md, section 6)."""
+    rule: str = setting("strength", choices=_rule_names)
+    """The learning rule, a name in :data:`torchnav.learn.rules.RULES`: how a step's outcome becomes
+    credit and vote weights, and which genes the GA breeds from and replaces (``"strength"``, the paper's;
+    docs/design.md, "Add a learning rule")."""
+    cover: CoverConfig | None = setting(factory=CoverConfig)
+    """The covering learner (:class:`CoverConfig`, the ``[learn.cover]`` table), or None (``cover =
+    false``: the paper's learner)."""
     loop_guard: bool = False
+    """The learning episodes run the policy with its loop guard (:class:`~torchnav.policy.guard.LoopGuard`:
+    at a state repeated with unchanged memory the robot takes pi_0's action), as every evaluation does;
+    off, a looping pool runs to the step cap (the covering learner ends such an episode itself). On in
+    ``transfer.toml``, whose pools mix two planners."""
 
     def __post_init__(self):
-        if self.fusion not in ("vote", "max"):
-            raise ConfigError("learn.fusion", f"must be 'vote' or 'max', got {self.fusion!r}")
-        if self.credit not in CREDITS:
-            raise ConfigError("learn.credit", f"must be one of {list(CREDITS)}, got {self.credit!r}")
-        from torchnav.learn.rules import RULES  # the rules import this module
-
-        if self.rule not in RULES:
-            raise ConfigError("learn.rule", f"must be one of {list(RULES)}, got {self.rule!r}")
+        check_fields(self, "learn.")
         if self.credit == "counterfactual" and self.fusion != "vote":
             raise ConfigError("learn.credit", "'counterfactual' shares credit within vote camps and needs fusion = 'vote'")
         if self.cover is not None and self.fusion != "vote":
-            raise ConfigError("learn.cover", "covering genes win through pi_2's vote and need fusion = 'vote'")
-        for f in ("beta", "w_seed", "w0", "sigma", "blocked_cost"):
-            v = getattr(self, f)
-            if not isinstance(v, (int, float)) or not v >= 0:
-                raise ConfigError(f"learn.{f}", f"must be a number >= 0, got {v!r}")
+            raise ConfigError("learn.cover", "covering genes win through pi_2's vote and need fusion = 'vote' "
+                              "(or cover = false)")
         if not self.w_seed > self.w_min or not self.w0 > self.w_min:
             raise ConfigError("learn.w_min", f"must be below w_seed and w0, got {self.w_min!r}")
         if self.cover is not None and not self.cover.w_cover > self.w_min:
             raise ConfigError("learn.cover.w_cover", f"must be above w_min = {self.w_min}, got {self.cover.w_cover!r}")
-        if not isinstance(self.keep_seeds, bool):
-            raise ConfigError("learn.keep_seeds", f"must be true or false, got {self.keep_seeds!r}")
-        if not isinstance(self.loop_guard, bool):
-            raise ConfigError("learn.loop_guard", f"must be true or false, got {self.loop_guard!r}")
-        if not isinstance(self.gene_families, tuple) or not all(isinstance(f, str) for f in self.gene_families):
-            raise ConfigError("learn.gene_families", f"must be a list of predicate family names, got {self.gene_families!r}")
-        if not 0 <= self.p_add_term <= 1:
-            raise ConfigError("learn.p_add_term", f"must be in [0, 1], got {self.p_add_term!r}")
-        for f in ("capacity", "active_size", "n_terms"):
-            v = getattr(self, f)
-            if not isinstance(v, int) or v < 1:
-                raise ConfigError(f"learn.{f}", f"must be an integer >= 1, got {v!r}")
-        for f in ("min_life", "n_new", "n_mutate", "n_action_mutate", "n_crossover"):
-            v = getattr(self, f)
-            if not isinstance(v, int) or v < 0:
-                raise ConfigError(f"learn.{f}", f"must be an integer >= 0, got {v!r}")
-        if self.capacity < 3:
-            raise ConfigError("learn.capacity", f"must hold the 3 naive genes (>= 3), got {self.capacity}")
         if self.keep_seeds and self.active_size < 3:
             raise ConfigError("learn.active_size", f"must hold the 3 kept naive genes (>= 3) with keep_seeds, got {self.active_size}")
         if self.active_size > self.capacity:
@@ -194,83 +164,62 @@ class LearnConfig:
 
 @dataclass(frozen=True)
 class TuneConfig:
-    """Settings of ``torchnav tune`` (the ``[tune]`` table of a run file).
+    """Settings of ``torchnav tune`` (the ``[tune]`` table of a run file)."""
 
-    Attributes:
-        rounds: DAgger rounds (roll out the hard policy, add its states, tune).
-        steps: Adam steps per round.
-        lr: Adam learning rate on ``alpha``.
-        tau: temperature of the relaxation (:func:`soft_vote`); smaller is closer to pi_2.
-        families: predicate families whose columns are collected and tuned (names as in
-            ``learn.gene_families``).
-        extra_per_action: extra genes per action next to the 3 naive seeds, the free parameters
-            beyond the seeds. Each starts as its action's seed plus ``n_terms`` random terms over
-            ``families`` of total ``|alpha|`` mass ``init_scale`` (the seed term has mass 1), so the
-            initial hard policy is still pi_0 (a fully random gene usually is not: under pi_2 a
-            forward gene with ``c = 1`` ties with, and so beats, every naive turn).
-        n_terms: random terms of each extra gene's initial alpha.
-        init_scale: ``|alpha|`` mass of those random terms, relative to the seed term; below 1.
-        w_extra: weight of each extra gene (the seeds have ``learn.w_seed``). Weights are not tuned.
-        tune_seeds: also tune the seeds' alpha (else they stay one-hot on ``naive[a]``).
-        max_samples: keep at most this many collected states per pool (the newest).
-    """
-
-    rounds: int = 8
-    steps: int = 200
-    lr: float = 0.05
-    tau: float = 0.3
-    families: tuple = HEURISTIC_FAMILIES
-    extra_per_action: int = 4
-    n_terms: int = 3
-    init_scale: float = 0.1
-    w_extra: float = 0.5
+    rounds: int = setting(8, ge=0)
+    """DAgger rounds (roll out the hard policy, add its states, tune)."""
+    steps: int = setting(200, ge=0)
+    """Adam steps per round."""
+    lr: float = setting(0.05, gt=0, finite=True)
+    """Adam learning rate on ``alpha``."""
+    tau: float = setting(0.3, gt=0, finite=True)
+    """Temperature of the relaxation (:func:`~torchnav.learn.gradient.soft_vote`); smaller is closer to
+    pi_2 (at 0.1 the softmax of a naive vote, score 1 against -1, saturates: no gradient)."""
+    families: tuple[str, ...] = setting(HEURISTIC_FAMILIES, nonempty=True)
+    """Predicate families whose columns are collected and tuned (names as in ``learn.gene_families``)."""
+    extra_per_action: int = setting(4, ge=0)
+    """Extra genes per action next to the 3 naive seeds, the free parameters beyond the seeds. Each starts
+    as its action's seed plus ``n_terms`` random terms over ``families`` of total ``|alpha|`` mass
+    ``init_scale`` (the seed term has mass 1), so the initial hard policy is still pi_0 (a fully random
+    gene usually is not: under pi_2 a forward gene with ``c = 1`` ties with, and so beats, every naive
+    turn)."""
+    n_terms: int = setting(3, ge=1)
+    """Random terms of each extra gene's initial alpha."""
+    init_scale: float = setting(0.1, ge=0, lt=1)
+    """``|alpha|`` mass of those random terms, relative to the seed term; below 1."""
+    w_extra: float = setting(0.5, gt=0, finite=True)
+    """Weight of each extra gene (the seeds have ``learn.w_seed``). Weights are not tuned."""
     tune_seeds: bool = True
-    max_samples: int = 400_000
+    """Also tune the seeds' alpha (else they stay one-hot on ``naive[a]``)."""
+    max_samples: int = setting(400_000, ge=1)
+    """Keep at most this many collected states per pool (the newest)."""
 
     def __post_init__(self):
-        for f, lo in (("rounds", 0), ("steps", 0), ("extra_per_action", 0), ("n_terms", 1), ("max_samples", 1)):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise ConfigError(f"tune.{f}", f"must be an integer >= {lo}, got {v!r}")
-        if not isinstance(self.tune_seeds, bool):
-            raise ConfigError("tune.tune_seeds", f"must be true or false, got {self.tune_seeds!r}")
-        if isinstance(self.init_scale, bool) or not isinstance(self.init_scale, (int, float)) or not 0 <= self.init_scale < 1:
-            raise ConfigError("tune.init_scale", f"must be a number in [0, 1), got {self.init_scale!r}")
-        for f in ("lr", "tau", "w_extra"):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
-                raise ConfigError(f"tune.{f}", f"must be a finite number > 0, got {v!r}")
-        if not isinstance(self.families, tuple) or not self.families or not all(isinstance(f, str) for f in self.families):
-            raise ConfigError("tune.families", f"must be a non-empty list of predicate family names, got {self.families!r}")
+        check_fields(self, "tune.")
 
 
 @dataclass(frozen=True)
 class PoolSpec:
-    """One independent gene pool of a run.
-
-    Attributes:
-        name: label in logs and tables.
-        potential: ``supervised`` (true-map distance), ``classical`` (memory-map distance, M = 0) or
-            ``retrospective`` (credit for step t settled at t + M, ``M = M0 + dM * generation``).
-        M0, dM: the retrospective delay schedule.
-        seed_naive: start from the 3 naive genes.
-        seed_prior: start from the 3 learned-planner genes too (``prior[a] -> a``, weight ``w_seed``,
-            no margin: where ``pi_L`` and ``pi_0`` disagree the pool starts as ``pi_L``); needs a predicate
-            set with the ``prior`` family.
-    """
+    """One independent gene pool of a run (a ``[[pools]]`` table)."""
 
     name: str = "supervised"
-    potential: str = "supervised"
-    M0: int = 0
-    dM: int = 2
+    """Label in logs and tables."""
+    potential: str = setting("supervised", choices=POTENTIALS)
+    """``supervised`` (true-map distance), ``classical`` (memory-map distance, M = 0) or ``retrospective``
+    (credit for step t settled at t + M, ``M = M0 + dM * generation``)."""
+    M0: int = setting(0, ge=0)
+    """The retrospective delay at generation 0."""
+    dM: int = setting(2, ge=0)
+    """The retrospective delay's growth per generation."""
     seed_naive: bool = True
+    """Start from the 3 naive genes."""
     seed_prior: bool = False
+    """Start from the 3 learned-planner genes too (``prior[a] -> a``, weight ``w_seed``, no margin: where
+    ``pi_L`` and ``pi_0`` disagree the pool starts as ``pi_L``); needs a predicate set with the ``prior``
+    family."""
 
     def __post_init__(self):
-        if self.potential not in POTENTIALS:
-            raise ConfigError("pools.potential", f"must be one of {POTENTIALS}, got {self.potential!r}")
-        if not isinstance(self.M0, int) or self.M0 < 0 or not isinstance(self.dM, int) or self.dM < 0:
-            raise ConfigError("pools.M0", f"M0 and dM must be integers >= 0, got {self.M0!r}, {self.dM!r}")
+        check_fields(self, "pools.")
 
     def delay(self, generation: int) -> int:
         """The retrospective delay ``M`` at ``generation`` (0 for the other potentials)."""
@@ -279,77 +228,75 @@ class PoolSpec:
         return 0
 
 
+#: the paper's three pools, side by side (the default of :attr:`TrainConfig.pools`)
+PAPER_POOLS = (PoolSpec("supervised", "supervised"), PoolSpec("retrospective", "retrospective"),
+               PoolSpec("classical", "classical"))
+
+
 @dataclass(frozen=True)
 class TrainConfig:
-    """A whole training run.
-
-    Attributes:
-        name: run folder ``runs/<name>/``.
-        generations: generations to train (a generation = one episode in every training domain).
-        seed: the learning RNG seed (the maps have their own seeds).
-        mode: ``batch`` (all domains as one batch) or ``sequential`` (one domain after another in
-            random order, as in the paper).
-        predicates: predicate preset (see :data:`torchnav.policy.predicates.PRESETS`).
-        device: torch device.
-        eval_every: held-out evaluation every k generations (0 = never); the frozen pool (as checkpointed,
-            no learning).
-        frozen_every: evaluation of the frozen pool on the training domains every k generations (0 =
-            never; default 5, as eval_every); the trainer keeps the best frozen pool so far (``torchnav eval RUN
-            --best``). Choose ``generations`` a multiple of both so that the last pool is evaluated.
-        elitist: at each frozen evaluation, a pool whose frozen training cost is above its best so far
-            (the initial pool, evaluated before the first generation, included) goes back to that best
-            pool (genes, weights, ages and zones) and learns on from there: a
-            generation's credit and GA changes are kept only where they do not make the frozen pool
-            worse on the training domains (selection of whole pools over the genes' own). The GA's random
-            state is not rewound, so the next generations try other changes. Needs ``frozen_every > 0``;
-            not with the covering learner (its ledger has no snapshot to go back to). Off by default.
-        paths_every: log a PNG of a few paths every k generations (0 = never).
-        env, train_domains, heldout_domains, learn, pools: the sub-records.
-        tune: the gradient tuner's settings (``torchnav tune``; :class:`~torchnav.learn.gradient.TuneConfig`).
-        prior: the learned occupancy prior (:class:`~torchnav.learn.prior.PriorConfig`, the ``[prior]``
-            table), trained before the first generation; None without one. A predicate preset with a
-            learned family (``transfer``) needs it.
-    """
+    """A whole training run. The defaults are the paper's experiment as ``configs/paper.toml`` ships it
+    (Borisyak & Ustyuzhanin, "Experiment"), but its name: 20 office-like 100 x 100 maps (20 held out),
+    vision r = 5, fusion pi_2 over the naive seeds with the covering learner, the experiment predicate set,
+    three potentials side by side, 30 generations."""
 
     name: str = "run"
-    generations: int = 30
+    """The run folder ``runs/<name>/``."""
+    generations: int = setting(30, ge=0)
+    """Generations to train (a generation = one episode in every training domain)."""
     seed: int = 0
-    mode: str = "batch"
-    predicates: str = "paper"
+    """The learning RNG seed (the maps have their own seeds)."""
+    mode: str = setting("batch", choices=("batch", "sequential"))
+    """``batch`` (all domains as one batch) or ``sequential`` (one domain after another in random order,
+    as in the paper)."""
+    predicates: str = setting("paper", choices=lambda: sorted(PRESETS))
+    """Predicate preset (see :data:`torchnav.policy.predicates.PRESETS`)."""
     device: str = "cpu"
-    eval_every: int = 5
-    frozen_every: int = 5
+    """Torch device."""
+    eval_every: int = setting(5, ge=0)
+    """Held-out evaluation every k generations (0 = never); the frozen pool (as checkpointed, no
+    learning)."""
+    frozen_every: int = setting(5, ge=0)
+    """Evaluation of the frozen pool on the training domains every k generations (0 = never); the trainer
+    keeps the best frozen pool so far (``torchnav eval RUN --best``). Choose ``generations`` a multiple of
+    both so that the last pool is evaluated."""
     elitist: bool = False
-    paths_every: int = 10
-    env: EnvConfig = field(default_factory=EnvConfig)
-    train_domains: DomainsConfig = field(default_factory=DomainsConfig)
-    heldout_domains: DomainsConfig = field(default_factory=lambda: DomainsConfig(n=20, seed=1))
-    learn: LearnConfig = field(default_factory=LearnConfig)
-    pools: tuple = (PoolSpec(),)
-    tune: TuneConfig = field(default_factory=TuneConfig)
+    """At each frozen evaluation, a pool whose frozen training cost is above its best so far (the initial
+    pool, evaluated before the first generation, included) goes back to that best pool (genes, weights,
+    ages and zones) and learns on from there: a generation's credit and GA changes are kept only where
+    they do not make the frozen pool worse on the training domains (selection of whole pools over the
+    genes' own). The GA's random state is not rewound, so the next generations try other changes. Needs
+    ``frozen_every > 0``; not with the covering learner (its ledger has no snapshot to go back to)."""
+    paths_every: int = setting(10, ge=0)
+    """Log a PNG of a few paths every k generations (0 = never)."""
+    env: EnvConfig = setting(factory=EnvConfig)
+    """The world (``[env]``: vision radius and formula, step cap)."""
+    train_domains: DomainsConfig = setting(factory=DomainsConfig)
+    """The training domains (``[train_domains]``; 20 office maps of seed 0)."""
+    heldout_domains: DomainsConfig = setting(factory=lambda: DomainsConfig(n=20, seed=1))
+    """The held-out domains (``[heldout_domains]``; 20 office maps of seed 1)."""
+    learn: LearnConfig = setting(factory=LearnConfig)
+    """The learner (``[learn]``, :class:`LearnConfig`)."""
+    pools: tuple[PoolSpec, ...] = setting(PAPER_POOLS, nonempty=True, why="at least one pool")
+    """The gene pools (``[[pools]]``), trained side by side; default the paper's three potentials
+    (:data:`PAPER_POOLS`)."""
+    tune: TuneConfig = setting(factory=TuneConfig)
+    """The gradient tuner's settings (``torchnav tune``; :class:`TuneConfig`)."""
     prior: PriorConfig | None = None
+    """The learned occupancy prior (:class:`~torchnav.learn.prior.PriorConfig`, the ``[prior]`` table),
+    trained before the first generation; None without one. A predicate preset with a learned family
+    (``transfer``) needs it."""
 
     def __post_init__(self):
-        if self.mode not in ("batch", "sequential"):
-            raise ConfigError("mode", f"must be 'batch' or 'sequential', got {self.mode!r}")
-        for f in ("generations", "eval_every", "frozen_every", "paths_every"):
-            v = getattr(self, f)
-            if not isinstance(v, int) or v < 0:
-                raise ConfigError(f, f"must be an integer >= 0, got {v!r}")
-        if not isinstance(self.elitist, bool):
-            raise ConfigError("elitist", f"must be true or false, got {self.elitist!r}")
+        check_fields(self)
         if self.elitist and not self.frozen_every:
             raise ConfigError("elitist", "needs frozen_every > 0 (it acts at the frozen evaluations)")
         if self.elitist and self.learn.cover is not None:
             raise ConfigError("elitist", "cannot be combined with [learn.cover] (the covering ledger has no snapshot "
-                              "to go back to)")
-        if not self.pools:
-            raise ConfigError("pools", "need at least one pool")
+                              "to go back to; set learn.cover = false)")
         names = [p.name for p in self.pools]
         if len(set(names)) != len(names):
             raise ConfigError("pools.name", f"pool names must be unique, got {names}")
-        if self.predicates not in PRESETS:
-            raise ConfigError("predicates", f"must be one of {sorted(PRESETS)}, got {self.predicates!r}")
         if self.predicates in LEARNED_PRESETS and self.prior is None:
             raise ConfigError("prior", f"predicates = {self.predicates!r} has a learned family: the run file needs a "
                               "[prior] table (e.g. configs/transfer.toml)")
@@ -371,60 +318,55 @@ class TrainConfig:
         return predicate_set(self.predicates, *shape, radius=self.env.radius, settings=self.family_settings())
 
 
-_SUB = {"env": EnvConfig, "train_domains": DomainsConfig, "heldout_domains": DomainsConfig, "learn": LearnConfig,
-        "tune": TuneConfig}
-# optional tables and tables inside tables: [learn.cover], [prior], [prior.domains]
-_NESTED = {(LearnConfig, "cover"): CoverConfig, (TrainConfig, "prior"): PriorConfig, (PriorConfig, "domains"): DomainsConfig}
-
-
-def _coerce(key: str, value, default, source):
-    """Check ``value`` against the type of the field's default; tuples accept lists."""
-    if isinstance(default, bool):
-        ok = isinstance(value, bool)
-    elif isinstance(default, int):
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(default, float):
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        value = float(value) if ok else value
-    elif isinstance(default, str):
-        ok = isinstance(value, str)
-    elif isinstance(default, tuple):
-        ok = isinstance(value, (list, tuple))
-        value = tuple(value) if ok else value
-    else:
-        ok = True
+def _value(key: str, kind, value, default, source):
+    """A TOML value as the field's type holds it (a list for a tuple field becomes a tuple; an integer for a
+    float field a float where the default is a float, so that ``env.radius = 5`` stays 5), or
+    :class:`ConfigError` where its TOML type is wrong. The record's own check says what else was expected."""
+    item = tuple_item(kind)
+    ok = isinstance(value, (list, tuple)) if item is not None else is_kind(value, kind)
     if not ok:
-        raise ConfigError(key, f"expected {type(default).__name__}, got {type(value).__name__} {value!r}", source)
+        raise ConfigError(key, f"expected {type_name(kind)}, got {type(value).__name__} {value!r}", source)
+    if item is not None:
+        return tuple(value)
+    if kind is float and isinstance(value, int) and isinstance(default, float):
+        return float(value)
     return value
 
 
-def _build(cls, data: dict, prefix: str, source):
-    known = {f.name: f for f in fields(cls)}
-    inst = cls()
+def _build(cls, data: dict, prefix: str, source, base=None):
+    """The record ``cls`` from the TOML table ``data`` (its keys below ``prefix``): a key the table does not
+    name keeps its value in ``base`` (default ``cls()``), so that a table starts from its field's default
+    (``[heldout_domains]`` from seed 1). A dataclass field is a table (``[learn]``; an optional one, e.g.
+    ``[learn.cover]``, may be ``false``: none), a tuple of dataclasses an array of tables (``[[pools]]``);
+    unknown keys and bad values raise ConfigError naming the key and ``source``."""
+    known = {f.name for f in fields(cls)}
+    base = cls() if base is None else base
     kwargs = {}
     for k, v in data.items():
         key = f"{prefix}{k}"
         if k not in known:
             raise ConfigError(key, f"unknown key (expected one of {sorted(known)})", source)
-        if cls is TrainConfig and k in _SUB:
-            if not isinstance(v, dict):
-                raise ConfigError(key, f"expected a table, got {type(v).__name__}", source)
-            kwargs[k] = _build(_SUB[k], v, f"{k}.", source)
-        elif (cls, k) in _NESTED:
-            if v is not None and not isinstance(v, dict):
-                raise ConfigError(key, f"expected a table [{key}], got {type(v).__name__}", source)
-            kwargs[k] = None if v is None else _build(_NESTED[cls, k], v, f"{key}.", source)
-        elif cls is TrainConfig and k == "pools":
+        kind, optional = field_type(cls, k)
+        item = tuple_item(kind)
+        if dataclasses.is_dataclass(kind):
+            if optional and (v is None or v is False):
+                kwargs[k] = None
+            elif not isinstance(v, dict):
+                raise ConfigError(key, f"expected a table [{key}]{' or false' if optional else ''}, got "
+                                  f"{type(v).__name__} {v!r}", source)
+            else:
+                kwargs[k] = _build(kind, v, f"{key}.", source, getattr(base, k))
+        elif dataclasses.is_dataclass(item):
             if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
-                raise ConfigError(key, "expected an array of tables [[pools]]", source)
-            kwargs[k] = tuple(_build(PoolSpec, x, "pools.", source) for x in v)
+                raise ConfigError(key, f"expected an array of tables [[{key}]]", source)
+            kwargs[k] = tuple(_build(item, x, f"{key}.", source) for x in v)
         else:
-            kwargs[k] = _coerce(key, v, getattr(inst, k), source)
+            kwargs[k] = _value(key, kind, v, getattr(base, k), source)
     try:
-        return cls(**kwargs)
+        return dataclasses.replace(base, **kwargs)
     except ConfigError as e:
         field_name = e.field if e.field.startswith(prefix) or "." in e.field else f"{prefix}{e.field}"
-        raise ConfigError(field_name, str(e).split(": ", 1)[-1], source) from None
+        raise ConfigError(field_name, e.message, source) from None
 
 
 def to_dict(cfg) -> dict:
@@ -478,7 +420,7 @@ def apply_values(data: dict, pairs, source: str = "--set") -> dict:
             table = out
             for i, part in enumerate(parts[:-1]):
                 sub = table.get(part)
-                if not isinstance(sub, (dict, type(None))):
+                if not (sub is None or sub is False or isinstance(sub, dict)):  # false: an optional table, off
                     raise ConfigError(key, f"{'.'.join(parts[: i + 1])} is not a table", source)
                 table[part] = dict(sub or {})  # a copy: the caller's dict is never written
                 table = table[part]

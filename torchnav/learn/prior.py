@@ -12,12 +12,12 @@ steps, each callable on its own from a notebook.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 
-from torchnav.errors import ConfigError
+from torchnav.errors import check_fields, setting
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.world.dial import PRICES, TRUSTS, PriorPlanner
 from torchnav.world.env import EnvConfig, make_world, reset, step
@@ -29,61 +29,46 @@ __all__ = ["PriorConfig", "Snapshots", "collect_snapshots", "fit_prior", "train_
 
 @dataclass(frozen=True)
 class PriorConfig:
-    """The ``[prior]`` table of a run file: the learned occupancy prior and its planner.
+    """The ``[prior]`` table of a run file: the learned occupancy prior and its planner."""
 
-    Attributes:
-        domains: the floors the prior trains on (``[prior.domains]``, a domain set like
-            ``[train_domains]``; default 400 office floors of seed 0). Their true maps give the labels.
-        channels: network width (:class:`~torchnav.policy.occupancy.OccupancyPrior`).
-        every: a memory snapshot every ``every`` steps of each training episode.
-        rounds: data rounds: round 1 drives the robots by ``pi_0``, each later round by the planner
-            with the network trained so far (its own memories).
-        epochs: passes over all snapshots after each round.
-        batch: snapshots per gradient step.
-        lr: Adam's learning rate.
-        seed: initialisation and shuffling (a ``torch.Generator``; the global RNG is left alone).
-        lam: the planner's price of predicted occupancy: an unknown cell costs ``1 + lam * q``.
-        refresh: the planner re-runs the network every ``refresh`` steps.
-        reach: cells along each direction that the ``prior.occupied[...]`` predicates average.
-        price: how the planner prices an unknown cell from ``q`` (:data:`torchnav.world.dial.PRICES`):
-            ``"absolute"`` ``1 + lam * q``, ``"excess"`` ``1 + lam * max(0, q - qbar)``.
-        trust: how far the planner trusts the prior (:data:`torchnav.world.dial.TRUSTS`): ``"always"``,
-            or ``"skill"``: ``lam`` times a factor in [0, 1] from the prior's Brier skill on the cells
-            the robot has revealed so far (0 where it predicts them no better than the robot's own
-            obstacle rate: the planner is then ``pi_0``).
-        load: a run folder or checkpoint whose trained prior to reuse instead of training one (its
-            ``[prior]`` network settings must match); "" trains.
-    """
-
-    domains: DomainsConfig = field(default_factory=lambda: DomainsConfig(n=400, seed=0))
-    channels: int = 24
-    every: int = 6
-    rounds: int = 2
-    epochs: int = 2
-    batch: int = 32
-    lr: float = 2e-3
-    seed: int = 0
-    lam: float = 10.0
-    refresh: int = 8
-    reach: int = 5
-    price: str = "absolute"
-    trust: str = "always"
+    domains: DomainsConfig = setting(factory=lambda: DomainsConfig(n=400, seed=0))
+    """The floors the prior trains on (``[prior.domains]``, a domain set like ``[train_domains]``; default 400
+    office floors of seed 0). Their true maps give the labels."""
+    channels: int = setting(24, ge=1)
+    """Network width (:class:`~torchnav.policy.occupancy.OccupancyPrior`)."""
+    every: int = setting(6, ge=1)
+    """A memory snapshot every ``every`` steps of each training episode."""
+    rounds: int = setting(2, ge=1)
+    """Data rounds: round 1 drives the robots by ``pi_0``, each later round by the planner with the network
+    trained so far (its own memories)."""
+    epochs: int = setting(2, ge=1)
+    """Passes over all snapshots after each round."""
+    batch: int = setting(32, ge=1)
+    """Snapshots per gradient step."""
+    lr: float = setting(2e-3, gt=0, lt=1)
+    """Adam's learning rate."""
+    seed: int = setting(0, ge=0)
+    """Initialisation and shuffling (a ``torch.Generator``; the global RNG is left alone)."""
+    lam: float = setting(10.0, ge=0, lt=1e6)
+    """The planner's price of predicted occupancy: an unknown cell costs ``1 + lam * q``."""
+    refresh: int = setting(8, ge=1)
+    """The planner re-runs the network every ``refresh`` steps."""
+    reach: int = setting(5, ge=1)
+    """Cells along each direction that the ``prior.occupied[...]`` predicates average."""
+    price: str = setting("absolute", choices=PRICES)
+    """How the planner prices an unknown cell from ``q`` (:data:`torchnav.world.dial.PRICES`): ``"absolute"``
+    ``1 + lam * q``, ``"excess"`` ``1 + lam * max(0, q - qbar)``."""
+    trust: str = setting("always", choices=TRUSTS)
+    """How far the planner trusts the prior (:data:`torchnav.world.dial.TRUSTS`): ``"always"``, or
+    ``"skill"``: ``lam`` times a factor in [0, 1] from the prior's Brier skill on the cells the robot has
+    revealed so far (0 where it predicts them no better than the robot's own obstacle rate: the planner is
+    then ``pi_0``)."""
     load: str = ""
+    """A run folder or checkpoint whose trained prior to reuse instead of training one (its ``[prior]``
+    network settings must match); "" trains."""
 
     def __post_init__(self):
-        for f in ("channels", "every", "rounds", "epochs", "batch", "refresh", "reach"):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ConfigError(f, f"must be an integer >= 1, got {v!r}")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise ConfigError("seed", f"must be an integer >= 0, got {self.seed!r}")
-        if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) or not 0 < self.lr < 1:
-            raise ConfigError("lr", f"must be a number in (0, 1), got {self.lr!r}")
-        if isinstance(self.lam, bool) or not isinstance(self.lam, (int, float)) or not 0 <= self.lam < 1e6:
-            raise ConfigError("lam", f"must be a number >= 0, got {self.lam!r}")
-        for name, allowed in (("price", PRICES), ("trust", TRUSTS)):  # the planner's own lists
-            if getattr(self, name) not in allowed:
-                raise ConfigError(name, f"must be one of {list(allowed)}, got {getattr(self, name)!r}")
+        check_fields(self, "prior.")
 
 
 @dataclass

@@ -20,37 +20,26 @@ import torch
 from torchnav.world import kernels
 from torchnav.world.headings import ACTIONS, DC, DR, FORWARD, LEFT, RIGHT, heading_steps, left_of, right_of, turn
 from torchnav.world.domain import Domain
-from torchnav.errors import ConfigError, MapFormatError
+from torchnav.errors import ConfigError, MapFormatError, check_fields, setting
 
 VISIONS = ("paper", "disk")
 
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Static world settings.
+    """Static world settings (the ``[env]`` table of a run file)."""
 
-    Attributes:
-        radius: vision radius ``r > 0`` (default 5, the paper's).
-        vision: ``"paper"``: cells with ``dr^2 + dc^2 <= r`` (the paper's formula as written; 21 cells
-            at r = 5); ``"disk"``: ``dr^2 + dc^2 <= r^2`` (81 cells at r = 5).
-        cap_factor: an episode fails after ``ceil(cap_factor * |p*|)`` actions (default 10; at least
-            1, so that the cap is never below ``|p*|`` and a failed episode, costed ``cap / |p*|``, never
-            looks cheaper than the shortest path).
-    """
-
-    radius: float = 5
-    vision: str = "paper"
-    cap_factor: float = 10.0
+    radius: float = setting(5, gt=0, finite=True)
+    """Vision radius ``r > 0`` (the paper's: 5)."""
+    vision: str = setting("paper", choices=VISIONS)
+    """``"paper"``: cells with ``dr^2 + dc^2 <= r`` (the paper's formula as written; 21 cells at r = 5);
+    ``"disk"``: ``dr^2 + dc^2 <= r^2`` (81 cells at r = 5)."""
+    cap_factor: float = setting(10.0, ge=1, finite=True, why="a cap below |p*| would fail every episode")
+    """An episode fails after ``ceil(cap_factor * |p*|)`` actions (at least 1, so that the cap is never below
+    ``|p*|`` and a failed episode, costed ``cap / |p*|``, never looks cheaper than the shortest path)."""
 
     def __post_init__(self):
-        if not isinstance(self.radius, (int, float)) or not math.isfinite(self.radius) or self.radius <= 0:
-            raise ConfigError("radius", f"must be a positive number, got {self.radius!r}")
-        if self.vision not in VISIONS:
-            raise ConfigError("vision", f"must be one of {VISIONS}, got {self.vision!r}")
-        if isinstance(self.cap_factor, bool) or not isinstance(self.cap_factor, (int, float)) \
-                or not 1 <= self.cap_factor < math.inf:
-            raise ConfigError("cap_factor", f"must be a number >= 1 (a cap below |p*| would fail every episode), "
-                              f"got {self.cap_factor!r}")
+        check_fields(self, "env.")
 
 
 def vision_offsets(radius: float, vision: str = "paper") -> torch.Tensor:

@@ -11,36 +11,32 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
-from torchnav.errors import ConfigError
+from torchnav.errors import ConfigError, check_fields, setting
 from torchnav.world.maps import load_many
 from torchnav.world.office import office
 
 
 @dataclass(frozen=True)
 class DomainsConfig:
-    """Where a run's domains come from.
+    """Where a run's domains come from (a ``[train_domains]``, ``[heldout_domains]`` or ``[prior.domains]``
+    table)."""
 
-    Attributes:
-        n: number of generated office maps (ignored when ``paths`` is given); 0 = none.
-        seed: office generator seed.
-        start: the first generated map: maps ``start .. start + n - 1`` of the seed's sequence
-            (``n = 1, start = 3`` is the fourth default map alone, as in a single-domain run).
-        height, width: office map size.
-        paths: map files or folders instead of generated maps.
-    """
-
-    n: int = 20
+    n: int = setting(20, ge=0)
+    """Number of generated office maps (ignored when ``paths`` is given); 0 = none."""
     seed: int = 0
-    start: int = 0
-    height: int = 100
-    width: int = 100
-    paths: tuple = ()
+    """Office generator seed."""
+    start: int = setting(0, ge=0)
+    """The first generated map: maps ``start .. start + n - 1`` of the seed's sequence (``n = 1, start = 3``
+    is the fourth default map alone, as in a single-domain run)."""
+    height: int = setting(100, ge=0)
+    """Office map rows."""
+    width: int = setting(100, ge=0)
+    """Office map columns."""
+    paths: tuple[str, ...] = ()
+    """Map files or folders instead of generated maps."""
 
     def __post_init__(self):
-        for f in ("n", "start", "height", "width"):
-            v = getattr(self, f)
-            if not isinstance(v, int) or v < 0:
-                raise ConfigError(f, f"must be an integer >= 0, got {v!r}")
+        check_fields(self)
 
     def load(self):
         """The list of :class:`~torchnav.world.domain.Domain` this describes."""
