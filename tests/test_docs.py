@@ -325,3 +325,16 @@ def test_the_changelog_names_the_checkpoint_version_the_code_writes():
     text = CHANGELOG.read_text()
     assert f"checkpoint version {runs.CKPT_VERSION}" in text.lower()
     assert "[learn] rule" in text and "GeneStats" in text
+
+
+def test_the_readmes_gym_snippet_runs(monkeypatch):
+    """The README's second Python block (the Gymnasium environment), as written, from the clone's root."""
+    pytest.importorskip("gymnasium")
+    if not (REPO.parent / "shared" / "maps" / "movingai").is_dir():
+        pytest.skip("the snippet's Map-v0 line reads ../shared/maps/movingai, which this machine lacks")
+    block = python_blocks(README.read_text())[1]
+    assert 'gym.make("torchnav/Office-v0"' in block
+    monkeypatch.chdir(REPO)
+    ns: dict = {}
+    exec(compile(block, "README.md", "exec"), ns)
+    assert ns["obs"]["window"].shape == (11, 11) and ns["reward"] < 0 and ns["vec"].num_envs == 64
