@@ -182,9 +182,7 @@ NOT_YET_FINDABLE = {
     "torchnav.report.render": "tests/test_cli.py (torchnav render)",
     "torchnav.report.tblog": "tests/learn/test_train.py (the event files)",
     "torchnav.world.domain": "tests/world/test_maps.py, tests/world/test_env.py",
-    "torchnav.world.headings": "tests/world/test_env.py",
     "torchnav.world.kernels": "tests/world/test_planning.py (against tests/world/reference.py)",
-    "torchnav.world.metrics": "tests/test_cli.py, tests/learn/test_gradient.py",
     "torchnav.world.sets": "tests/learn/test_config.py, tests/test_evaluation.py",
 }
 
