@@ -34,7 +34,7 @@ HEURISTIC_FAMILIES = ("naive", "deadend", "obstacle", "distance", "heading")
 
 
 def _rule_names() -> tuple:
-    from torchnav.learn.rules import RULES  # the rules import this module
+    from torchnav.learn.rules import RULES  # late: read when a config is checked, the registry as it is then
 
     return tuple(RULES)
 
