@@ -16,15 +16,12 @@ payoff. Tested through the pinned histories (tests/learn/test_pinned.py) and tes
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import torch
 
 from torchnav.learn.credit import StepBuffer, action_delta_cost, field_at, field_at3
 
-if TYPE_CHECKING:  # the episode drives the potentials; they read its world, rollout and buffers
-    from torchnav.learn.episode import Decision, LearningEpisode, Successors
-    from torchnav.learn.state import LearnerState
 
 
 @dataclass(frozen=True)
@@ -59,10 +56,12 @@ class Potential:
         """The delay line of a pool with this potential (``delay``: its ``M`` this generation), or None."""
         return None
 
-    def settle(self, ep: "LearningEpisode", learner: "LearnerState", p: int, step: "Decision", succ: "Successors",
-               share: torch.Tensor, taken: torch.Tensor):
+    def settle(self, ep, learner, p: int, step, succ, share: torch.Tensor, taken: torch.Tensor):
         """Pool ``p``'s steps due now: ``(share [E, R, S], dC [E, R, 3] float64, taken [E, R])`` or None.
-        ``share [R, S]`` and ``taken [R]`` are this step's."""
+        ``ep`` is the :class:`~torchnav.learn.episode.LearningEpisode` that drives the potentials (its
+        world, rollout and buffers; not imported here, the episode imports this module), ``learner`` its
+        :class:`~torchnav.learn.state.LearnerState`, ``step`` and ``succ`` the step's ``Decision`` and
+        ``Successors``; ``share [R, S]`` and ``taken [R]`` are this step's."""
         raise NotImplementedError
 
 

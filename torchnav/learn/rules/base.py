@@ -24,18 +24,18 @@ from typing import ClassVar
 
 import torch
 
-from torchnav.learn.config import LearnConfig
 from torchnav.learn.state import GeneStats, LearnerState
 from torchnav.policy.genes import GenePool
 
 
 class LearningRule:
-    """Base class of the learning rules. ``cfg`` is the run's ``[learn]`` table; ``keep [P, G] bool`` (or
-    None) marks the seed genes that never die (:attr:`LearnConfig.keep_seeds`)."""
+    """Base class of the learning rules. ``cfg`` is the run's ``[learn]`` table (a
+    :class:`~torchnav.learn.config.LearnConfig`, which names the rule and so is not imported here);
+    ``keep [P, G] bool`` (or None) marks the seed genes that never die (``LearnConfig.keep_seeds``)."""
 
     name: ClassVar[str] = ""
 
-    def __init__(self, cfg: LearnConfig):
+    def __init__(self, cfg):
         self.cfg = cfg
 
     # ------------------------------------------------------------------------------- statistics
