@@ -337,3 +337,11 @@ def test_elitist_needs_frozen_evaluations_and_no_covering():
         replace(plain, elitist=1)
     with pytest.raises(ConfigError, match="elitist: expected bool"):
         from_dict({"elitist": "yes"})
+
+
+@pytest.mark.parametrize("name", sorted(builtin_configs("run")))
+def test_a_shipped_config_round_trips_through_its_dict(name):
+    """A checkpoint's and a sweep trial's config is ``to_dict`` of the record (``cover``/``prior`` none as
+    None); ``from_dict`` gives the same record back."""
+    cfg = load_config(builtin_configs("run")[name])
+    assert from_dict(json.loads(json.dumps(to_dict(cfg)))) == cfg
