@@ -24,6 +24,32 @@ def pytest_addoption(parser):
                           "training histories): cpu (default) or cuda[:N]; benchmarks/gpu.sh runs them on cuda")
 
 
+#: The slow tier in files that mark nothing themselves: ``{test file: test names}``, a name either a
+#: test function (all its cases) or one case, ``name[id]``. Each gets the ``slow`` marker (pyproject.toml:
+#: deselected by default, ``python -m pytest -m slow`` runs them); a name that matches no test of a
+#: collected file stops the run (a renamed test cannot leave the slow tier unnoticed). The files of the
+#: Ray sweeps, the benchmark scripts and the executed notebooks mark their own tests.
+SLOW = {
+}
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects by marker
+def pytest_collection_modifyitems(config, items):
+    modules = {}
+    for item in items:
+        path = item.path.resolve()
+        rel = path.relative_to(REPO).as_posix() if path.is_relative_to(REPO) else None
+        names = SLOW.get(rel, ())
+        if names:
+            modules[rel] = item.module
+        if item.name in names or item.originalname in names:
+            item.add_marker(pytest.mark.slow)
+    # checked against the module (a run of one node id collects only that test)
+    stale = [f"{f}::{n}" for f, mod in modules.items() for n in SLOW[f] if not callable(getattr(mod, n.split("[")[0], None))]
+    if stale:
+        raise pytest.UsageError(f"tests/conftest.py SLOW names tests that do not exist: {', '.join(stale)}")
+
+
 def pytest_configure(config):
     dev = config.getoption("--device")
     if dev != "cpu" and not (dev.startswith("cuda") and torch.cuda.is_available()):
