@@ -23,14 +23,12 @@ from pathlib import Path
 from torchnav.errors import ConfigError, check_fields, field_type, is_kind, setting, tuple_item, type_name
 from torchnav.learn.prior import PriorConfig
 from torchnav.policy.fusion import FUSIONS
-from torchnav.policy.predicates import LEARNED_PRESETS, PRESETS, Prior, predicate_set
+from torchnav.learn.potentials import POTENTIALS
+from torchnav.policy.predicates import DEFAULT_GENE_FAMILIES, LEARNED_PRESETS, PRESETS, Prior, predicate_set
 from torchnav.world.env import EnvConfig
 from torchnav.world.sets import DomainsConfig
 
-POTENTIALS = ("supervised", "classical", "retrospective")
 CREDITS = ("voters", "counterfactual")
-# the default families of new genes and of the tuner: the heuristic predicates and heading
-HEURISTIC_FAMILIES = ("naive", "deadend", "obstacle", "distance", "heading")
 
 
 def _rule_names() -> tuple:
@@ -51,7 +49,7 @@ class CoverConfig:
     measurement behind each value.
     """
 
-    potentials: tuple[str, ...] = setting(("supervised", "retrospective", "classical"), choices=POTENTIALS)
+    potentials: tuple[str, ...] = setting(("supervised", "retrospective", "classical"), choices=tuple(POTENTIALS))
     """The potentials whose pools cover."""
     capacity: int = setting(320, ge=1)
     """Keyed slots ``K`` per pool (a full block gives the slot of the gene idle longest; the paper's run
@@ -115,7 +113,7 @@ class LearnConfig:
     """Crossovers per generation (two weight-chosen parents, uniform mask; as written: 4)."""
     n_terms: int = setting(2, ge=1)
     """Terms of a new random gene."""
-    gene_families: tuple[str, ...] = HEURISTIC_FAMILIES
+    gene_families: tuple[str, ...] = DEFAULT_GENE_FAMILIES
     """Predicate families new random genes and added terms draw from (empty = every predicate); an unknown
     name is an error."""
     blocked_cost: float = setting(0.0, ge=0)
@@ -175,7 +173,7 @@ class TuneConfig:
     tau: float = setting(0.3, gt=0, finite=True)
     """Temperature of the relaxation (:func:`~torchnav.learn.gradient.soft_vote`); smaller is closer to
     pi_2 (at 0.1 the softmax of a naive vote, score 1 against -1, saturates: no gradient)."""
-    families: tuple[str, ...] = setting(HEURISTIC_FAMILIES, nonempty=True)
+    families: tuple[str, ...] = setting(DEFAULT_GENE_FAMILIES, nonempty=True)
     """Predicate families whose columns are collected and tuned (names as in ``learn.gene_families``)."""
     extra_per_action: int = setting(4, ge=0)
     """Extra genes per action next to the 3 naive seeds, the free parameters beyond the seeds. Each starts
@@ -204,7 +202,7 @@ class PoolSpec:
 
     name: str = "supervised"
     """Label in logs and tables."""
-    potential: str = setting("supervised", choices=POTENTIALS)
+    potential: str = setting("supervised", choices=tuple(POTENTIALS))
     """``supervised`` (true-map distance), ``classical`` (memory-map distance, M = 0) or ``retrospective``
     (credit for step t settled at t + M, ``M = M0 + dM * generation``)."""
     M0: int = setting(0, ge=0)
