@@ -583,3 +583,38 @@ def test_the_train_line_marks_a_pool_sent_back_to_its_best():
              "c": {"mean_cost": 2.0, "heldout": {"mean_cost": 1.9}},
              "d": {"mean_cost": 1.0, "frozen": {"mean_cost": 1.1}, "best": {"generation": -1}, "reverted": True}}
     assert _costs_line(pools) == "a 1.500 f1.700 <g3  b 1.250 f1.200  c 2.000 h1.900  d 1.000 f1.100 <start"
+
+
+def test_sweep_drives_its_trials_in_a_locked_folder_and_writes_the_table(tmp_path, monkeypatch):
+    """``torchnav sweep`` without Ray running anything (its run_sweep replaced): the plan is written first, the
+    trials run while the folder is locked (a second driver is refused), the table is written as CSV and
+    JSON and printed, and a trial that failed makes the exit status 1."""
+    pytest.importorskip("ray", reason="the [sweep] extra (Ray Tune) is not installed")
+    from torchnav.errors import ConfigError
+    from torchnav.learn.runs import lock_run_dir
+    from torchnav.sweep import runner
+
+    seen = {}
+
+    def fake_run_sweep(plan, sweep_dir, address=None, cpus=None, resume=False, echo=print):
+        seen["plan"] = json.loads((sweep_dir / "sweep.json").read_text())
+        try:
+            lock_run_dir(sweep_dir, "sweep").close()
+        except ConfigError as e:
+            seen["locked"] = str(e)
+        return [{"trial": t["name"], "setting": t["setting"], "replicate": t["replicate"], "status": "failed",
+                 "attempts": 1, "wall_s": 1.0, "wall_s_last": 1.0, "generations": None, "error": "no Ray here",
+                 "pools": {}} for t in plan["trials"]]
+
+    monkeypatch.setattr(runner, "run_sweep", fake_run_sweep)
+    p = run("sweep", "--config", "sweep-tiny", "--runs", str(tmp_path), "--cpus", "2", ok=False)
+    assert p.returncode == 1, p.stderr
+    sweep = tmp_path / "sweep-tiny"
+    assert seen["plan"]["name"] == "sweep-tiny" and len(seen["plan"]["trials"]) == 4
+    assert "another torchnav sweep is running" in seen["locked"]
+    assert p.stdout.startswith("sweep sweep-tiny: 4 trials on a local Ray (2 CPUs)")
+    assert "0 of 4 trials finished" in p.stdout and f"again with: torchnav sweep --report {sweep}" in p.stdout
+    res = json.loads((sweep / "results.json").read_text())
+    assert res["sweep"] == "sweep-tiny" and [t["error"] for t in res["trials"]] == ["no Ray here"] * 4
+    assert (sweep / "results.csv").read_text().count("\n") >= 1
+    lock_run_dir(sweep, "sweep").close()  # released

@@ -1,7 +1,6 @@
-"""The ``torchnav`` command line: ``naive``, ``maps``, ``render``, ``eval``, ``genes``, ``train``,
-``tune``, ``sweep``, ``figures``. It parses arguments and prints; the work is the library's
-(:func:`torchnav.evaluation.evaluate` for ``naive`` and ``eval``, the trainer and tuner for ``train``
-and ``tune``).
+"""The ``torchnav`` command line: ``naive``, ``maps``, ``render``, ``eval``, ``genes``, ``train``, ``tune``,
+``sweep``, ``figures``. It parses arguments and prints; the work is the library's (``naive`` and ``eval``:
+:func:`torchnav.evaluation.evaluate`; ``train`` and ``tune``: :func:`torchnav.learn.runs.open_run`).
 
 Map arguments are files or folders, or, without them, the built-in office set (``--n``, ``--seed``).
 ``--config`` takes a run file shipped in the package by name (``paper``, the default of ``train``;
@@ -24,9 +23,7 @@ from pathlib import Path
 from torchnav.files import builtin_configs, check_out, config_file  # no torch: --help stays fast
 
 
-# --------------------------------------------------------------------------------------------------
-# shared arguments
-# --------------------------------------------------------------------------------------------------
+# -------------------- shared arguments -----------------------------------------------------------
 def _add_map_args(p: argparse.ArgumentParser) -> None:
     """MAPS and the world options; their defaults are None so that a run's own settings can refuse them."""
     p.add_argument("maps", nargs="*", help="map files (.map with .map.scen, .txt ASCII, .yaml ROS) or folders")
@@ -35,27 +32,27 @@ def _add_map_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="office generator seed (default 0)")
     p.add_argument("--vision", choices=["paper", "disk"], default=None, help="vision rule (default paper)")
     p.add_argument("--radius", type=float, default=None, help="vision radius r (default 5)")
-    p.add_argument("--cap-factor", type=float, default=None,
-                   help="step cap = factor * |p*|, >= 1 (default 10); a robot not at the goal by then fails, and a "
-                        "failure counts as C = cap / |p*|, about the factor: tables show it as 'failed' and the "
-                        "summary says how many failed")
+    p.add_argument("--cap-factor", type=float, default=None, help="step cap = factor * |p*|, >= 1 (default 10); a robot "
+                   "not at the goal by then fails, and a failure counts as C = cap / |p*|, about the factor: tables "
+                   "show it as 'failed' and the summary says how many failed")
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N (default cpu; not meta)")
 
 
 def _add_run_args(p: argparse.ArgumentParser, config_help: str, example: str, resume_help: str) -> None:
     """The options ``train`` and ``tune`` share: the run file, overrides, the run folder, resume/overwrite."""
     p.add_argument("--config", default=None, metavar="NAME|FILE", help=config_help)
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help=f"override a config value (repeatable), e.g. {example}")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help=f"override a config value (repeatable), e.g. {example}")
     p.add_argument("--name", default=None, help="run name, a folder inside --runs (default: the config's name)")
     p.add_argument("--runs", default="runs", help="folder of runs (default runs/)")
     p.add_argument("--resume", action="store_true", help=resume_help)
     p.add_argument("--overwrite", action="store_true", help="replace an existing run")
     p.add_argument("--device", default=None, help="torch device (overrides the config)")
+    p.set_defaults(func=cmd_run)
 
 
 def _maps(args) -> tuple[int, object]:
-    """``(count, Domains)``: the MAPS given, or the office set of ``--n`` and ``--seed`` (made lazily: bounded
-    memory for long sets)."""
+    """``(count, Domains)``: the MAPS given, or the office set of ``--n`` and ``--seed`` (made lazily)."""
     from torchnav.errors import ConfigError
 
     if getattr(args, "maps", None):
@@ -72,13 +69,12 @@ def _maps(args) -> tuple[int, object]:
 
 
 def _env_config(args):
-    """The world settings the options give (:class:`~torchnav.world.env.EnvConfig`'s defaults, the paper's,
-    for the others)."""
+    """The world settings the options give (``EnvConfig``'s defaults, the paper's, for the others)."""
     from torchnav.world.env import EnvConfig
 
     r = args.radius if args.radius is None or not float(args.radius).is_integer() else int(args.radius)
-    given = {"radius": r, "vision": args.vision, "cap_factor": args.cap_factor}
-    return EnvConfig(**{k: v for k, v in given.items() if v is not None})
+    return EnvConfig(**{k: v for k, v in {"radius": r, "vision": args.vision, "cap_factor": args.cap_factor}.items()
+                        if v is not None})
 
 
 def _bar(total: int | None, desc: str, unit: str):
@@ -97,12 +93,9 @@ def _check_device(device: str, field: str = "--device") -> None:
         raise ConfigError(field, f"{device!r} holds no data, nothing can run on it (expected cpu, cuda or cuda:N)")
 
 
-# --------------------------------------------------------------------------------------------------
-# naive, maps, render
-# --------------------------------------------------------------------------------------------------
+# -------------------- naive, maps, render --------------------------------------------------------
 def _print_evals(args, evals, title, gap: bool) -> None:
-    """``evals`` (:func:`torchnav.evaluation.evaluate`'s) as JSON (``--json``) or one table each; pi_0
-    beside others is the tables' ``naive C`` column."""
+    """``evaluate``'s ``evals`` as JSON (``--json``) or one table each (pi_0 beside others: the ``naive C`` column)."""
     from torchnav.evaluation import as_json
     from torchnav.world.metrics import format_table
 
@@ -132,11 +125,7 @@ def cmd_naive(args) -> int:
         title = lambda e: f"cautious planner (unknown cells cost {args.unknown_cost:g}), {world}"  # noqa: E731
     else:
         target, desc, title = "naive", "naive", lambda e: f"naive planner pi_0, {world}"
-    if args.prior is not None and args.unknown_cost is not None:
-        from torchnav.errors import ConfigError
-
-        raise ConfigError("--prior", "the learned planner prices unknown cells itself (drop --unknown-cost)")
-    total, maps = _maps(args)
+    total, maps = _maps(args)  # (evaluate refuses --prior with --unknown-cost before it reads anything)
     with _bar(total, desc, "map") as bar:
         evals = evaluate(target, maps, env=config, unknown_cost=None if target == "naive" else args.unknown_cost,
                          planner=args.prior is not None, device=args.device, progress=bar.update)
@@ -172,46 +161,36 @@ def cmd_render(args) -> int:
     return 0
 
 
-# --------------------------------------------------------------------------------------------------
-# eval and genes: a pool file, the built-in naive pool, or a run folder
-# --------------------------------------------------------------------------------------------------
-def _refuse_world_args_for_run(args) -> None:
-    from torchnav.errors import ConfigError
-
-    for name, flag in (("n", "--n"), ("seed", "--seed"), ("vision", "--vision"), ("radius", "--radius"),
-                       ("cap_factor", "--cap-factor")):
-        if getattr(args, name) is not None:
-            raise ConfigError(flag, "a run is evaluated with its own world settings and domains "
-                              "(give map files to evaluate it elsewhere, or --heldout)")
-
-
+# -------------------- eval and genes: a pool file, the built-in naive pool, or a run folder ------
 def cmd_eval(args) -> int:
     """Evaluate a fixed pool (a pool file, ``naive``, a run folder or a checkpoint) next to pi_0."""
+    from torchnav.errors import ConfigError
     from torchnav.evaluation import evaluate, is_run, naive_gene_pool
 
     of_run = args.pool != "naive" and is_run(args.pool)
-    if of_run:
-        _refuse_world_args_for_run(args)
+    world = [f"--{k.replace('_', '-')}" for k in ("n", "seed", "vision", "radius", "cap_factor")
+             if getattr(args, k) is not None]
+    if of_run and world:
+        raise ConfigError(world[0], "a run is evaluated with its own world settings and domains "
+                          "(give map files to evaluate it elsewhere, or --heldout)")
     env = None if of_run else _env_config(args)
-    maps = (list(_maps(args)[1]) if args.maps else None) if of_run else list(_maps(args)[1])
-    target, pset = Path(args.pool), None
-    if args.pool == "naive":
-        target, pset = naive_gene_pool(maps, args.predicates, env.radius, args.device)
+    maps = list(_maps(args)[1]) if args.maps or not of_run else None
+    naive = args.pool == "naive"
+    target, pset = naive_gene_pool(maps, args.predicates, env.radius, args.device) if naive else (Path(args.pool), None)
     with _bar(None, "eval", "map") as bar:
         evals = evaluate(target, maps, env=env, fusion=args.fusion, heldout=args.heldout, best=args.best,
-                         predicates=pset if pset is not None else args.predicates, baseline=args.pool != "naive", name=args.pool, device=args.device,
-                         progress=bar.update)
-    what = lambda e: "generation" if e.kind == "train" else "rounds"  # noqa: E731
+                         predicates=pset if pset is not None else args.predicates, baseline=not naive,
+                         name=args.pool, device=args.device, progress=bar.update)
     _print_evals(args, evals, lambda e: (
         f"pool {e.name}, fusion {e.fusion}" if e.kind == "pool" else
         f"the learned planner pi_L alone (unknown cells cost {e.price})" if e.kind == "planner" else
-        f"pool {e.name} ({e.potential}), {'best frozen pool, after ' if e.best else ''}{what(e)} {e.generation}"), gap=True)
+        f"pool {e.name} ({e.potential}), {'best frozen pool, after ' if e.best else ''}"
+        f"{'generation' if e.kind == 'train' else 'rounds'} {e.generation}"), gap=True)
     return 0
 
 
 def cmd_genes(args) -> int:
-    """Print a run's (or pool file's, or the built-in naive pool's) genes as readable rules, strongest first;
-    a training run's with their ages (its checkpoint's learning statistics)."""
+    """A run's, pool file's or the naive pool's genes as rules, heaviest first (a training run's with their ages)."""
     from torchnav.errors import ConfigError
     from torchnav.evaluation import pools_of
     from torchnav.policy.genes import describe
@@ -219,7 +198,8 @@ def cmd_genes(args) -> int:
     pool, pset, names, run = pools_of(args.run)
     stats = None if run is None else run.gene_stats
     head = ("naive: the built-in pool of the 3 naive genes (pi_0)" if args.run == "naive" else f"{args.run}: pool file"
-            if run is None else f"{args.run}: {run.kind} run, {'generation' if run.kind == 'train' else 'rounds'} {run.generation}")
+            if run is None else f"{args.run}: {run.kind} run, {'generation' if run.kind == 'train' else 'rounds'} "
+            f"{run.generation}")
     if args.pool is not None and args.pool not in names:
         raise ConfigError("--pool", f"no pool {args.pool!r} (expected one of {names})")
     if args.top < 1:
@@ -234,21 +214,7 @@ def cmd_genes(args) -> int:
     return 0
 
 
-# --------------------------------------------------------------------------------------------------
-# train, tune, figures
-# --------------------------------------------------------------------------------------------------
-def _run_config(args, default: str):
-    """``(config, run folder)`` of ``train``/``tune`` (:func:`torchnav.learn.runs.run_config`): the run file
-    ``--config`` (default ``default``), ``--set`` and ``--device``, ``--name`` inside ``--runs``."""
-    from torchnav.learn.runs import run_config
-
-    overrides = list(args.set or []) + ([f'device="{args.device}"'] if args.device else [])
-    cfg, run_dir = run_config(args.command, config_file(args.config, default), overrides, args.name, args.runs,
-                              args.resume, args.overwrite)
-    _check_device(cfg.device, "--device" if args.device else "device")
-    return cfg, run_dir
-
-
+# -------------------- train, tune, figures -------------------------------------------------------
 def _interrupted(args, run_dir: Path) -> int:
     """Ctrl-C in ``train``/``tune``: say what was kept and the exact command that continues."""
     import shlex
@@ -264,10 +230,9 @@ def _interrupted(args, run_dir: Path) -> int:
 
 
 def _costs_line(pools: dict) -> str:
-    """Per pool: the learning episodes' mean C, then ``f`` the frozen pool's on the training domains
-    (``<`` after it: worse than its best, so an ``elitist`` run sent it back to the best, of generation
-    ``g`` or the initial pool, ``<start``) and ``h`` on the held-out domains when they were evaluated
-    this generation."""
+    """Per pool: the learning episodes' mean C, then ``f`` the frozen pool's on the training domains (``<`` after
+    it: worse than its best, so an ``elitist`` run sent it back to the best, of generation ``g`` or the initial
+    pool, ``<start``) and ``h`` on the held-out domains when they were evaluated this generation."""
     parts = []
     for k, v in pools.items():
         frozen = f" f{v['frozen']['mean_cost']:.3f}" if "frozen" in v else ""
@@ -295,14 +260,15 @@ def _progress_line(command: str, m: dict) -> str:
 def cmd_run(args) -> int:
     """``train`` and ``tune``: the run in its locked folder, a progress bar, and off a terminal one line per
     generation (round); Ctrl-C says how to continue."""
-    from torchnav.learn.runs import open_run
+    from torchnav.learn.gradient import Tuner
+    from torchnav.learn.runs import open_run, run_config
+    from torchnav.learn.train import Trainer
 
-    train = args.command == "train"
-    if train:
-        from torchnav.learn.train import Trainer as learner
-    else:
-        from torchnav.learn.gradient import Tuner as learner
-    cfg, run_dir = _run_config(args, "paper" if train else "tune")
+    train, learner = args.command == "train", Trainer if args.command == "train" else Tuner
+    overrides = list(args.set or []) + ([f'device="{args.device}"'] if args.device else [])  # --device overrides
+    cfg, run_dir = run_config(args.command, config_file(args.config, "paper" if train else "tune"), overrides, args.name,
+                              args.runs, args.resume, args.overwrite)  # refusals before anything is written
+    _check_device(cfg.device, "--device" if args.device else "device")
     with open_run(learner, cfg, run_dir, args.command, args.resume, args.overwrite) as lr:  # a second start is refused
         try:
             if train and not lr.prior_ready:  # the learned family's network first ([prior]; minutes on 2 cores)
@@ -334,7 +300,6 @@ def cmd_figures(args) -> int:
     from torchnav.errors import ConfigError
     from torchnav.learn.runs import load_run
     from torchnav.report.figures import draw_run_figures
-    from torchnav.world.sets import load_sets
 
     run = load_run(args.run)
     if run.kind != "train":
@@ -345,36 +310,15 @@ def cmd_figures(args) -> int:
     if not run.history:
         raise ConfigError("run", f"{args.run} has no finished generation yet (nothing to draw)")
     out = check_out(args.out, "--out", folder=True)
-    train, _, shape = load_sets(run.cfg.train_domains, run.cfg.heldout_domains)
-    for f in draw_run_figures(run.history, train[0], run.cfg.env, shape, out, pool=args.pool):
+    first = run.cfg.train_domains.load()[0]  # Figure 2's floor
+    for f in draw_run_figures(run.history, first, run.cfg.env, run.shape, out, pool=args.pool):
         print(f"wrote {f}")
     return 0
 
 
-def _sweep_table(plan: dict, records: list) -> tuple[list, str]:
-    from torchnav.sweep.table import format_table, rows
-
-    settings = [(s["label"], s["values"]) for s in plan["settings"]]
-    pools = [p["name"] for p in plan["trials"][0]["config"]["pools"]]
-    table = rows(records, settings, pools)
-    done = sum(r["status"] == "finished" for r in records)
-    reps = len(plan["trials"]) // max(1, len(settings))
-    title = (f"sweep {plan['name']}: {len(settings)} setting(s) x {reps} seed(s), {done} of {len(records)} trials "
-             f"finished; final pools, mean and 95% interval over seeds")
-    return table, format_table(table, records, title)
-
-
-def _sweep_lock(sweep_dir: Path):
-    """The run-folder lock of a sweep (:func:`torchnav.learn.runs.lock_run_dir`): a second driver is refused."""
-    from torchnav.learn.runs import lock_run_dir
-
-    return lock_run_dir(sweep_dir, "sweep")
-
-
 def cmd_sweep(args) -> int:
     from torchnav.errors import ConfigError
-    from torchnav.files import atomic_write_json, atomic_write_text
-    from torchnav.learn.runs import check_run_dir, check_run_name, prepare_run_dir
+    from torchnav.sweep.table import sweep_table, to_json
 
     if args.report is not None:
         for flag, val in (("--config", args.config), ("--resume", args.resume), ("--overwrite", args.overwrite),
@@ -382,47 +326,18 @@ def cmd_sweep(args) -> int:
             if val not in (None, False):
                 raise ConfigError(flag, "cannot be combined with --report (it prints a finished sweep's table)")
         from torchnav.sweep.runner import read_plan, sweep_records
-        from torchnav.sweep.table import to_json
 
-        sweep_dir = Path(args.report)
-        plan = read_plan(sweep_dir)
-        records = sweep_records(sweep_dir)
-        table, text = _sweep_table(plan, records)
-        print(json.dumps(to_json(table, records, plan["name"]), indent=2) if args.json else text)
-        return 0 if all(r["status"] == "finished" for r in records) else 1
-    from torchnav.sweep.spec import load_sweep
+        plan, records = read_plan(Path(args.report)), sweep_records(Path(args.report))
+    else:
+        from torchnav.sweep.runner import RESULTS, drive_sweep, plan_sweep
+        from torchnav.sweep.spec import load_sweep
 
-    spec = load_sweep(config_file(args.config, "sweep", kind="sweep"))
-    if args.address is not None and args.cpus is not None:
-        raise ConfigError("--cpus", "is for a local Ray; a cluster (--address) has its own CPUs")
-    if args.cpus is not None and args.cpus < 1:
-        raise ConfigError("--cpus", f"must be >= 1, got {args.cpus}")
-    if args.address is None and spec.cpus_per_trial > (args.cpus or os.cpu_count() or 1):
-        raise ConfigError("cpus_per_trial", f"is {spec.cpus_per_trial:g}, more than the local Ray's "
-                          f"{args.cpus or os.cpu_count()} CPUs (--cpus): no trial could start", str(spec.source))
-    name = check_run_name(args.name if args.name is not None else spec.name, "--name" if args.name else "name")
-    sweep_dir = check_out(Path(args.runs) / name, "--runs", folder=True)
-    check_run_dir(sweep_dir, args.resume, args.overwrite)
-    plan = spec.to_dict() | {"name": name}
-    from torchnav.sweep.runner import PLAN, RESULTS, import_ray, read_plan, run_sweep
-    from torchnav.sweep.table import to_csv, to_json
-
-    if args.resume:
-        saved = read_plan(sweep_dir)
-        if [(t["name"], t["config"]) for t in saved["trials"]] != [(t["name"], t["config"]) for t in plan["trials"]]:
-            raise ConfigError("--resume", f"the sweep file gives other trials than the sweep in {sweep_dir} "
-                              "(resume needs the same sweep file and base config)")
-    import_ray()  # the missing extra is named before anything is written
-    with _sweep_lock(sweep_dir):  # held until the sweep ends
-        prepare_run_dir(sweep_dir, args.resume, args.overwrite)
-        atomic_write_json(plan, sweep_dir / PLAN)
-        where = args.address or f"a local Ray ({args.cpus or os.cpu_count()} CPUs)"
+        spec = load_sweep(config_file(args.config, "sweep", kind="sweep"))
+        plan, sweep_dir = plan_sweep(spec, args.name, args.runs, args.address, args.cpus, args.resume, args.overwrite)
         out = sys.stderr if args.json else sys.stdout  # with --json, stdout holds only the JSON
-        echo = lambda line: print(line, file=out, flush=True)  # noqa: E731
-        echo(f"sweep {name}: {len(plan['trials'])} trials on {where}, {plan['cpus_per_trial']:g} CPU(s) each; "
-             f"runs in {sweep_dir}/ (TensorBoard: tensorboard --logdir {sweep_dir})")
         try:
-            records = run_sweep(plan, sweep_dir, address=args.address, cpus=args.cpus, resume=args.resume, echo=echo)
+            records = drive_sweep(plan, sweep_dir, args.address, args.cpus, args.resume, args.overwrite,
+                                  echo=lambda line: print(line, file=out, flush=True))
         except KeyboardInterrupt:
             import shlex
 
@@ -430,20 +345,17 @@ def cmd_sweep(args) -> int:
             print("torchnav: interrupted; finished trials are kept; continue with: "
                   + shlex.join(["torchnav", *argv, *([] if "--resume" in argv else ["--resume"])]), file=sys.stderr)
             return 130
-    table, text = _sweep_table(plan, records)
-    atomic_write_text(to_csv(table), sweep_dir / f"{RESULTS}.csv")
-    atomic_write_json(to_json(table, records, name), sweep_dir / f"{RESULTS}.json")
+    table, text = sweep_table(plan, records)
     if args.json:  # stdout is one JSON object
-        print(json.dumps(to_json(table, records, name), indent=2))
+        print(json.dumps(to_json(table, records, plan["name"]), indent=2))
     else:
         print(text)
-        print(f"table in {sweep_dir}/{RESULTS}.csv and {RESULTS}.json; again with: torchnav sweep --report {sweep_dir}")
+        if args.report is None:
+            print(f"table in {sweep_dir}/{RESULTS}.csv and {RESULTS}.json; again with: torchnav sweep --report {sweep_dir}")
     return 0 if all(r["status"] == "finished" for r in records) else 1
 
 
-# --------------------------------------------------------------------------------------------------
-# the parser
-# --------------------------------------------------------------------------------------------------
+# -------------------- the parser -----------------------------------------------------------------
 class _Version(argparse.Action):
     """``--version``: the installed distribution's version (read only when asked: start-up stays fast)."""
 
@@ -453,31 +365,30 @@ class _Version(argparse.Action):
     def __call__(self, parser, namespace, values, option_string=None):
         from importlib.metadata import PackageNotFoundError, version
 
+        from torchnav import __version__
+
         try:
             v = version("torchnav")
         except PackageNotFoundError:
-            import torchnav
-
-            v = f"{torchnav.__version__} (not installed: run from a source tree)"
+            v = f"{__version__} (not installed: run from a source tree)"
         print(f"torchnav {v}")
         parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="torchnav", description="Evolving LCS navigation policies in partially observable grids.")
+    ap = argparse.ArgumentParser(prog="torchnav",
+                                 description="Evolving LCS navigation policies in partially observable grids.")
     ap.add_argument("--version", action=_Version, help="print torchnav's version (from the package metadata) and exit")
     names = list(builtin_configs())
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("naive", help="evaluate the naive freespace planner pi_0")
     _add_map_args(p)
-    p.add_argument("--unknown-cost", type=float, default=None, metavar="K",
-                   help="plan with unknown cells costing K (> 0) instead of 1: the cautious planner, not pi_0 "
-                        "(replans every step, ~2 ms per robot-step)")
-    p.add_argument("--prior", default=None, metavar="RUN",
-                   help="the learned planner pi_L of a run trained with a [prior] table (e.g. runs/transfer): "
-                        "unknown cells priced by its network's predicted occupancy q, with the run's lam, price and "
-                        "trust rules ([prior])")
+    p.add_argument("--unknown-cost", type=float, default=None, metavar="K", help="plan with unknown cells costing K (> 0) "
+                   "instead of 1: the cautious planner, not pi_0 (replans every step, ~2 ms per robot-step)")
+    p.add_argument("--prior", default=None, metavar="RUN", help="the learned planner pi_L of a run trained with a [prior] "
+                   "table (e.g. runs/transfer): unknown cells priced by its network's predicted occupancy q, with the "
+                   "run's lam, price and trust rules ([prior])")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=cmd_naive)
 
@@ -499,15 +410,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="evaluate a fixed gene pool (file, 'naive', run folder or checkpoint) next to pi_0")
     p.add_argument("pool", help="a pool file, 'naive' (the 3 naive genes), a run folder (train or tune) or a checkpoint.pt")
     _add_map_args(p)
-    p.add_argument("--predicates", default=None,
-                   help="predicate preset for the built-in 'naive' pool (default paper; refused for a pool file or a run)")
-    p.add_argument("--fusion", choices=["max", "vote"], default=None,
-                   help="fusion rule (default: vote for pool files, the run's own rule for runs); max is refused for "
-                        "pools with keyed covering genes learned under vote (they would act exactly as pi_0)")
+    p.add_argument("--predicates", help="predicate preset for the built-in 'naive' pool (default paper; refused for a pool "
+                   "file or a run)")
+    p.add_argument("--fusion", choices=["max", "vote"], default=None, help="fusion rule (default: vote for pool files, "
+                   "the run's own rule for runs); max is refused for pools with keyed covering genes learned under "
+                   "vote (they would act exactly as pi_0)")
     p.add_argument("--heldout", action="store_true", help="for a run: evaluate on its held-out domains")
-    p.add_argument("--best", action="store_true",
-                   help="for a training run: its best frozen pools (lowest frozen training cost at an evaluation) "
-                        "instead of the last (refused for a pool file or 'naive')")
+    p.add_argument("--best", action="store_true", help="for a training run: its best frozen pools (lowest frozen training "
+                   "cost at an evaluation) instead of the last (refused for a pool file or 'naive')")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=cmd_eval)
 
@@ -521,22 +431,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train gene pools (TensorBoard events and checkpoints in runs/NAME/)")
     _add_run_args(p, f"a built-in run file by name ({', '.join(names)}; default paper, the paper's experiment) or the "
                   "path of a TOML run file", "learn.beta=2", "continue an existing run")
-    p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("tune", help="tune alpha by gradient on the true-map regret (DAgger); pools in runs/NAME/pool.pt")
     _add_run_args(p, f"a built-in run file by name (default tune; also {', '.join(n for n in names if n != 'tune')}) "
                   "or the path of a TOML run file (its [tune] table)", "tune.lr=0.1",
                   "continue an existing run after its last finished round")
-    p.set_defaults(func=cmd_run)
 
     sweeps = list(builtin_configs("sweep"))
     p = sub.add_parser("sweep", help="train a run file over settings and seeds on Ray Tune (the [sweep] extra); "
-                                     "a table over seeds")
-    p.add_argument("--config", default=None, metavar="NAME|FILE",
+                       "a table over seeds")
+    p.add_argument("--config", metavar="NAME|FILE",
                    help=f"a sweep file: a built-in one by name ({', '.join(sweeps)}; default sweep) or a path")
     p.add_argument("--name", default=None, help="sweep name, a folder inside --runs (default: the sweep file's name)")
     p.add_argument("--runs", default="runs", help="folder of runs (default runs/); each trial is runs/NAME/TRIAL/")
-    p.add_argument("--address", default=None, metavar="ADDR",
+    p.add_argument("--address", metavar="ADDR",
                    help="an existing Ray cluster: auto, or ray://HOST:PORT (default: start a local Ray on this machine)")
     p.add_argument("--cpus", type=int, default=None, help="CPUs of the local Ray (default: all cores)")
     p.add_argument("--resume", action="store_true", help="finish an interrupted sweep: only the trials not finished run")
@@ -554,11 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    """Parse ``argv``; options may follow positional arguments (``naive A.map --json B.map``).
-
-    argparse's intermixed parsing does not combine with subcommands, so the command picks its own
-    subparser, which then parses the rest intermixed.
-    """
+    """Parse ``argv``; options may follow positional arguments (``naive A.map --json B.map``): the command
+    picks its own subparser, which parses the rest intermixed (argparse's intermixed parsing has no subcommands)."""
     ap = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))

@@ -140,3 +140,15 @@ def test_every_file_of_a_run_follows_the_umask(tmp_path, umask):
     run = load_run(run_dir)
     assert run.gene_stats is not None and torch.equal(run.gene_stats.age, tr.gene_stats.age)
     assert int(run.gene_stats.age[run.pool.alive.nonzero(as_tuple=True)].max()) > 0
+    if umask == 0o022:  # and the TensorBoard genes text shows them too
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+        from torchnav.policy.genes import describe
+
+        ea = EventAccumulator(str(run_dir), size_guidance={"tensors": 0})
+        ea.Reload()
+        for p, spec in enumerate(cfg.pools):
+            (event,) = ea.Tensors(f"genes/{spec.name}/text_summary")
+            text = event.tensor_proto.string_val[0].decode()
+            assert text == "    " + describe(run.pool, tr.pset.names, k=10, p=p, age=run.gene_stats.age).replace("\n", "\n    ")
+            assert "age " in text

@@ -147,13 +147,13 @@ def test_errors_survive_pickling_whole():
 
 def test_too_few_cpus_and_a_second_driver_are_refused_before_any_trial(tmp_path, capsys):
     pytest.importorskip("ray", reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
-    from torchnav.cli import _sweep_lock
+    from torchnav.learn.runs import lock_run_dir
 
     f = write(tmp_path, 'base = "quick"\ncpus_per_trial = 3\n')
     runs = tmp_path / "runs"
     assert main(["sweep", "--config", str(f), "--runs", str(runs), "--cpus", "2"]) == 2
     assert "cpus_per_trial" in capsys.readouterr().err and not runs.exists()
-    held = _sweep_lock(runs / "sweep-tiny")  # as a running driver holds it
+    held = lock_run_dir(runs / "sweep-tiny", "sweep")  # as a running driver holds it
     try:
         assert main(["sweep", "--config", "sweep-tiny", "--runs", str(runs), "--cpus", "2"]) == 2
         assert "another torchnav sweep is running" in capsys.readouterr().err

@@ -311,5 +311,60 @@ def read_plan(sweep_dir: Path) -> dict:
         raise ConfigError("sweep", f"cannot read {f}: {e}") from None
 
 
-__all__ = ["ATTEMPT", "PLAN", "RESULTS", "TUNE_DIR", "clock", "import_ray", "read_attempt", "read_plan", "run_sweep",
-           "run_trial", "start_attempt", "sweep_records", "wall_times"]
+# ---------------------------------------------------------------------------------------------- driver
+def plan_sweep(spec, name: str | None = None, runs="runs", address: str | None = None, cpus: int | None = None,
+               resume: bool = False, overwrite: bool = False) -> tuple[dict, Path]:
+    """``(plan, sweep folder)`` of ``torchnav sweep``: the sweep file ``spec`` (:func:`torchnav.sweep.spec.load_sweep`)
+    named ``name`` (default: the file's name) inside the folder ``runs``. Writes nothing; raises ConfigError for
+    ``cpus`` beside a cluster ``address`` (it has its own), ``cpus < 1``, trials that need more CPUs than the
+    local Ray has, a bad name or folder (:func:`torchnav.learn.runs.check_run_dir`), a ``resume`` whose file
+    gives other trials than the folder's plan, and a missing ``[sweep]`` extra."""
+    from torchnav.files import check_out
+    from torchnav.learn.runs import check_run_dir, check_run_name
+
+    if address is not None and cpus is not None:
+        raise ConfigError("--cpus", "is for a local Ray; a cluster (--address) has its own CPUs")
+    if cpus is not None and cpus < 1:
+        raise ConfigError("--cpus", f"must be >= 1, got {cpus}")
+    if address is None and spec.cpus_per_trial > (cpus or os.cpu_count() or 1):
+        raise ConfigError("cpus_per_trial", f"is {spec.cpus_per_trial:g}, more than the local Ray's "
+                          f"{cpus or os.cpu_count()} CPUs (--cpus): no trial could start", str(spec.source))
+    name = check_run_name(name if name is not None else spec.name, "--name" if name else "name")
+    sweep_dir = check_out(Path(runs) / name, "--runs", folder=True)
+    check_run_dir(sweep_dir, resume, overwrite)
+    plan = spec.to_dict() | {"name": name}
+    if resume:
+        saved = read_plan(sweep_dir)
+        if [(t["name"], t["config"]) for t in saved["trials"]] != [(t["name"], t["config"]) for t in plan["trials"]]:
+            raise ConfigError("--resume", f"the sweep file gives other trials than the sweep in {sweep_dir} "
+                              "(resume needs the same sweep file and base config)")
+    import_ray()  # the missing extra is named before anything is written
+    return plan, sweep_dir
+
+
+def drive_sweep(plan: dict, sweep_dir: Path, address: str | None = None, cpus: int | None = None,
+                resume: bool = False, overwrite: bool = False, echo=print) -> list[dict]:
+    """Run the sweep ``plan`` (:func:`plan_sweep`) in ``sweep_dir``, locked while it runs (a second driver
+    raises ConfigError: :func:`torchnav.learn.runs.lock_run_dir`): the folder kept (``resume``), cleared
+    (``overwrite``) or made, the plan written to :data:`PLAN`, a line to ``echo``, the trials run
+    (:func:`run_sweep`), and the table written to :data:`RESULTS` ``.csv`` and ``.json``. Returns the trials'
+    records."""
+    from torchnav.files import atomic_write_text
+    from torchnav.learn.runs import lock_run_dir, prepare_run_dir
+    from torchnav.sweep.table import sweep_table, to_csv, to_json
+
+    with lock_run_dir(sweep_dir, "sweep"):
+        prepare_run_dir(sweep_dir, resume, overwrite)
+        atomic_write_json(plan, sweep_dir / PLAN)
+        where = address or f"a local Ray ({cpus or os.cpu_count()} CPUs)"
+        echo(f"sweep {plan['name']}: {len(plan['trials'])} trials on {where}, {plan['cpus_per_trial']:g} CPU(s) each; "
+             f"runs in {sweep_dir}/ (TensorBoard: tensorboard --logdir {sweep_dir})")
+        records = run_sweep(plan, sweep_dir, address=address, cpus=cpus, resume=resume, echo=echo)
+    table, _ = sweep_table(plan, records)
+    atomic_write_text(to_csv(table), sweep_dir / f"{RESULTS}.csv")
+    atomic_write_json(to_json(table, records, plan["name"]), sweep_dir / f"{RESULTS}.json")
+    return records
+
+
+__all__ = ["ATTEMPT", "PLAN", "RESULTS", "TUNE_DIR", "clock", "drive_sweep", "import_ray", "plan_sweep", "read_attempt",
+           "read_plan", "run_sweep", "run_trial", "start_attempt", "sweep_records", "wall_times"]

@@ -126,4 +126,18 @@ def to_json(table: list[dict], records: list[dict], name: str) -> dict:
     return _json_safe({"sweep": name, "rows": table, "trials": records})
 
 
-__all__ = ["T975", "format_table", "mean_ci", "rows", "t975", "to_csv", "to_json"]
+def sweep_table(plan: dict, records: list[dict]) -> tuple[list[dict], str]:
+    """``(table, text)`` of a sweep: :func:`rows` over the plan's settings and pools, and the
+    :func:`format_table` text titled with the settings, the seeds and how many trials finished
+    (``torchnav sweep`` prints it, with and without ``--report``)."""
+    settings = [(s["label"], s["values"]) for s in plan["settings"]]
+    pools = [p["name"] for p in plan["trials"][0]["config"]["pools"]]
+    table = rows(records, settings, pools)
+    done = sum(r["status"] == "finished" for r in records)
+    reps = len(plan["trials"]) // max(1, len(settings))
+    title = (f"sweep {plan['name']}: {len(settings)} setting(s) x {reps} seed(s), {done} of {len(records)} trials "
+             f"finished; final pools, mean and 95% interval over seeds")
+    return table, format_table(table, records, title)
+
+
+__all__ = ["T975", "format_table", "mean_ci", "rows", "sweep_table", "t975", "to_csv", "to_json"]
