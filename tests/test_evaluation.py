@@ -20,6 +20,7 @@ import json
 import math
 
 import pytest
+from hypothesis import assume, given, settings, strategies as st
 
 from torchnav.errors import ConfigError
 from torchnav.evaluation import (
@@ -146,3 +147,53 @@ def test_a_pool_file_with_several_pools_names_each(tmp_path):
     ev = evaluate(tmp_path / "two.pt", [CORRIDOR], name="two.pt", baseline=True)
     assert [e.name for e in ev] == ["two.pt[0]", "two.pt[1]", "naive"]
     assert ev[0].records[0].cost == ev[1].records[0].cost == ev[2].records[0].cost == 1.0
+
+
+@st.composite
+def small_maps(draw):
+    """2-4 random connected maps of up to 7 x 7 cells (start and goal distinct free cells), any heading."""
+    import numpy as np
+
+    from torchnav.errors import MapFormatError
+    from torchnav.world.domain import make_domain
+
+    maps = []
+    for i in range(draw(st.integers(2, 4))):
+        H, W = draw(st.integers(1, 7)), draw(st.integers(2, 7))
+        occ = np.array(draw(st.lists(st.booleans(), min_size=H * W, max_size=H * W)), dtype=bool).reshape(H, W)
+        cells = draw(st.lists(st.tuples(st.integers(0, H - 1), st.integers(0, W - 1)), min_size=2, max_size=2,
+                              unique=True))
+        for r, c in cells:
+            occ[r, c] = False
+        try:
+            maps.append(make_domain(occ, cells[0], cells[1], name=f"m{i}", start_heading=draw(st.integers(0, 3))))
+        except MapFormatError:  # start and goal not connected
+            assume(False)
+    return maps
+
+
+@settings(max_examples=25, deadline=None)
+@given(small_maps(), st.sampled_from([1, 2, 5]), st.sampled_from([1.0, 1.5, 10.0]))
+def test_records_agree_with_their_definitions_on_random_maps(maps, radius, cap_factor):
+    """On any maps: C = |p| / |p*|; an arrival never beats |p*| nor passes the cap, a failure's length is the
+    cap; the naive pool is pi_0 record by record; maps one at a time give the batch's records."""
+    import torchnav.evaluation as ev
+
+    env = EnvConfig(radius=radius, cap_factor=cap_factor)
+    (pi0,) = evaluate("naive", maps, env=env)
+    for r in pi0.records:
+        cap = math.ceil(cap_factor * r.pstar)
+        assert r.pstar >= 1 and r.cost == r.length / r.pstar
+        assert (r.pstar <= r.length <= cap) if r.success else r.length == cap
+    assert pi0.summary["success_rate"] == sum(r.success for r in pi0.records) / len(maps)
+    pool, pset = naive_gene_pool(maps, radius=radius)
+    (pooled,) = evaluate(pool, maps, env=env, predicates=pset)
+    assert [(r.name, r.length, r.success, r.deviations) for r in pooled.records] == \
+        [(r.name, r.length, r.success, 0) for r in pi0.records]
+    one_by_one = [evaluate("naive", [m], env=env)[0].records[0] for m in maps]
+    assert tuple(one_by_one) == pi0.records
+    old, ev.MAPS_PER_BATCH = ev.MAPS_PER_BATCH, 1
+    try:
+        assert evaluate("naive", iter(maps), env=env)[0].records == pi0.records
+    finally:
+        ev.MAPS_PER_BATCH = old
