@@ -30,6 +30,22 @@ def pytest_addoption(parser):
 #: collected file stops the run (a renamed test cannot leave the slow tier unnoticed). The files of the
 #: Ray sweeps, the benchmark scripts and the executed notebooks mark their own tests.
 SLOW = {
+    # the long pinned histories (about 1-2 min each on 2 cores); single-counterfactual and
+    # single-sequential stay in the fast tier
+    "tests/learn/test_pinned.py": ("test_history_is_bit_identical_to_the_pinned_one[paper]",
+                                   "test_history_is_bit_identical_to_the_pinned_one[paper-as-written]",
+                                   "test_history_is_bit_identical_to_the_pinned_one[quick]",
+                                   "test_history_is_bit_identical_to_the_pinned_one[single]"),
+    # long trainings (the fast tier keeps resume without the covering learner, and elitism without it)
+    "tests/learn/test_train.py": ("test_resume_equals_uninterrupted[True]",
+                                  "test_an_elitist_run_sends_a_pool_that_got_worse_back_to_its_best[True]",
+                                  "test_tensorboard_events_are_written_and_readable"),
+    # CLI trainings watched through a pseudo-terminal
+    "tests/test_cli.py": ("test_progress_fits_the_terminal_and_gives_an_eta",),
+    # many long guarded episodes (hypothesis examples of whole rollouts)
+    "tests/policy/test_guard.py": ("test_random_pools_arrive_guarded_within_the_bound",
+                                   "test_a_looping_pool_arrives_on_a_floor_edited_on_pi0s_path"),
+    "tests/policy/test_prior.py": ("test_planner_arrives_wherever_pi0_does_with_any_weights",),
 }
 
 

@@ -1,5 +1,5 @@
 """Every benchmark script runs at a tiny size and prints one JSON object (the numbers themselves are
-measured by running the scripts at their defaults, see the README)."""
+measured by running the scripts at their defaults, see the README). The scripts' runs are the slow tier."""
 
 from __future__ import annotations
 
@@ -57,6 +57,7 @@ def test_every_benchmark_is_listed():
     assert sorted(TINY) == sorted(p.name for p in (REPO / "benchmarks").glob("*.py"))
 
 
+@pytest.mark.slow  # 0.5-3 min each on 2 cores
 @pytest.mark.parametrize("script", sorted(TINY))
 def test_benchmark_runs_and_prints_json(script, tmp_path):
     if TINY[script] is not None:

@@ -50,6 +50,7 @@ def _library(torch_first: bool) -> list[str]:
     return [sys.executable, "-c", code]
 
 
+@pytest.mark.slow  # the README's training, in full
 def test_the_readme_snippet_runs_in_a_fresh_interpreter():
     p = subprocess.run([sys.executable, "-c", readme_snippet()], cwd=REPO, env=ENV, capture_output=True, text=True,
                        timeout=600)
@@ -65,6 +66,7 @@ def cli_seconds(tmp_path_factory) -> float:
     return min(_cpu(cli) for _ in range(2))
 
 
+@pytest.mark.slow  # six short trainings in fresh interpreters
 @pytest.mark.parametrize("torch_first", [False, True], ids=["torchnav-first", "torch-first"])
 def test_library_training_is_as_fast_as_the_cli(torch_first, cli_seconds):
     t_lib = min(_cpu(_library(torch_first)) for _ in range(2))
