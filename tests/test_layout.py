@@ -179,7 +179,6 @@ NOT_YET_FINDABLE = {
     "torchnav.policy.rollout": "tests/policy/test_conditions.py, tests/policy/test_guard.py, tests/world/test_padding.py",
     "torchnav.report.figures": "tests/envs/test_registration.py, tests/test_cli.py (render)",
     "torchnav.report.render": "tests/test_cli.py (torchnav render)",
-    "torchnav.world.domain": "tests/world/test_maps.py, tests/world/test_env.py",
     "torchnav.world.kernels": "tests/world/test_planning.py (against tests/world/reference.py)",
     "torchnav.world.sets": "tests/learn/test_config.py, tests/test_evaluation.py",
 }
