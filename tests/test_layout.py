@@ -176,7 +176,6 @@ NOT_YET_FINDABLE = {
     "torchnav.learn.prior": "tests/learn/test_prior_train.py",
     "torchnav.policy.observation": "tests/policy/test_predicates.py, tests/policy/test_prior.py, tests/world/test_padding.py",
     "torchnav.policy.predicate_kernels": "tests/policy/test_predicates.py (the families against plain references)",
-    "torchnav.policy.rollout": "tests/policy/test_conditions.py, tests/policy/test_guard.py, tests/world/test_padding.py",
     "torchnav.report.figures": "tests/envs/test_registration.py, tests/test_cli.py (render)",
     "torchnav.report.render": "tests/test_cli.py (torchnav render)",
     "torchnav.world.kernels": "tests/world/test_planning.py (against tests/world/reference.py)",
