@@ -197,3 +197,19 @@ def test_records_agree_with_their_definitions_on_random_maps(maps, radius, cap_f
         assert evaluate("naive", iter(maps), env=env)[0].records == pi0.records
     finally:
         ev.MAPS_PER_BATCH = old
+
+
+def test_a_pool_of_a_learned_preset_is_rebuilt_with_its_families_settings():
+    """A pool made over the ``transfer`` preset with its own prior settings (``lam``, ``refresh``) is
+    evaluated on the predicate set those settings make, not on the preset's defaults (whose spec would
+    not match)."""
+    from torchnav.evaluation import pool_predicates
+    from torchnav.policy.genes import naive_pool
+    from torchnav.policy.predicates import predicate_set
+
+    pset = predicate_set("transfer", 24, 24, radius=5, settings={"prior": {"lam": 3.0, "refresh": 4}})
+    pool = naive_pool(pset)
+    again = pool_predicates(pool, "p.pt")
+    assert again.spec() == pset.spec()
+    prior = [f for f in again.spec()["families"] if f["family"] == "prior"][0]
+    assert prior["lam"] == 3.0 and prior["refresh"] == 4

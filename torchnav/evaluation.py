@@ -180,10 +180,11 @@ def as_json(evaluations: Sequence[Evaluation]) -> dict:
 def pool_predicates(pool, source: str = "pool"):
     """The predicate set ``pool`` was made for (its ``spec``: preset, ``H x W``, radius); a set that does
     not match the spec raises ConfigError naming ``source``."""
-    from torchnav.policy.predicates import predicate_set
+    from torchnav.policy.predicates import family_settings, predicate_set
 
     spec = pool.spec
-    pset = predicate_set(spec.get("preset") or "paper", int(spec["H"]), int(spec["W"]), radius=spec["radius"])
+    pset = predicate_set(spec.get("preset") or "paper", int(spec["H"]), int(spec["W"]), radius=spec["radius"],
+                         settings=family_settings(spec))
     pset.check_spec(spec, source=source)
     return pset
 
