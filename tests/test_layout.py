@@ -174,7 +174,6 @@ NOT_YET_FINDABLE = {
     "torchnav.envs.nav": "tests/envs/test_gym.py",
     "torchnav.envs.vector": "tests/envs/test_gym.py, tests/baselines/test_baselines.py",
     "torchnav.learn.prior": "tests/learn/test_prior_train.py",
-    "torchnav.policy.observation": "tests/policy/test_predicates.py, tests/policy/test_prior.py, tests/world/test_padding.py",
     "torchnav.policy.predicate_kernels": "tests/policy/test_predicates.py (the families against plain references)",
     "torchnav.report.figures": "tests/envs/test_registration.py, tests/test_cli.py (render)",
     "torchnav.report.render": "tests/test_cli.py (torchnav render)",
