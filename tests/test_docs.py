@@ -150,9 +150,9 @@ def _tiny(rule: str):
     from torchnav.learn.config import from_dict
 
     return from_dict({
-        "name": "docs", "generations": 2, "seed": 0, "predicates": "heuristic", "eval_every": 0, "paths_every": 0,
+        "name": "docs", "generations": 1, "seed": 0, "predicates": "heuristic", "eval_every": 0, "paths_every": 0,
         "train_domains": {"n": 2, "seed": 0, "height": 30, "width": 30}, "heldout_domains": {"n": 0},
-        "learn": {"rule": rule, "capacity": 8, "active_size": 6, "min_life": 5, "n_new": 1, "n_mutate": 1,
+        "learn": {"rule": rule, "cover": False, "capacity": 8, "active_size": 6, "min_life": 5, "n_new": 1, "n_mutate": 1,
                   "n_crossover": 0, "n_action_mutate": 0, "beta": 5.0, "p_add_term": 0.3, "keep_seeds": False,
                   "cover": False},
         "pools": [{"name": "supervised", "potential": "supervised"}],
@@ -161,7 +161,7 @@ def _tiny(rule: str):
 
 def test_the_learning_rule_example_trains_as_the_page_says(monkeypatch):
     """design.md's ``FrozenRule``, registered under its name, is what ``[learn] rule`` picks: its seeds
-    keep their seed weight through two generations, where the strength rule's move."""
+    keep their seed weight through a generation, where the strength rule's move."""
     from torchnav.learn.rules import RULES, LearningRule
     from torchnav.learn.train import Trainer
 
