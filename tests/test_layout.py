@@ -175,7 +175,6 @@ NOT_YET_FINDABLE = {
     "torchnav.envs.vector": "tests/envs/test_gym.py, tests/baselines/test_baselines.py",
     "torchnav.learn.prior": "tests/learn/test_prior_train.py",
     "torchnav.policy.predicate_kernels": "tests/policy/test_predicates.py (the families against plain references)",
-    "torchnav.report.figures": "tests/envs/test_registration.py, tests/test_cli.py (render)",
     "torchnav.report.render": "tests/test_cli.py (torchnav render)",
     "torchnav.world.kernels": "tests/world/test_planning.py (against tests/world/reference.py)",
     "torchnav.world.sets": "tests/learn/test_config.py, tests/test_evaluation.py",
