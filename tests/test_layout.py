@@ -177,7 +177,6 @@ NOT_YET_FINDABLE = {
     "torchnav.policy.predicate_kernels": "tests/policy/test_predicates.py (the families against plain references)",
     "torchnav.report.render": "tests/test_cli.py (torchnav render)",
     "torchnav.world.kernels": "tests/world/test_planning.py (against tests/world/reference.py)",
-    "torchnav.world.sets": "tests/learn/test_config.py, tests/test_evaluation.py",
 }
 
 
