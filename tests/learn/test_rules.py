@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from torchnav.errors import ConfigError
-from torchnav.learn.config import LearnConfig, from_dict, to_dict
+from torchnav.learn.config import LearnConfig, PoolSpec, from_dict, to_dict
 from torchnav.learn.rules import RULES, LearningRule, StrengthRule, make_rule
 from torchnav.learn.state import STAT_DTYPES, GeneStats, LearnerState, upgrade_checkpoint_v2
 from torchnav.learn.train import Trainer
@@ -137,7 +137,8 @@ def test_a_new_rule_is_a_class_and_a_registry_entry(monkeypatch):
     with pytest.raises(ConfigError, match="learn.rule.*must be one of"):
         LearnConfig(rule="frozen")
     monkeypatch.setitem(RULES, "frozen", FrozenRule)
-    cfg = tiny(generations=2)
+    one = (PoolSpec("supervised", "supervised"),)
+    cfg = replace(tiny(generations=1, pools=one), eval_every=0, paths_every=0)
     cfg = from_dict(to_dict(cfg) | {"learn": to_dict(cfg)["learn"] | {"rule": "frozen"}})
     tr = Trainer(cfg, None, log=False)
     assert isinstance(tr.rule, FrozenRule)
@@ -146,7 +147,7 @@ def test_a_new_rule_is_a_class_and_a_registry_entry(monkeypatch):
     assert seeds.all()
     assert torch.all(tr.pool.weight[:, :3] == cfg.learn.w_seed)
     assert torch.equal(tr.gene_stats.strength[:, :3], tr.pool.weight[:, :3])
-    moved = Trainer(tiny(generations=2), None, log=False)
+    moved = Trainer(replace(cfg, learn=replace(cfg.learn, rule="strength")), None, log=False)
     moved.train()
     assert not torch.all(moved.pool.weight[:, :3] == cfg.learn.w_seed)
 
