@@ -36,12 +36,18 @@ SLOW = {
                                    "test_history_is_bit_identical_to_the_pinned_one[paper-as-written]",
                                    "test_history_is_bit_identical_to_the_pinned_one[quick]",
                                    "test_history_is_bit_identical_to_the_pinned_one[single]"),
-    # long trainings (the fast tier keeps resume without the covering learner, and elitism without it)
+    # long trainings (the fast tier keeps resume without the covering learner)
     "tests/learn/test_train.py": ("test_resume_equals_uninterrupted[True]",
-                                  "test_an_elitist_run_sends_a_pool_that_got_worse_back_to_its_best[True]",
+                                  "test_an_elitist_run_sends_a_pool_that_got_worse_back_to_its_best",
                                   "test_tensorboard_events_are_written_and_readable"),
-    # CLI trainings watched through a pseudo-terminal
-    "tests/test_cli.py": ("test_progress_fits_the_terminal_and_gives_an_eta",),
+    "tests/learn/test_prior_train.py": ("test_learning_episodes_run_the_guarded_policy_when_asked",),
+    "tests/baselines/test_baselines.py": ("test_dagger_learns_to_imitate_on_tiny_maps",),
+    # CLI trainings: watched through a pseudo-terminal, and a transfer run with its prior
+    "tests/test_cli.py": ("test_progress_fits_the_terminal_and_gives_an_eta",
+                          "test_transfer_run_trains_its_prior_and_eval_shows_the_learned_planner"),
+    # five fresh interpreters importing torch, gymnasium and torchnav in every order (the fast tier
+    # keeps the one that torchnav alone does not import gymnasium)
+    "tests/envs/test_registration.py": ("test_the_ids_are_registered_in_every_import_order",),
     # many long guarded episodes (hypothesis examples of whole rollouts)
     "tests/policy/test_guard.py": ("test_random_pools_arrive_guarded_within_the_bound",
                                    "test_a_looping_pool_arrives_on_a_floor_edited_on_pi0s_path"),
