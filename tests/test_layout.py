@@ -167,17 +167,7 @@ def _untested(root: Path = REPO) -> dict[str, str]:
 #: modules whose tests live under other names and whose docstrings do not name them yet (each listed
 #: with where its tests are today): the list only shrinks (the test below fails for a listed module
 #: that has become findable)
-NOT_YET_FINDABLE = {
-    "torchnav.envs": "tests/envs/test_registration.py, tests/envs/test_gym.py",
-    "torchnav.envs.common": "tests/envs/test_gym.py (through torchnav.envs)",
-    "torchnav.envs.core": "tests/envs/test_gym.py (through torchnav.envs)",
-    "torchnav.envs.nav": "tests/envs/test_gym.py",
-    "torchnav.envs.vector": "tests/envs/test_gym.py, tests/baselines/test_baselines.py",
-    "torchnav.learn.prior": "tests/learn/test_prior_train.py",
-    "torchnav.policy.predicate_kernels": "tests/policy/test_predicates.py (the families against plain references)",
-    "torchnav.report.render": "tests/test_cli.py (torchnav render)",
-    "torchnav.world.kernels": "tests/world/test_planning.py (against tests/world/reference.py)",
-}
+NOT_YET_FINDABLE: dict[str, str] = {}
 
 
 def test_every_module_has_a_test_file_of_its_name_or_names_where_it_is_tested():

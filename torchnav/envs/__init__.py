@@ -14,6 +14,8 @@ torchnav, so ``gymnasium.make("torchnav/Office-v0")`` works after ``import torch
 ``gymnasium.make_vec("torchnav/Office-v0", num_envs=64)`` gives the native vector environment, and
 ``gymnasium.make("torchnav:torchnav/Office-v0")`` imports torchnav itself. (gymnasium >= 1.0 reads no
 ``gymnasium.envs`` entry points, so a ``pyproject.toml`` entry point would register nothing.)
+
+Tested in tests/envs/test_registration.py and tests/envs/test_gym.py.
 """
 
 from __future__ import annotations

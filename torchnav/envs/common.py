@@ -3,6 +3,8 @@
 section of :mod:`torchnav.envs.nav`) and the batched core behind them (:func:`make_batch`, a
 :class:`~torchnav.envs.core.NavBatch`). :class:`~torchnav.envs.nav.NavEnv` and
 :class:`~torchnav.envs.vector.NavVectorEnv` take the same options. Tested in ``tests/envs/``.
+
+Tested in tests/envs/test_gym.py (through the two envs).
 """
 
 from __future__ import annotations

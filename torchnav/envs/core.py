@@ -4,6 +4,8 @@ domains, every robot restartable on its own domain, stepped as one batch by the 
 (:class:`torchnav.world.planning.MemoryField`).
 
 Shapes use the package glossary; ``k = 2w + 1`` is the side of the egocentric window.
+
+Tested in tests/envs/test_gym.py (through the two envs).
 """
 
 from __future__ import annotations

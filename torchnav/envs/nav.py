@@ -33,6 +33,8 @@ Termination
 Rendering
     ``render_mode="rgb_array"``: the true map, the cells never seen shaded, and the path so far (the
     drawing of ``torchnav render``). ``"human"``: the same in a matplotlib window (needs a display).
+
+Tested in tests/envs/test_gym.py.
 """
 
 from __future__ import annotations

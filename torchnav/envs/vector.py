@@ -9,6 +9,8 @@ environment's generator), with reward 0 and neither flag set, and ignores that r
 ``autoreset_mode=AutoresetMode.SAME_STEP`` restarts a robot in the step that ends its episode instead
 and puts the last observation and info in ``infos["final_obs"]`` / ``infos["final_info"]`` (the
 convention of stable-baselines3 and other libraries).
+
+Tested in tests/envs/test_gym.py and tests/baselines/test_baselines.py.
 """
 
 from __future__ import annotations

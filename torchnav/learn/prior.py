@@ -8,6 +8,8 @@ network also sees the memories its own planner makes: the DAgger idea for a prio
 
 :func:`train_prior` is the whole recipe; :func:`collect_snapshots` and :func:`fit_prior` are its two
 steps, each callable on its own from a notebook.
+
+Tested in tests/learn/test_prior_train.py.
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ after at most ``max_cells`` filled cells. Scratch: a visit-stamp array of ``H * 
 visited in the current fill when its stamp equals the fill's stamp, so nothing is cleared between
 fills) and a queue of ``max_cells + 1`` int32 cells with their int32 fill distances. The batched
 kernel splits robots into ``C`` chunks, one row of scratch each, allocated once by the caller.
+
+Tested in tests/policy/test_predicates.py (the families against plain references).
 """
 
 from __future__ import annotations

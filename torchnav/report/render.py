@@ -7,6 +7,8 @@ own axes (``fig, ax = plt.subplots(); draw_domain(ax, ...)``) or show a returned
 
 Paths are ``[T, 3] int`` arrays of ``(row, col, heading)``, as :func:`torchnav.world.planning.naive_rollout`
 records them (one column of its ``[T + 1, B, 3]`` trajectory).
+
+Tested in tests/test_cli.py (``torchnav render``) and tests/report/test_figures.py.
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ free (else the state itself), left ``(r, c, (h + 3) % 4)``, right ``(r, c, (h + 
 actions to reach *any* state on the goal cell; states on occupied cells have distance ``INF``.
 
 Arrays: ``occ [H, W] uint8`` (nonzero = occupied), ``dist [H, W, 4] int32``.
+
+Tested in tests/world/test_planning.py (against tests/world/reference.py).
 """
 
 from __future__ import annotations
