@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("ray", reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
+pytest.importorskip("ray.tune", exc_type=ImportError, reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
 
 from conftest import REPO  # noqa: E402
 from torchnav.learn.config import from_dict  # noqa: E402

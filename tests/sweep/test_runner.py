@@ -66,7 +66,7 @@ def _tiny_plan(tmp_path, small: bool = False) -> dict:
 def test_a_retried_trial_reports_all_its_attempts_time_and_its_last(tmp_path, monkeypatch):
     """run_trial in this process (Tune's report recorded): a first attempt killed after 5 s of recorded
     generations, then the retry that finishes it; wall_s is both, wall_s_last the retry's own."""
-    pytest.importorskip("ray", reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
+    pytest.importorskip("ray.tune", exc_type=ImportError, reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
     from ray import tune
 
     from torchnav.sweep.runner import run_trial

@@ -146,7 +146,7 @@ def test_errors_survive_pickling_whole():
 
 
 def test_too_few_cpus_and_a_second_driver_are_refused_before_any_trial(tmp_path, capsys):
-    pytest.importorskip("ray", reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
+    pytest.importorskip("ray.tune", exc_type=ImportError, reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
     from torchnav.learn.runs import lock_run_dir
 
     f = write(tmp_path, 'base = "quick"\ncpus_per_trial = 3\n')
