@@ -163,8 +163,9 @@ def small_maps(draw):
         occ = np.array(draw(st.lists(st.booleans(), min_size=H * W, max_size=H * W)), dtype=bool).reshape(H, W)
         cells = draw(st.lists(st.tuples(st.integers(0, H - 1), st.integers(0, W - 1)), min_size=2, max_size=2,
                               unique=True))
-        for r, c in cells:
-            occ[r, c] = False
+        (r0, c0), (r1, c1) = cells
+        occ[r0, min(c0, c1) : max(c0, c1) + 1] = False  # an L-shaped corridor joins start and goal, so that
+        occ[min(r0, r1) : max(r0, r1) + 1, c1] = False  # hypothesis need not filter out unconnected maps
         try:
             maps.append(make_domain(occ, cells[0], cells[1], name=f"m{i}", start_heading=draw(st.integers(0, 3))))
         except MapFormatError:  # start and goal not connected
