@@ -108,10 +108,6 @@ class GeneStats:
             out[name] = torch.where(slots.to(t.device), new, t)
         return replace(self, **out)
 
-    def with_dense(self, **parts: torch.Tensor) -> "GeneStats":
-        """Statistics whose dense slots of the named fields are ``parts[name] [P, G]``."""
-        return replace(self, **{k: torch.cat([v.to(getattr(self, k).dtype), self.keyed(k)], 1) for k, v in parts.items()})
-
     def with_keyed(self, **parts: torch.Tensor) -> "GeneStats":
         """Statistics whose keyed slots of the named fields are ``parts[name] [P, K]``."""
         return replace(self, **{k: torch.cat([self.dense(k), v.to(getattr(self, k).dtype)], 1) for k, v in parts.items()})
