@@ -18,6 +18,13 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED_MAPS = REPO.parent / "shared" / "maps"
 
 
+def require_ray_tune() -> None:
+    """Skip the calling test (or module) unless Ray Tune imports: the ``[sweep]`` extra. ``ray`` alone is
+    not enough (evotorch, in ``[dev]``, installs it without ``ray.tune``'s dependencies)."""
+    pytest.importorskip("ray.tune", exc_type=ImportError,
+                        reason='the [sweep] extra (Ray Tune) is not installed: pip install -e ".[sweep]"')
+
+
 def pytest_addoption(parser):
     parser.addoption("--device", default="cpu",
                      help="where the device tests run (the tests that take the `device` fixture, such as the pinned "

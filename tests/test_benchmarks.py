@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from conftest import REPO
+from conftest import REPO, require_ray_tune
 
 TINY = {
     "naive_throughput.py": ["--sizes", "3", "--ref-domains", "2", "--repeats", "1"],
@@ -33,7 +33,7 @@ TINY = {
 
 
 def _one_trial_sweep(tmp_path) -> list[str]:
-    pytest.importorskip("ray.tune", exc_type=ImportError, reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
+    require_ray_tune()
     f = tmp_path / "one.toml"
     f.write_text('base = "quick"\nset = ["generations=1", "train_domains.n=1", "heldout_domains.n=0", "eval_every=0", '
                  '"frozen_every=0", "paths_every=0", "train_domains.height=30", "train_domains.width=30"]\n')

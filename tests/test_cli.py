@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from conftest import REPO, SHARED_MAPS
+from conftest import REPO, SHARED_MAPS, require_ray_tune
 
 ENV = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
 
@@ -589,7 +589,7 @@ def test_sweep_drives_its_trials_in_a_locked_folder_and_writes_the_table(tmp_pat
     """``torchnav sweep`` without Ray running anything (its run_sweep replaced): the plan is written first, the
     trials run while the folder is locked (a second driver is refused), the table is written as CSV and
     JSON and printed, and a trial that failed makes the exit status 1."""
-    pytest.importorskip("ray.tune", exc_type=ImportError, reason="the [sweep] extra (Ray Tune) is not installed")
+    require_ray_tune()
     from torchnav.errors import ConfigError
     from torchnav.learn.runs import lock_run_dir
     from torchnav.sweep import runner

@@ -17,9 +17,10 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("ray.tune", exc_type=ImportError, reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
+from conftest import REPO, require_ray_tune
 
-from conftest import REPO  # noqa: E402
+require_ray_tune()
+
 from torchnav.learn.config import from_dict  # noqa: E402
 from torchnav.learn.train import Trainer  # noqa: E402
 from torchnav.world.metrics import summarize  # noqa: E402

@@ -17,7 +17,7 @@ from torchnav.sweep.runner import (ATTEMPT, _records, clock, read_attempt, read_
                                    wall_times)
 from torchnav.sweep.spec import load_sweep
 
-from conftest import REPO
+from conftest import REPO, require_ray_tune
 
 CONFIGS = REPO / "torchnav" / "configs"
 
@@ -66,7 +66,7 @@ def _tiny_plan(tmp_path, small: bool = False) -> dict:
 def test_a_retried_trial_reports_all_its_attempts_time_and_its_last(tmp_path, monkeypatch):
     """run_trial in this process (Tune's report recorded): a first attempt killed after 5 s of recorded
     generations, then the retry that finishes it; wall_s is both, wall_s_last the retry's own."""
-    pytest.importorskip("ray.tune", exc_type=ImportError, reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
+    require_ray_tune()
     from ray import tune
 
     from torchnav.sweep.runner import run_trial

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from conftest import REPO
+from conftest import REPO, require_ray_tune
 from torchnav.cli import main
 from torchnav.errors import ConfigError
 from torchnav.learn.config import from_dict, load_config
@@ -146,7 +146,7 @@ def test_errors_survive_pickling_whole():
 
 
 def test_too_few_cpus_and_a_second_driver_are_refused_before_any_trial(tmp_path, capsys):
-    pytest.importorskip("ray.tune", exc_type=ImportError, reason="the [sweep] extra (Ray Tune) is not installed: pip install -e \".[sweep]\"")
+    require_ray_tune()
     from torchnav.learn.runs import lock_run_dir
 
     f = write(tmp_path, 'base = "quick"\ncpus_per_trial = 3\n')
