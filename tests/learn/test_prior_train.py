@@ -114,19 +114,52 @@ def test_train_prior_is_deterministic_and_learns():
 
 
 def test_fit_prior_uses_only_the_given_floors_labels():
-    """The loss only reads the snapshots' own world: changing a cell that no snapshot holds unknown, or
-    a floor outside the data, changes nothing."""
-    doms = office(2, seed=0, **SMALL)
-    data = collect_snapshots(make_world(doms, EnvConfig()), every=5)
-    cfg = tiny_prior()
-    torch.manual_seed(0)
+    """The loss reads a snapshot's world only where that snapshot holds the cell unknown inside its
+    domain. Two identical networks (same initial weights, same shuffling seed) train bitwise the same on
+    a world whose true map differs from the snapshots' own in every cell that no snapshot holds unknown
+    (the cells each robot's every snapshot knows, seen or padding, inverted, and a floor of the world
+    that no snapshot belongs to inverted whole); one changed cell that a snapshot holds unknown (a
+    label) trains a different network."""
+    from torchnav.learn.prior import Snapshots
     from torchnav.policy.occupancy import OccupancyPrior
 
-    m1, m2 = OccupancyPrior(4), OccupancyPrior(4)
-    m2.load_state_dict(m1.state_dict())
-    fit_prior(m1, [data], 1, 8, cfg.lr, torch.Generator().manual_seed(0))
-    fit_prior(m2, [data], 1, 8, cfg.lr, torch.Generator().manual_seed(0))
-    assert _same_weights(m1.state_dict(), m2.state_dict())
+    doms = office(2, seed=0, **SMALL) + office(1, seed=0, height=30, width=36, start=2)  # robot 2 padded
+    world = make_world(doms + office(1, seed=0, start=3, **SMALL), EnvConfig())
+    full = collect_snapshots(world, every=5)
+    # each robot's later half only (a bigger set of cells known in all of them); robot 3: none at all
+    keep = torch.zeros(len(full), dtype=torch.bool)
+    for r in range(3):
+        idx = (full.robot == r).nonzero()[:, 0]
+        keep[idx[len(idx) // 2:]] = True
+    mem, robot = full.memory[keep], full.robot[keep]
+    assert set(robot.tolist()) == {0, 1, 2}
+    known = torch.stack([(mem[robot == r] != 0).all(0) if r < 3 else torch.ones_like(mem[0], dtype=torch.bool)
+                         for r in range(world.batch_size)])  # [D, H, W] no snapshot of robot r holds it unknown
+    inside = ~world.outside()
+    for r in range(3):  # seen cells of each domain's own grid change, not only padding
+        assert int((known[r] & inside[r]).sum()) > 100 and bool((~known[r] & inside[r]).any())
+    assert bool((known[2] & ~inside[2]).any())
+    unlabelled = world.occupied.clone()
+    unlabelled[known] = ~unlabelled[known]
+    labelled = world.occupied.clone()
+    r, c = ((mem[robot == 0][-1] == 0) & inside[0]).nonzero()[0].tolist()  # unknown in robot 0's last snapshot
+    labelled[0, r, c] = ~labelled[0, r, c]
+
+    init = OccupancyPrior(4)
+    init.reset_parameters(torch.Generator().manual_seed(0))
+    lr = tiny_prior().lr
+
+    def trained(occupied: torch.Tensor) -> dict:
+        m = OccupancyPrior(4)
+        m.load_state_dict(init.state_dict())
+        w = dataclasses.replace(world, occupied=occupied)  # Snapshots.batch reads occupied, goal and size
+        fit_prior(m, [Snapshots(memory=mem, robot=robot, world=w)], 1, 8, lr, torch.Generator().manual_seed(0))
+        return m.state_dict()
+
+    base = trained(world.occupied)
+    assert not _same_weights(base, init.state_dict())
+    assert _same_weights(trained(unlabelled), base)
+    assert not _same_weights(trained(labelled), base)
 
 
 # ------------------------------------------------------------------------------ runs that carry it
@@ -170,23 +203,53 @@ def test_prior_load_from_a_run_without_one_is_refused(tmp_path):
 
 @pytest.mark.parametrize("trust", ["always", "skill"])
 def test_an_unseen_change_of_the_floor_changes_nothing(trust):
-    """Nothing from the true map reaches pi_L at evaluation: cells the robot never saw can be changed
-    (here: every unseen free cell made occupied, where the goal stays reachable) and the path is the
-    same; with ``trust="skill"`` the trust too (it scores the prior on revealed cells only)."""
-    model = train_prior(tiny_prior())
-    d = office(1, seed=1, **SMALL)[0]
-    world = make_world([d], EnvConfig())
-    st1: dict = {}
-    state, traj = prior_rollout(world, model, lam=10.0, refresh=4, record=True, trust=trust, stats=st1)
-    unseen = (state.memory[0] == 0).numpy()
+    """Nothing from the true map reaches pi_L at evaluation: after an episode on a full-size office floor,
+    every cell the robot never saw (unknown in its final memory) inverted, free <-> occupied, gives the
+    same path, the same trust and, with ``trust="skill"``, the same skill. The shipped settings: the
+    transfer run's network (its ``[prior]`` channels, dilations, lines) and planner (lam, refresh,
+    price "excess"); the weights are random from a fixed generator, as the invariance holds for any
+    weights (generator 2: with ``trust="always"`` its prior moves pi_L off pi_0's action, asserted; with
+    ``trust="skill"`` its negative skill drops the trust to 0 after the first scored refresh, so that
+    case checks the trust and skill bookkeeping more than the priced search).
+
+    The inverted floor is a valid domain: the robot's path lies on cells it saw free, which the
+    inversion keeps, so start and goal stay connected whenever the first episode reached the goal
+    (asserted). The world's step cap, ``ceil(cap_factor * |p*|)``, does come from the true map (the
+    inversion can open shortcuts and shorten ``|p*|``), so both episodes must end at the goal before
+    their caps (asserted) for the paths to be comparable."""
+    from torchnav.policy.occupancy import OccupancyPrior
+
+    cfg = load_config(REPO / "configs" / "transfer.toml").prior
+    assert (cfg.channels, tuple(cfg.dilations), cfg.lines, cfg.lam, cfg.refresh, cfg.price) == (
+        24, (1, 2, 4, 8), False, 10.0, 8, "excess")
+    model = OccupancyPrior(cfg.channels, cfg.dilations, cfg.lines)
+    model.reset_parameters(torch.Generator().manual_seed(2))
+    model.eval()
+    d = office(1, seed=1)[0]  # 100 x 100
+
+    def run(dom):
+        world = make_world([dom], EnvConfig())
+        stats: dict = {}
+        state, traj = prior_rollout(world, model, lam=cfg.lam, refresh=cfg.refresh, record=True, price=cfg.price,
+                                    trust=trust, stats=stats)
+        assert bool(state.success[0]) and int(state.steps[0]) < int(world.cap[0])
+        return world, state, traj, stats
+
+    world, state, traj, st1 = run(d)
+    unseen = ((state.memory[0] == 0) & ~world.outside()[0]).numpy()
     occ = d.occupied.copy()
-    occ[unseen] = True
-    edited = make_domain(occ, d.start, d.goal, name="edited")
-    w2 = make_world([edited], EnvConfig())
-    st2: dict = {}
-    s2, t2 = prior_rollout(w2, model, lam=10.0, refresh=4, record=True, trust=trust, stats=st2)
-    assert torch.equal(traj, t2) and int(state.steps[0]) == int(s2.steps[0])
-    assert torch.equal(st1["trust"], st2["trust"])
+    occ[unseen] = ~occ[unseen]
+    assert unseen.sum() > 0.5 * unseen.size and (occ & ~d.occupied).any() and (~occ & d.occupied).any()
+    edited = make_domain(occ, d.start, d.goal, name="inverted", start_heading=d.start_heading)
+    _, s2, t2, st2 = run(edited)
+    assert traj.shape == t2.shape and torch.equal(traj, t2) and int(state.steps[0]) == int(s2.steps[0])
+    assert torch.equal(state.memory, s2.memory)
+    for k in ("trust", "deviations", "fallbacks"):
+        assert torch.equal(st1[k], st2[k]), k
+    if trust == "always":
+        assert int(st1["deviations"][0]) > 0  # the prior moved the plan: pi_L is not pi_0 here
+    else:
+        torch.testing.assert_close(st1["skill"], st2["skill"], rtol=0, atol=0, equal_nan=True)
 
 
 def test_learning_episodes_run_the_guarded_policy_when_asked(tmp_path):
