@@ -1,5 +1,5 @@
-"""The ``torchnav`` command line: ``naive``, ``maps``, ``render``, ``eval``, ``genes``, ``train``, ``tune``,
-``sweep``, ``figures``. It parses arguments and prints; the work is the library's (``naive`` and ``eval``:
+"""The ``torchnav`` command line: ``naive``, ``prior``, ``maps``, ``render``, ``eval``, ``genes``, ``train``,
+``tune``, ``sweep``, ``figures``. It parses arguments and prints; the work is the library's (``naive`` and ``eval``:
 :func:`torchnav.evaluation.evaluate`; ``train`` and ``tune``: :func:`torchnav.learn.runs.open_run`).
 
 Map arguments are files or folders, or, without them, the built-in office set (``--n``, ``--seed``).
@@ -117,9 +117,11 @@ def cmd_naive(args) -> int:
 
     config = _env_config(args)
     world = f"vision={config.vision}, r={config.radius:g}"
-    if args.prior is not None:
-        target, desc = Path(args.prior), "learned planner"
-        title = lambda e: f"learned planner pi_L of {args.prior} (unknown cells cost {e.price}), {world}"  # noqa: E731
+    if args.prior is not None:  # the run's own world: a world option that differs from it is refused (evaluate)
+        given = any(getattr(args, k) is not None for k in ("vision", "radius", "cap_factor"))
+        target, desc, config = Path(args.prior), "learned planner", config if given else None
+        title = lambda e: (f"learned planner pi_L of {args.prior} (unknown cells cost {e.price}), "  # noqa: E731
+                           f"vision={e.env.vision}, r={e.env.radius:g}")
     elif args.unknown_cost is not None and args.unknown_cost != 1:
         target = desc = "cautious"
         title = lambda e: f"cautious planner (unknown cells cost {args.unknown_cost:g}), {world}"  # noqa: E731
@@ -130,6 +132,17 @@ def cmd_naive(args) -> int:
         evals = evaluate(target, maps, env=config, unknown_cost=None if target == "naive" else args.unknown_cost,
                          planner=args.prior is not None, device=args.device, progress=bar.update)
     _print_evals(args, evals, title, gap=False)
+    return 0
+
+
+def cmd_prior(args) -> int:
+    """A run's occupancy prior as a model on floors it never trained on, and per map its planner's own skill."""
+    from torchnav.evaluation import evaluate_prior
+    from torchnav.learn.prior_quality import format_report
+
+    maps = list(_maps(args)[1]) if args.maps else None
+    report = evaluate_prior(Path(args.run), maps, n=args.n, seed=args.seed, every=args.every, device=args.device)
+    print(json.dumps(report, indent=2) if args.json else format_report(report, maps=not args.summary))
     return 0
 
 
@@ -276,7 +289,10 @@ def cmd_run(args) -> int:
                 print(f"copying the trained prior of {pc.load} ..." if pc.load else
                       f"training the occupancy prior on {pc.domains.n} floors ({pc.epochs} epochs) ...", flush=True)
                 lr.fit_prior()
-                print(f"prior ready in {time.perf_counter() - t0:.0f} s (TensorBoard: prior/loss)", flush=True)
+                print(f"prior ready in {time.perf_counter() - t0:.0f} s (TensorBoard: prior/loss, prior/quality)", flush=True)
+                if lr.prior_scores is not None:
+                    print(f"  on {min(pc.monitor, len(lr.heldout_domains))} held-out floors: {lr.prior_scores.line()}",
+                          flush=True)
             total, done = (cfg.generations, lr.generation) if train else (cfg.tune.rounds + 1, lr.round)
             with _bar(total, f"{args.command} {cfg.name}", "gen" if train else "round") as bar:
                 bar.update(done)
@@ -391,6 +407,20 @@ def build_parser() -> argparse.ArgumentParser:
                    "run's lam, price and trust rules ([prior])")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=cmd_naive)
+
+    p = sub.add_parser("prior", help="a run's occupancy prior measured as a model on unseen floors (Brier, skill, "
+                       "AUC, calibration, by distance; per map its planner's own skill)")
+    p.add_argument("run", help="a run folder or checkpoint.pt trained with a [prior] table (e.g. runs/transfer)")
+    p.add_argument("maps", nargs="*", help="map files or folders (default: the run's held-out floors)")
+    p.add_argument("-r", "--recursive", action="store_true", help="also read maps in subfolders of folder arguments")
+    p.add_argument("--n", type=int, default=None, help="office floors instead of the held-out ones (seed: the run's "
+                   "held-out seed unless --seed)")
+    p.add_argument("--seed", type=int, default=None, help="office generator seed of those floors")
+    p.add_argument("--every", type=int, default=20, help="a scored memory every N steps of pi_0 (default 20)")
+    p.add_argument("--summary", action="store_true", help="without the per-map table")
+    p.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.set_defaults(func=cmd_prior)
 
     p = sub.add_parser("maps", help="write the generated office maps as Moving AI .map + .map.scen")
     p.add_argument("--out", required=True, help="output folder")

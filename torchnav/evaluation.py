@@ -362,6 +362,10 @@ def _eval_run(run, source, domains, heldout, fusion, env, device, planner, basel
         raise ConfigError("--heldout", f"{source} has no held-out domains (heldout_domains.n = 0)")
     else:
         domains = held if heldout else train
+    if planner and env is not None and env != run.cfg.env:
+        raise ConfigError("--prior", f"{source} plans in its own world (vision={run.cfg.env.vision}, r="
+                          f"{run.cfg.env.radius:g}, cap factor {run.cfg.env.cap_factor:g}); drop --vision, --radius "
+                          "and --cap-factor or give those")
     env = env or run.cfg.env
     fam = pset.family("prior")
     if planner:
@@ -477,6 +481,59 @@ def evaluate(target, maps=None, *, env: EnvConfig | None = None, fusion: str | N
     return out + ([_naive(domains, env, device, progress)] if baseline else [])
 
 
+def evaluate_prior(target, maps=None, *, n: int | None = None, seed: int | None = None, every: int = 20,
+                   device="cpu") -> dict:
+    """A run's occupancy prior measured as a model (:func:`torchnav.learn.prior_quality.prior_quality`) on
+    floors it never trained on, and per map the skill its planner computes as it drives
+    (:func:`~torchnav.learn.prior_quality.planner_skill`): what ``torchnav prior`` prints.
+
+    ``target``: a run folder, ``checkpoint.pt`` or :class:`~torchnav.learn.runs.Run` trained with a
+    ``[prior]`` table. The floors: ``maps`` (domains or map files), else ``n`` office floors of ``seed``
+    (either given; the other from the run's ``[heldout_domains]``), else the run's held-out domains.
+    ``every``: a scoring memory every ``every`` steps of ``pi_0``. Returns a JSON-ready dict: ``run``,
+    ``floors`` (what they are), ``trained_on`` (True where generated floors overlap ``[prior.domains]``),
+    ``settings`` (the planner's), ``quality`` (:meth:`PriorQuality.to_dict`) and ``maps``: per map
+    ``name, cells, base_rate, brier, skill, planner_skill, trust``."""
+    from torchnav.learn.prior_quality import planner_skill, prior_quality, quality_snapshots
+    from torchnav.learn.runs import Run, load_run
+    from torchnav.world.office import office
+
+    run = target if isinstance(target, Run) else load_run(target)
+    source = str(run.path)
+    if run.cfg.prior is None:
+        raise ConfigError("RUN", f"{source} has no learned prior (expected a run trained with a [prior] table, "
+                          "e.g. --config transfer)")
+    if n is not None and n < 1:
+        raise ConfigError("--n", f"must be >= 1, got {n}")
+    pset, _, held = run_predicates(run)
+    fam, pc, hd = pset.family("prior"), run.cfg.prior, run.cfg.heldout_domains
+    trained_on = False
+    if maps is not None:
+        domains, floors = list(maps), "the maps given"
+    elif n is not None or seed is not None or not held:
+        n = hd.n if n is None else n
+        seed = (hd.seed if hd.n else 1) if seed is None else seed
+        n = n or 200
+        domains = office(n, seed=seed, height=hd.height, width=hd.width)
+        floors = f"{n} office floors of seed {seed}"
+        d = pc.domains
+        trained_on = not d.paths and d.seed == seed and d.start < n and d.n > 0
+    else:
+        domains, floors = held, f"the run's {len(held)} held-out domains"
+    if not domains:
+        raise _no_maps()
+    env = run.cfg.env
+    quality = prior_quality(fam.model, quality_snapshots(domains, env, every, device))
+    drive = planner_skill(fam.model, domains, env, fam.lam, fam.refresh, fam.price, device)
+    per_map = [{"name": d.name, **{k: m[k] for k in ("cells", "base_rate", "brier", "skill")},
+                "planner_skill": r["skill"], "trust": r["trust"]}
+               for d, m, r in zip(domains, quality.maps, drive)]
+    return {"run": source, "floors": floors, "trained_on": trained_on, "every": every,
+            "settings": {"lam": fam.lam, "refresh": fam.refresh, "price": fam.price, "trust": fam.trust},
+            "quality": quality.to_dict(), "maps": per_map}
+
+
 __all__ = ["Evaluation", "MAPS_PER_BATCH", "MapRecord", "as_json", "check_fusion", "deviation_rate", "evaluate",
+           "evaluate_prior",
            "is_run", "naive_gene_pool", "office_maps", "planner_price", "pool_predicates", "pools_of", "read_pool",
            "run_predicates", "summary"]

@@ -38,6 +38,12 @@ class PriorConfig:
     office floors of seed 0). Their true maps give the labels."""
     channels: int = setting(24, ge=1)
     """Network width (:class:`~torchnav.policy.occupancy.OccupancyPrior`)."""
+    dilations: tuple[int, ...] = (1, 2, 4, 8)
+    """The network's residual convolutions at a quarter of the resolution, one per entry, each with that
+    dilation: their number is the depth, their dilations the receptive field."""
+    lines: bool = False
+    """Add each coarse cell's row and column means to it (a residual block after the dilated ones): what the
+    robot saw anywhere along a row or a column reaches every cell of it."""
     every: int = setting(6, ge=1)
     """A memory snapshot every ``every`` steps of each training episode."""
     rounds: int = setting(2, ge=1)
@@ -65,6 +71,10 @@ class PriorConfig:
     ``"skill"``: ``lam`` times a factor in [0, 1] from the prior's Brier skill on the cells the robot has
     revealed so far (0 where it predicts them no better than the robot's own obstacle rate: the planner is
     then ``pi_0``)."""
+    monitor: int = setting(50, ge=0)
+    """How many of the run's held-out domains score the prior after each epoch (Brier skill, AUC, calibration:
+    TensorBoard ``prior/quality/*``, the last printed by ``torchnav train``; :mod:`torchnav.learn.prior_quality`).
+    They are only watched, never trained on or chosen by; 0 scores nothing."""
     load: str = ""
     """A run folder or checkpoint whose trained prior to reuse instead of training one (its ``[prior]``
     network settings must match); "" trains."""
@@ -122,10 +132,11 @@ def collect_snapshots(world, every: int = 6, model: OccupancyPrior | None = None
 
 
 def fit_prior(model: OccupancyPrior, data: list[Snapshots], epochs: int, batch: int, lr: float,
-              generator: torch.Generator, log=None, step0: int = 0) -> int:
+              generator: torch.Generator, log=None, step0: int = 0, on_epoch=None) -> int:
     """Adam on the binary cross-entropy of the unknown cells, ``epochs`` passes over ``data`` (a list
     of :class:`Snapshots`). ``log(tag, value, step)`` (optional) gets ``prior/loss`` per epoch (the
-    mean per-cell loss). Returns the next epoch counter (``step0 + epochs``)."""
+    mean per-cell loss); ``on_epoch(model, step)`` (optional) is called after each epoch, the model in
+    eval mode (it must not draw from ``generator``). Returns the next epoch counter (``step0 + epochs``)."""
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     index = torch.cat([torch.stack([torch.full((len(d),), i), torch.arange(len(d))], 1) for i, d in enumerate(data)])
     model.train()
@@ -146,18 +157,24 @@ def fit_prior(model: OccupancyPrior, data: list[Snapshots], epochs: int, batch: 
             cells += n
         if log is not None:
             log("prior/loss", total / max(1, cells), step0 + ep)
+        if on_epoch is not None:
+            model.eval()
+            on_epoch(model, step0 + ep)
+            model.train()
     model.eval()
     return step0 + epochs
 
 
-def train_prior(cfg: PriorConfig, env: EnvConfig = EnvConfig(), device="cpu", log=None, progress=None) -> OccupancyPrior:
+def train_prior(cfg: PriorConfig, env: EnvConfig = EnvConfig(), device="cpu", log=None, progress=None,
+                on_epoch=None) -> OccupancyPrior:
     """The whole recipe: ``cfg.rounds`` rounds of :func:`collect_snapshots` on ``cfg.domains`` (round
     1 by ``pi_0``, later rounds by the planner trained so far) each followed by ``cfg.epochs`` of
     :func:`fit_prior` on everything collected. Deterministic for a given ``cfg.seed``.
-    ``progress(round)`` (optional) is called as each round starts."""
+    ``progress(round)`` (optional) is called as each round starts; ``on_epoch(model, epoch)`` after
+    each epoch (:func:`fit_prior`)."""
     gen = torch.Generator().manual_seed(cfg.seed)
     with torch.random.fork_rng(devices=[]):  # the layers' default initialisation leaves the global RNG as it was
-        model = OccupancyPrior(cfg.channels)
+        model = OccupancyPrior(cfg.channels, cfg.dilations, cfg.lines)
     model.reset_parameters(torch.Generator().manual_seed(cfg.seed))
     model.to(device)
     world = make_world(cfg.domains.load(), env, device)
@@ -169,5 +186,5 @@ def train_prior(cfg: PriorConfig, env: EnvConfig = EnvConfig(), device="cpu", lo
         data.append(collect_snapshots(world, cfg.every, None if rnd == 0 else model, cfg.lam, cfg.refresh))
         if log is not None:
             log("prior/snapshots", float(sum(len(d) for d in data)), rnd)
-        step0 = fit_prior(model, data, cfg.epochs, cfg.batch, cfg.lr, gen, log, step0)
+        step0 = fit_prior(model, data, cfg.epochs, cfg.batch, cfg.lr, gen, log, step0, on_epoch)
     return model

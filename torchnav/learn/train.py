@@ -22,6 +22,7 @@ from torchnav.learn.covering import CoverLedger, accept_covers, add_covers, froz
 from torchnav.learn.episode import EpisodeResult, EpisodeStats, learner_of, learning_episode
 from torchnav.learn.genetic import evolve
 from torchnav.learn.prior import train_prior
+from torchnav.learn.prior_quality import prior_quality
 from torchnav.learn.rules import make_rule
 from torchnav.learn.state import GeneStats, LearnerState
 from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, CKPT_VERSION, check_resumable, load_checkpoint, load_prior_weights
@@ -119,6 +120,7 @@ class Trainer:
         self._views = None  # keys.view_hash_map of self.world, computed on first use
         # the learned family's network: trained (or loaded from prior.load) before the first generation
         self.prior_ready = self.pset.family("prior") is None
+        self.prior_scores = None  # the prior's last scores on held-out floors (a PriorQuality), once it trained here
         # the config as a TensorBoard HParams session (``runs/<name>/hparams``); a sweep trial writes
         # its own, with its final costs, instead
         self.log_hparams = True
@@ -219,7 +221,7 @@ class Trainer:
             log = None
             if self.logger is not None:
                 log = lambda tag, v, k: self.logger.writer.add_scalar(tag, v, k)  # noqa: E731
-            model = train_prior(pc, self.cfg.env, self.device, log=log)
+            model = train_prior(pc, self.cfg.env, self.device, log=log, on_epoch=self._prior_monitor())
             fam.model.load_state_dict(model.state_dict())
         fam.model.eval()
         if self.logger is not None:
@@ -228,6 +230,32 @@ class Trainer:
         self.prior_ready = True
         if self.run_dir is not None:
             self.save_checkpoint()
+
+    def _prior_monitor(self):
+        """The ``on_epoch`` of :func:`train_prior`: the prior scored on the first ``prior.monitor`` held-out
+        domains (:func:`~torchnav.learn.prior_quality.prior_quality`), logged (scalars and images) and kept
+        in :attr:`prior_scores` for ``torchnav train`` to print; None where there is nothing to score."""
+        from torchnav.learn.prior_quality import quality_snapshots
+
+        doms = self.heldout_domains[: self.cfg.prior.monitor]
+        if not doms:
+            return None
+        data = quality_snapshots(doms, self.cfg.env, device=self.device)
+        if not len(data):
+            return None
+        k = int((data.robot == 0).nonzero()[:, 0][(data.robot == 0).sum() // 2])  # floor 0, mid-episode
+
+        def on_epoch(model, epoch):
+            self.prior_scores = prior_quality(model, data)
+            if self.logger is not None:
+                mem, goal, size = data.memory[k:k + 1].to(self.device), data.world.goal[:1], data.world.size[:1]
+                q = model.occupancy(mem, goal, size)[0].cpu().numpy()
+                H, W = (int(x) for x in data.world.size[0])
+                example = {"memory": data.memory[k, :H, :W].numpy(), "q": q[:H, :W],
+                           "true": data.world.occupied[0, :H, :W].cpu().numpy()}
+                self.logger.log_prior_quality(self.prior_scores, example, epoch)
+
+        return on_epoch
 
     # ------------------------------------------------------------------------------------- training
     @property

@@ -61,7 +61,11 @@ class OccupancyPrior(nn.Module):
     An encoder of two stride-2 convolutions (to ``H / 4``), four residual dilated convolutions there
     (dilations 1, 2, 4, 8: the receptive field spans about 130 cells, the whole of a 100 x 100 floor),
     a decoder back to ``H / 2`` with a skip connection, and a head at full resolution that mixes the
-    decoder's features with the cell's own input (two 1 x 1 convolutions). About 4 ms per 100 x 100
+    decoder's features with the cell's own input (two 1 x 1 convolutions). ``dilations`` sets the residual
+    convolutions (their number is the depth, their dilations the receptive field). With ``lines``, a
+    residual block after them adds, to every coarse cell, its row's and its column's mean feature over the
+    domain (each mixed with the neighbouring rows' or columns' by a 3-tap convolution): what the robot has
+    seen anywhere along a corridor's row reaches every cell of it. About 4 ms per 100 x 100
     map at inference on 2 cores. A cheaper variant (a 1 x 1 decoder, the output at ``H / 2``
     upsampled, a linear full-resolution term) ran in 1.4 ms but its planner was no better than
     ``pi_0`` on 100 unseen floors (1.013 x naive against 0.90 x): the one-cell detail of the memory
@@ -69,19 +73,27 @@ class OccupancyPrior(nn.Module):
     30 k parameters at the default 24.
     """
 
-    def __init__(self, channels: int = 24):
+    def __init__(self, channels: int = 24, dilations: tuple[int, ...] = (1, 2, 4, 8), lines: bool = False):
         super().__init__()
         if isinstance(channels, bool) or not isinstance(channels, int) or channels < 1:
             raise ConfigError("prior.channels", f"must be an integer >= 1, got {channels!r}")
+        dilations = tuple(dilations)
+        if not dilations or any(isinstance(d, bool) or not isinstance(d, int) or d < 1 for d in dilations):
+            raise ConfigError("prior.dilations", f"must be a non-empty list of integers >= 1, got {list(dilations)!r}")
+        if not isinstance(lines, bool):
+            raise ConfigError("prior.lines", f"must be true or false, got {lines!r}")
         c = channels
         n_in = len(FEATURES)
-        self.channels = c
+        self.channels, self.dilations, self.lines = c, dilations, lines
         self.enc1 = nn.Conv2d(n_in, 16, 3, stride=2, padding=1)
         self.enc2 = nn.Conv2d(16, c, 3, stride=2, padding=1)
-        self.mid = nn.ModuleList([nn.Conv2d(c, c, 3, padding=d, dilation=d) for d in (1, 2, 4, 8)])
+        self.mid = nn.ModuleList([nn.Conv2d(c, c, 3, padding=d, dilation=d) for d in dilations])
         self.dec = nn.Conv2d(c + 16, 16, 3, padding=1)
         self.head = nn.Conv2d(16 + n_in, 8, 1)
         self.out = nn.Conv2d(8, 1, 1)
+        if lines:  # built last: a network without them draws the same weights from a seed as before they existed
+            self.row_mix = nn.Conv2d(c, c, (3, 1), padding=(1, 0))
+            self.col_mix = nn.Conv2d(c, c, (1, 3), padding=(0, 1))
 
     @torch.no_grad()
     def reset_parameters(self, generator: torch.Generator) -> None:
@@ -117,6 +129,10 @@ class OccupancyPrior(nn.Module):
         z = inside(F.relu(self.enc2(a)), quarter)
         for conv in self.mid:
             z = inside(F.relu(conv(z)) + z, quarter)
+        if self.lines:  # each row's and each column's mean feature over the domain, mixed with its neighbours'
+            rows = z.sum(-1, keepdim=True) / quarter[:, 1, None, None, None].to(z.dtype)  # [B, c, h, 1]
+            cols = z.sum(-2, keepdim=True) / quarter[:, 0, None, None, None].to(z.dtype)  # [B, c, 1, w]
+            z = inside(F.relu(self.row_mix(rows) + self.col_mix(cols)) + z, quarter)
         # upsampling by exactly 2, then cropped: every cell reads the same coarse cell at any map size
         z = inside(F.interpolate(z, scale_factor=2, mode="nearest")[..., : a.shape[-2], : a.shape[-1]], half)
         z = inside(F.relu(self.dec(torch.cat([z, a], 1))), half)
@@ -151,4 +167,5 @@ class OccupancyPrior(nn.Module):
         return torch.where(memory == 0, q, (memory == 1).to(q.dtype))
 
     def spec(self) -> dict:
-        return {"channels": self.channels}
+        """The settings that rebuild this network (untrained): ``OccupancyPrior(**spec)``."""
+        return {"channels": self.channels, "dilations": list(self.dilations), "lines": self.lines}

@@ -33,7 +33,8 @@ def prior_rollout(world: World, model, lam: float = 10.0, refresh: int = 8, reco
     ``trajectory [T + 1, B, 3] int64`` rows ``(row, col, heading)`` when ``record``, else None.
     ``stats`` (a dict, optional) receives ``"deviations" [B]`` (steps where pi_L's action differed from
     pi_0's) and ``"fallbacks" [B]`` (steps where the guard took pi_0's), as for a gene pool, and
-    ``"trust" [B]`` (the planner's factor on ``lam`` at the end, see :class:`~torchnav.world.dial.PriorPlanner`).
+    ``"trust" [B]`` (the planner's factor on ``lam`` at the end, see :class:`~torchnav.world.dial.PriorPlanner`)
+    and, with ``trust="skill"``, ``"skill" [B]`` (the prior's skill it came from, NaN where nothing was scored).
     """
     state, seen = reset(world)
     planner = PriorPlanner(model, world, lam, refresh, price, trust=trust)
@@ -57,4 +58,6 @@ def prior_rollout(world: World, model, lam: float = 10.0, refresh: int = 8, reco
             traj.append(torch.cat([state.pos, state.heading[:, None]], dim=1))
     if stats is not None:
         stats["deviations"], stats["fallbacks"], stats["trust"] = dev, fell, planner.trust
+        if trust == "skill":
+            stats["skill"] = planner.skill()
     return state, (torch.stack(traj) if record else None)

@@ -625,23 +625,31 @@ class Prior(Family):
     """
 
     family_name = "prior"
-    SETTINGS = ("channels", "lam", "refresh", "reach", "price", "trust")
+    SETTINGS = ("channels", "dilations", "lines", "lam", "refresh", "reach", "price", "trust")
     learned = True
 
     def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5, price: str = "absolute",
-                 trust: str = "always"):
+                 trust: str = "always", dilations: tuple[int, ...] = (1, 2, 4, 8), lines: bool = False):
         super().__init__()
         check_planner(lam, refresh, price, trust)
         self.price, self.trust = price, trust
         if isinstance(reach, bool) or not isinstance(reach, int) or reach < 1:
             raise ConfigError("prior.reach", f"must be an integer >= 1, got {reach!r}")
-        self.model = OccupancyPrior(channels)
+        self.model = OccupancyPrior(channels, dilations, lines)
         self.lam, self.refresh, self.reach = float(lam), int(refresh), int(reach)
         self.names = [f"prior[{a}]" for a in ACTIONS] + [f"prior.occupied[{d}]" for d in ("ahead", "left", "right")]
 
     @property
     def channels(self) -> int:
         return self.model.channels
+
+    @property
+    def dilations(self) -> tuple[int, ...]:
+        return self.model.dilations
+
+    @property
+    def lines(self) -> bool:
+        return self.model.lines
 
     @property
     def planner_settings(self) -> dict:
@@ -688,7 +696,11 @@ class Prior(Family):
     def spec(self):
         out = {"family": self.family_name, "channels": self.model.channels, "lam": self.lam,
                "refresh": self.refresh, "reach": self.reach}
-        if self.price != "absolute":  # recorded only when set: specs saved before the option stay valid
+        if self.dilations != (1, 2, 4, 8):  # recorded only when set: specs saved before the option stay valid
+            out["dilations"] = list(self.dilations)
+        if self.lines:
+            out["lines"] = True
+        if self.price != "absolute":
             out["price"] = self.price
         if self.trust != "always":
             out["trust"] = self.trust

@@ -10,7 +10,8 @@ Only the trainer calls this module; library code returns metric dicts. Tags are 
 training domains, and the best so far), ``frozen/reverted/<pool>`` (1 where an ``elitist`` run sent the
 pool back to its best), ``frozen/start/<pool>`` (an ``elitist`` run's initial pool, logged at step 0), ``keyed/covering_genes/<pool>``,
 ``keyed/covered/<pool>``, ``keyed/cover_skipped/<pool>`` (and ``cover_looped``, ``cover_accepted``, ``cover_rejected``), ``perf/robot_steps_per_s``; text ``config`` and ``genes/<pool>``;
-image ``paths/<pool>``.
+image ``paths/<pool>``. A run with a learned prior adds ``prior/loss``, ``prior/snapshots``, ``prior/seconds``
+and, per epoch, ``prior/quality/*`` with the images ``prior/reliability`` and ``prior/floor``.
 """
 
 from __future__ import annotations
@@ -109,6 +110,37 @@ class RunLogger:
                             title=f"{d.name}: C = {r['domains'][i]['cost']:.2f}")
             fig.tight_layout()
             self.writer.add_image(f"paths/{name}", figure_rgb(fig), g, dataformats="HWC")
+
+    def log_prior_quality(self, quality, example: dict | None, step: int) -> None:
+        """The prior's scores on unseen floors after epoch ``step`` (a
+        :class:`~torchnav.learn.prior_quality.PriorQuality`): scalars ``prior/quality/{brier, skill,
+        cross_entropy, auc}`` and ``prior/quality/skill_distance_{lo}-{hi}``; images ``prior/reliability``
+        (the calibration curve) and, with ``example`` (``memory, q, true [H, W]`` numpy arrays of one
+        unseen floor's memory), ``prior/floor`` (what the robot knows, the prior's ``q``, the true map)."""
+        w = self.writer
+        for key in ("brier", "skill", "cross_entropy", "auc"):
+            w.add_scalar(f"prior/quality/{key}", getattr(quality, key), step)
+        for b in quality.by_distance:
+            w.add_scalar(f"prior/quality/skill_distance_{b['lo']}-{b['hi'] or 'inf'}", b["skill"], step)
+        fig = new_figure(figsize=(4, 4))
+        ax = fig.subplots()
+        pts = [b for b in quality.reliability if b["cells"]]
+        ax.plot([0, 1], [0, 1], color="0.7", lw=1)
+        ax.plot([b["mean_q"] for b in pts], [b["occupied"] for b in pts], "o-", color="C0")
+        ax.set(xlim=(0, 1), ylim=(0, 1), xlabel="predicted occupancy q", ylabel="occupied share",
+               title=f"epoch {step}: Brier skill {quality.skill:.3f}")
+        fig.tight_layout()
+        w.add_image("prior/reliability", figure_rgb(fig), step, dataformats="HWC")
+        if example is not None:
+            fig = new_figure(figsize=(12, 4))
+            axes = fig.subplots(1, 3)
+            for ax, (title, img, cmap) in zip(axes, (("memory", example["memory"], "gray_r"),
+                                                     ("prior q", example["q"], "magma"),
+                                                     ("true map", example["true"], "gray_r"))):
+                ax.imshow(img, cmap=cmap, vmin=-1 if title == "memory" else 0, vmax=1, interpolation="nearest")
+                ax.set(title=title, xticks=[], yticks=[])
+            fig.tight_layout()
+            w.add_image("prior/floor", figure_rgb(fig), step, dataformats="HWC")
 
     def flush(self) -> None:
         self.writer.flush()

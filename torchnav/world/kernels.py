@@ -771,3 +771,36 @@ def weighted_actions(mem, cost, maxc, pos, heading, goals, live, n_chunks, out):
             weighted_field(mem[b], cost[b], maxc[b], goals[b, 0], goals[b, 1], dist, head, nxt, node,
                            (r0 * W + c0) * 4 + h0)
             out[b] = weighted_action(mem[b], cost[b], dist, r0, c0, h0, goals[b, 0], goals[b, 1])
+
+
+@njit(parallel=True, **_OPTS)
+def chessboard_distance(src, out):
+    """``out [N, H, W] int32``: each cell's Chebyshev (chessboard) distance to the nearest nonzero cell
+    of ``src [N, H, W] uint8`` of its map (0 on those; ``INF`` on a map without one). The two raster
+    passes of the 8-neighbour chamfer transform, exact for this metric."""
+    N, H, W = src.shape
+    for n in prange(N):
+        d = out[n]
+        for r in range(H):
+            for c in range(W):
+                d[r, c] = 0 if src[n, r, c] else INF
+        for r in range(H):
+            for c in range(W):
+                v = d[r, c]
+                if v == 0:
+                    continue
+                for dr, dc in ((-1, -1), (-1, 0), (-1, 1), (0, -1)):
+                    rr, cc = r + dr, c + dc
+                    if 0 <= rr < H and 0 <= cc < W and d[rr, cc] + 1 < v:
+                        v = d[rr, cc] + 1
+                d[r, c] = v
+        for r in range(H - 1, -1, -1):
+            for c in range(W - 1, -1, -1):
+                v = d[r, c]
+                if v == 0:
+                    continue
+                for dr, dc in ((1, 1), (1, 0), (1, -1), (0, 1)):
+                    rr, cc = r + dr, c + dc
+                    if 0 <= rr < H and 0 <= cc < W and d[rr, cc] + 1 < v:
+                        v = d[rr, cc] + 1
+                d[r, c] = v

@@ -1,0 +1,102 @@
+"""The occupancy prior's learning curve: each point a ``[prior]`` recipe, trained, then measured as a model
+and as a planner on floors it never trained on. Prints (or writes) JSON.
+
+    python benchmarks/prior_curve.py --config transfer --point base --point lines:lines=true \\
+        --point wide:channels=48,lines=true --json curve.json
+
+A point is ``NAME`` or ``NAME:FIELD=VALUE,...`` over the config's ``[prior]`` table (a field of
+:class:`torchnav.learn.prior.PriorConfig`; ``domains.n=1000`` sets a field of ``[prior.domains]``;
+values are TOML, a list as ``dilations=1/2/4/8``). Each record: the recipe, the training seconds, the
+prior's quality on the scoring floors (:func:`torchnav.learn.prior_quality.prior_quality`: Brier,
+skill, cross-entropy, AUC, skill by distance) and the learned planner's mean cost there beside ``pi_0``'s
+(paired: mean difference and its standard error, success rate). ``--floors N --seed S`` chooses the
+scoring floors (default 200 of seed 1, the held-out floors of ``configs/transfer.toml``; choose a recipe
+on another seed, e.g. ``--seed 2``, and report seed 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+import tomllib
+
+import torch
+
+from torchnav.files import config_file
+from torchnav.learn.config import load_config
+from torchnav.learn.prior import train_prior
+from torchnav.learn.prior_quality import prior_quality, quality_snapshots
+from torchnav.policy.planner import prior_rollout
+from torchnav.world.env import make_world
+from torchnav.world.metrics import domain_results
+from torchnav.world.office import office
+from torchnav.world.planning import naive_rollout
+
+
+def parse_point(text: str, base):
+    name, _, body = text.partition(":")
+    cfg = base
+    for item in filter(None, body.split(",")):
+        key, _, raw = item.partition("=")
+        value = [int(x) for x in raw.split("/")] if "/" in raw else tomllib.loads(f"v = {raw}")["v"]
+        if key.startswith("domains."):
+            cfg = dataclasses.replace(cfg, domains=dataclasses.replace(cfg.domains, **{key[8:]: value}))
+        else:
+            cfg = dataclasses.replace(cfg, **{key: tuple(value) if isinstance(value, list) else value})
+    return name, cfg
+
+
+def costs(world, state):
+    return [r["cost"] for r in domain_results(world, state)], [r["success"] for r in domain_results(world, state)]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="transfer")
+    ap.add_argument("--point", action="append", default=[], help="NAME or NAME:FIELD=VALUE,... (repeatable)")
+    ap.add_argument("--floors", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--every", type=int, default=20, help="a scoring snapshot every N steps of pi_0")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    run = load_config(config_file(args.config, "transfer"))
+    doms = office(args.floors, seed=args.seed)
+    data = quality_snapshots(doms, run.env, args.every)
+    world = make_world(doms, run.env)
+    naive, _ = costs(world, naive_rollout(world)[0])
+    out = []
+    for text in args.point or ["base"]:
+        name, pc = parse_point(text, run.prior)
+        t0 = time.perf_counter()
+        model = train_prior(pc, run.env)
+        train_s = time.perf_counter() - t0
+        q = prior_quality(model, data)
+        t1 = time.perf_counter()
+        state, _ = prior_rollout(world, model, pc.lam, pc.refresh, price=pc.price, trust=pc.trust)
+        c, ok = costs(world, state)
+        d = [a - b for a, b in zip(c, naive)]
+        mean = sum(d) / len(d)
+        se = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
+        rec = {"point": name, "recipe": text, "train_s": round(train_s, 1), "plan_s": round(time.perf_counter() - t1, 1),
+               "skill": q.skill, "brier": q.brier, "cross_entropy": q.cross_entropy, "auc": q.auc,
+               "skill_by_distance": [b["skill"] for b in q.by_distance],
+               "pi_L": sum(c) / len(c), "pi_0": sum(naive) / len(naive), "ratio": sum(c) / sum(naive),
+               "paired_diff": mean, "paired_se": se, "success_rate": sum(ok) / len(ok),
+               "floors": args.floors, "seed": args.seed, "parameters": sum(p.numel() for p in model.parameters())}
+        out.append(rec)
+        print(json.dumps(rec), file=sys.stderr, flush=True)
+    text = json.dumps(out, indent=1)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
