@@ -66,6 +66,10 @@ def test_transfer_config_parses_and_names_its_prior():
     ({"predicates": "transfer", "prior": {"epochs": 0}}, "prior.epochs"),
     ({"predicates": "transfer", "prior": {"chanels": 4}}, "prior.chanels"),
     ({"predicates": "transfer", "prior": {"domains": {"n": -1}}}, "prior.domains.n"),
+    ({"predicates": "transfer", "prior": {"augment": "rotate"}}, "prior.augment"),
+    ({"predicates": "transfer", "prior": {"dilations": [1, 0]}}, "prior.dilations"),
+    ({"predicates": "transfer", "prior": {"lines": 1}}, "prior.lines"),
+    ({"predicates": "transfer", "prior": {"monitor": -1}}, "prior.monitor"),
 ])
 def test_bad_prior_settings_name_the_field(data, field):
     with pytest.raises(ConfigError) as e:
@@ -100,6 +104,53 @@ def test_snapshots_label_only_unknown_cells_inside_each_domain():
     assert bool((mem[mask] == 0).all())
     assert not bool(mask[data.robot == 2][:, 30:, :].any()) and not bool(mask[data.robot == 2][:, :, 36:].any())
     assert torch.equal(target, world.occupied[data.robot].float())
+
+
+def test_reflect_mirrors_each_snapshot_within_its_own_domain():
+    """A reflected snapshot is the snapshot of the reflected floor: memory, target and mask mirrored inside the
+    domain's own extent (its padding stays at the right and bottom), the goal moved with them; twice is once
+    never; a snapshot not drawn is untouched."""
+    from torchnav.learn.prior import reflect
+
+    doms = [office(1, seed=0, **SMALL)[0], office(1, seed=0, height=30, width=36)[0]]
+    data = collect_snapshots(make_world(doms, EnvConfig()), every=9)
+    idx = torch.tensor([0, int((data.robot == 1).nonzero()[0, 0])])
+    mem, goal, size, target, mask = data.batch(idx)
+    for axis in (1, 2):
+        flip = torch.tensor([True, True])
+        got = reflect(mem, goal, size, target, mask, flip, axis)
+        for b in range(2):
+            h, w = (int(x) for x in size[b])
+            inner = (slice(0, h), slice(0, w))
+            for t, g in zip((mem, target, mask), (got[0], got[3], got[4])):
+                assert torch.equal(g[b][inner], t[b][inner].flip(axis - 1))
+                assert torch.equal(g[b][h:], t[b][h:]) and torch.equal(g[b][:, w:], t[b][:, w:])
+            extent = (h, w)[axis - 1]
+            assert int(got[1][b, axis - 1]) == extent - 1 - int(goal[b, axis - 1])
+            assert int(got[1][b, 2 - axis]) == int(goal[b, 2 - axis])
+        back = reflect(*got, flip, axis)
+        assert all(torch.equal(a, b) for a, b in zip(back, (mem, goal, size, target, mask)))
+        same = reflect(mem, goal, size, target, mask, torch.tensor([False, False]), axis)
+        assert all(torch.equal(a, b) for a, b in zip(same, (mem, goal, size, target, mask)))
+
+
+@pytest.mark.parametrize("augment", ["mirror", "flips"])
+def test_augmented_training_is_deterministic_and_differs_from_plain(augment):
+    cfg = tiny_prior(epochs=1)
+    a, b = train_prior(dataclasses.replace(cfg, augment=augment)), train_prior(dataclasses.replace(cfg, augment=augment))
+    plain = train_prior(cfg)
+    assert _same_weights(a.state_dict(), b.state_dict())
+    assert not _same_weights(a.state_dict(), plain.state_dict())
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device (benchmarks/gpu.sh runs it on one)")
+def test_the_prior_trains_on_cuda_as_on_the_cpu():
+    """The same recipe on the GPU: snapshots on the device, each batch moved there; the weights within float
+    tolerance of the CPU's (the convolutions' sums run in another order)."""
+    cfg = tiny_prior(epochs=2, rounds=2)
+    cpu, gpu = train_prior(cfg), train_prior(cfg, device="cuda")
+    for k, v in cpu.state_dict().items():
+        torch.testing.assert_close(gpu.state_dict()[k].cpu(), v, rtol=1e-3, atol=1e-4)
 
 
 def test_train_prior_is_deterministic_and_learns():

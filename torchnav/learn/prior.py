@@ -19,14 +19,18 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from torchnav.errors import check_fields, setting
+from torchnav.errors import ConfigError, check_fields, setting
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.world.dial import PRICES, TRUSTS, PriorPlanner
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.planning import MemoryField
 from torchnav.world.sets import DomainsConfig
 
-__all__ = ["PriorConfig", "Snapshots", "collect_snapshots", "fit_prior", "train_prior"]
+__all__ = ["AUGMENTS", "PriorConfig", "reflect", "Snapshots", "collect_snapshots", "fit_prior", "train_prior"]
+
+
+#: the reflections :func:`fit_prior` may apply to a training snapshot (``[prior] augment``)
+AUGMENTS = ("none", "mirror", "flips")
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,10 @@ class PriorConfig:
     """Passes over all snapshots after each round."""
     batch: int = setting(32, ge=1)
     """Snapshots per gradient step."""
+    augment: str = setting("none", choices=AUGMENTS)
+    """Training snapshots reflected at random (:data:`AUGMENTS`): ``"none"``; ``"mirror"``, each one mirrored
+    left-right with probability 1/2 (a mirrored floor is a floor); ``"flips"``, also upside down with
+    probability 1/2 (start and goal change sides; the goal's channels say so)."""
     lr: float = setting(2e-3, gt=0, lt=1)
     """Adam's learning rate."""
     seed: int = setting(0, ge=0)
@@ -81,6 +89,8 @@ class PriorConfig:
 
     def __post_init__(self):
         check_fields(self, "prior.")
+        if not self.dilations or any(d < 1 for d in self.dilations):
+            raise ConfigError("prior.dilations", f"must be a non-empty list of integers >= 1, got {list(self.dilations)}")
 
 
 @dataclass
@@ -97,11 +107,11 @@ class Snapshots:
 
     def batch(self, idx: torch.Tensor):
         """``(memory [b, H, W] int8, goal [b, 2], size [b, 2], target [b, H, W] float32, mask [b, H, W]
-        bool)`` of snapshots ``idx [b]``: the target is the true map; the mask keeps the cells the
-        memory holds unknown inside each domain."""
+        bool)`` of snapshots ``idx [b]``, on the world's device: the target is the true map; the mask keeps
+        the cells the memory holds unknown inside each domain."""
         w = self.world
-        r = self.robot[idx]
-        mem = self.memory[idx]
+        r = self.robot[idx].to(w.device)
+        mem = self.memory[idx.cpu()].to(w.device)  # kept on the CPU, each batch moved to the world's device
         mask = (mem == 0) & ~w.outside()[r]
         return mem, w.goal[r], w.size[r], w.occupied[r].float(), mask
 
@@ -131,12 +141,30 @@ def collect_snapshots(world, every: int = 6, model: OccupancyPrior | None = None
     return Snapshots(memory=torch.cat(mems), robot=torch.cat(robots), world=world)
 
 
+def reflect(mem, goal, size, target, mask, flip: torch.Tensor, axis: int):
+    """The snapshots ``flip [b] bool`` reflected within their own domain along ``axis`` (1 rows, 2
+    columns; the padding beyond a domain stays where it is): ``(mem, goal, size, target, mask)`` as
+    :meth:`Snapshots.batch` gives them."""
+    b, n = mem.shape[0], mem.shape[axis]
+    i = torch.arange(n, device=mem.device)[None].expand(b, n)
+    ext = size[:, axis - 1, None].to(mem.device)
+    src = torch.where(flip[:, None] & (i < ext), ext - 1 - i, i)
+    ix = src[:, :, None] if axis == 1 else src[:, None, :]
+    ix = ix.expand_as(mem)
+    mem, target, mask = (t.gather(axis, ix) for t in (mem, target, mask))
+    goal = goal.clone()
+    goal[:, axis - 1] = torch.where(flip.to(goal.device), size[:, axis - 1].to(goal.device) - 1 - goal[:, axis - 1],
+                                    goal[:, axis - 1])
+    return mem, goal, size, target, mask
+
+
 def fit_prior(model: OccupancyPrior, data: list[Snapshots], epochs: int, batch: int, lr: float,
-              generator: torch.Generator, log=None, step0: int = 0, on_epoch=None) -> int:
+              generator: torch.Generator, log=None, step0: int = 0, on_epoch=None, augment: str = "none") -> int:
     """Adam on the binary cross-entropy of the unknown cells, ``epochs`` passes over ``data`` (a list
     of :class:`Snapshots`). ``log(tag, value, step)`` (optional) gets ``prior/loss`` per epoch (the
     mean per-cell loss); ``on_epoch(model, step)`` (optional) is called after each epoch, the model in
-    eval mode (it must not draw from ``generator``). Returns the next epoch counter (``step0 + epochs``)."""
+    eval mode (it must not draw from ``generator``). ``augment`` (:data:`AUGMENTS`): random reflections
+    of each batch, drawn from ``generator``. Returns the next epoch counter (``step0 + epochs``)."""
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     index = torch.cat([torch.stack([torch.full((len(d),), i), torch.arange(len(d))], 1) for i, d in enumerate(data)])
     model.train()
@@ -147,6 +175,9 @@ def fit_prior(model: OccupancyPrior, data: list[Snapshots], epochs: int, batch: 
             chunk = order[i:i + batch]
             parts = [data[int(k)].batch(chunk[chunk[:, 0] == k, 1]) for k in chunk[:, 0].unique()]
             mem, goal, size, target, mask = (torch.cat(x) for x in zip(*parts))
+            for axis in {"none": (), "mirror": (2,), "flips": (2, 1)}[augment]:
+                flip = torch.rand(len(mem), generator=generator) < 0.5
+                mem, goal, size, target, mask = reflect(mem, goal, size, target, mask, flip.to(mem.device), axis)
             logit = model(mem, goal, size)
             loss = F.binary_cross_entropy_with_logits(logit[mask], target[mask])
             opt.zero_grad()
@@ -186,5 +217,5 @@ def train_prior(cfg: PriorConfig, env: EnvConfig = EnvConfig(), device="cpu", lo
         data.append(collect_snapshots(world, cfg.every, None if rnd == 0 else model, cfg.lam, cfg.refresh))
         if log is not None:
             log("prior/snapshots", float(sum(len(d) for d in data)), rnd)
-        step0 = fit_prior(model, data, cfg.epochs, cfg.batch, cfg.lr, gen, log, step0, on_epoch)
+        step0 = fit_prior(model, data, cfg.epochs, cfg.batch, cfg.lr, gen, log, step0, on_epoch, cfg.augment)
     return model

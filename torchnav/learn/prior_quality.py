@@ -131,7 +131,7 @@ def prior_quality(model, data: Snapshots, bins: int = 10, batch: int = 64) -> Pr
         idx = torch.arange(i, min(i + batch, len(data)))
         mem, goal, size, target, mask = (t.to(dev) for t in data.batch(idx))
         q = model.occupancy(mem, goal, size).to(torch.float64)
-        inside = ~data.world.outside()[data.robot[idx]].to(dev)
+        inside = ~data.world.outside()[data.robot[idx].to(data.world.device)].to(dev)
         dbin = distance_bins(mem != 0, inside)
         y = target.to(torch.float64)
         m = mask.to(torch.float64)
