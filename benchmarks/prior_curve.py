@@ -61,10 +61,11 @@ def main(argv=None) -> int:
     ap.add_argument("--floors", type=int, default=200)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--every", type=int, default=20, help="a scoring snapshot every N steps of pi_0")
+    ap.add_argument("--size", type=int, default=100, help="the scoring floors' rows and columns")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     run = load_config(config_file(args.config, "transfer"))
-    doms = office(args.floors, seed=args.seed)
+    doms = office(args.floors, seed=args.seed, height=args.size, width=args.size)
     data = quality_snapshots(doms, run.env, args.every)
     world = make_world(doms, run.env)
     naive, _ = costs(world, naive_rollout(world)[0])
@@ -89,7 +90,7 @@ def main(argv=None) -> int:
                "floors": args.floors, "seed": args.seed, "parameters": sum(p.numel() for p in model.parameters())}
         out.append(rec)
         print(json.dumps(rec), file=sys.stderr, flush=True)
-    text = json.dumps(out, indent=1)
+    text = json.dumps({"config": args.config, "floors": args.floors, "seed": args.seed, "points": out}, indent=1)
     if args.json:
         with open(args.json, "w") as f:
             f.write(text + "\n")

@@ -28,6 +28,9 @@ TINY = {
     "scale.py": ["--sizes", "20", "100", "--naive-batches", "2", "4", "--train-batches", "3", "--floors", "2",
                  "--budget-gib", "0.00028"],
     "sweep.py": None,  # needs Ray: a one-trial sweep, written in the test
+    "prior_throughput.py": ["--floors", "2", "--size", "30", "--steps", "2", "--channels", "4", "--lines"],
+    "prior_curve.py": ["--floors", "2", "--size", "30", "--point",
+                       "tiny:domains.n=2,domains.height=30,domains.width=30,epochs=1,channels=4,rounds=1,monitor=0"],
     "step_profile.py": ["--set", "train_domains.n=2", "--set", "train_domains.height=30", "--set", "train_domains.width=30"],
 }
 

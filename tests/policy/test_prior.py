@@ -24,10 +24,10 @@ from torchnav.world.planning import MemoryField, naive_rollout
 DR, DC = (-1, 0, 1, 0), (0, 1, 0, -1)
 
 
-def _model(seed=0, channels=8):
+def _model(seed=0, channels=8, lines=False):
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return OccupancyPrior(channels).eval()
+        return OccupancyPrior(channels, lines=lines).eval()
 
 
 # -------------------------------------------------------------------------------------- the model
@@ -41,6 +41,21 @@ def test_prior_features_shapes_and_values():
     assert torch.equal(x[0, 3], torch.tensor([[0.0, 0], [0.5, 0.5]]))  # row / H
     assert torch.equal(x[0, 4], torch.tensor([[0.5, 0.5], [0, 0]]))  # (goal row - row) / H
     assert torch.equal(x[0, 5], torch.tensor([[0.5, 0], [0.5, 0]]))  # (goal col - col) / W
+
+
+def test_line_features_are_each_rows_and_columns_known_and_occupied_shares():
+    """By hand, a 3 x 3 domain padded to 3 x 4: row 0 knows 2 of its 3 cells, 1 of them a wall; the padding
+    counts neither as known nor in the extent; every channel is 0 outside the domain."""
+    mem = torch.tensor([[[-1, 1, 0, 1], [0, 0, 0, 1], [1, 1, 1, 1]]], dtype=torch.int8)
+    x = prior_features(mem, torch.tensor([[2, 0]]), torch.tensor([[3, 3]]), lines=True)
+    assert x.shape == (1, 10, 3, 4)
+    inside = torch.tensor([[1.0, 1, 1, 0]] * 3)
+    rk, ro, ck, co = x[0, 6:]
+    assert torch.allclose(rk, torch.tensor([[2 / 3], [0.0], [1.0]]) * inside)
+    assert torch.allclose(ro, torch.tensor([[1 / 2], [0.0], [1.0]]) * inside)
+    assert torch.allclose(ck, torch.tensor([[2 / 3, 2 / 3, 1 / 3, 0]]).expand(3, 4) * inside)
+    assert torch.allclose(co, torch.tensor([[1 / 2, 1.0, 1.0, 0]]).expand(3, 4) * inside)
+    assert torch.equal(x[:, :6], prior_features(mem, torch.tensor([[2, 0]]), torch.tensor([[3, 3]])))
 
 
 def test_occupancy_is_exact_on_known_cells_and_in_unit_range():
@@ -161,10 +176,12 @@ def test_transfer_preset_has_no_floor_specific_predicates():
     assert pset.n == 4 + 3 + 6 + 1 + 1 + 3
 
 
-def test_a_padded_domain_gets_the_same_prior_and_path_as_alone():
+@pytest.mark.parametrize("lines", [False, True])
+def test_a_padded_domain_gets_the_same_prior_and_path_as_alone(lines):
     """A domain's q inside its own grid, and pi_L's path, do not depend on the batch it is padded into
-    (odd sizes included: the network upsamples by exactly 2 and crops)."""
-    model = _model(3)
+    (odd sizes included: the network upsamples by exactly 2 and crops; the line features count only the
+    domain's own cells)."""
+    model = _model(3, lines=lines)
     small = office(1, seed=6, height=37, width=45)[0]
     big = office(1, seed=6, height=60, width=64, start=1)[0]
     alone = make_world([small], EnvConfig())

@@ -22,7 +22,7 @@ from torch import nn
 
 from torchnav.errors import ConfigError
 
-__all__ = ["FEATURES", "NETWORK_BATCH", "OccupancyPrior", "prior_features"]
+__all__ = ["FEATURES", "LINE_FEATURES", "NETWORK_BATCH", "OccupancyPrior", "prior_features"]
 
 #: the most maps :meth:`OccupancyPrior.occupancy` runs the network on in one call (see there)
 NETWORK_BATCH = 8
@@ -30,12 +30,18 @@ NETWORK_BATCH = 8
 #: input channels of :func:`prior_features`
 FEATURES = ("free", "occupied", "unknown", "row", "goal_drow", "goal_dcol")
 
+#: the further input channels of :func:`prior_features` with ``lines``
+LINE_FEATURES = ("row_known", "row_occupied", "col_known", "col_occupied")
 
-def prior_features(memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None) -> torch.Tensor:
+
+def prior_features(memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor | None = None,
+                   lines: bool = False) -> torch.Tensor:
     """``[B, 6, H, W] float32`` the network's input (:data:`FEATURES`): the three memory states as
     indicator maps, each cell's row as a share of its domain's height, and the goal's row and column
     offset from the cell as shares of the domain's height and width; 0 outside each domain (its
-    padding). Only what the robot knows."""
+    padding). Only what the robot knows. With ``lines``, ``[B, 10, H, W]``: also :data:`LINE_FEATURES`,
+    for each cell its row's and its column's known share (of the domain's cells in that row or column)
+    and the occupied share of those known cells (0 where none is known)."""
     B, H, W = memory.shape
     dev = memory.device
     if size is None:
@@ -48,7 +54,15 @@ def prior_features(memory: torch.Tensor, goal: torch.Tensor, size: torch.Tensor 
     row = (r / hs).expand(B, H, W)
     dr = ((g[:, 0, None, None] - r) / hs).expand(B, H, W)
     dc = ((g[:, 1, None, None] - c) / ws).expand(B, H, W)
-    x = torch.stack([(memory == -1).float(), (memory == 1).float(), (memory == 0).float(), row, dr, dc], 1)
+    chans = [(memory == -1).float(), (memory == 1).float(), (memory == 0).float(), row, dr, dc]
+    if lines:
+        inside_ = ((r < hs) & (c < ws)).float()
+        known = (memory != 0).float() * inside_
+        occ = (memory == 1).float() * inside_
+        for dim, extent in ((2, ws), (1, hs)):  # each row (a sum over its columns), then each column
+            k = known.sum(dim, keepdim=True)
+            chans += [(k / extent).expand(B, H, W), (occ.sum(dim, keepdim=True) / k.clamp(min=1)).expand(B, H, W)]
+    x = torch.stack(chans, 1)
     # outside each domain's own grid (its padding in a batch) every channel is 0, as the convolutions'
     # own zero padding is at the edge of an unpadded map: a domain's q does not depend on its batch
     inside = (r < hs) & (c < ws)
@@ -62,10 +76,10 @@ class OccupancyPrior(nn.Module):
     (dilations 1, 2, 4, 8: the receptive field spans about 130 cells, the whole of a 100 x 100 floor),
     a decoder back to ``H / 2`` with a skip connection, and a head at full resolution that mixes the
     decoder's features with the cell's own input (two 1 x 1 convolutions). ``dilations`` sets the residual
-    convolutions (their number is the depth, their dilations the receptive field). With ``lines``, a
-    residual block after them adds, to every coarse cell, its row's and its column's mean feature over the
-    domain (each mixed with the neighbouring rows' or columns' by a 3-tap convolution): what the robot has
-    seen anywhere along a corridor's row reaches every cell of it. About 4 ms per 100 x 100
+    convolutions (their number is the depth, their dilations the receptive field). With ``lines`` the
+    input has 4 more channels, :data:`LINE_FEATURES`: what the robot has seen anywhere along a cell's row
+    and its column (how much of it is known, how much of that is wall), at full resolution, so that a wall
+    or a corridor that spans the floor reaches every cell of it in one layer. About 4 ms per 100 x 100
     map at inference on 2 cores. A cheaper variant (a 1 x 1 decoder, the output at ``H / 2``
     upsampled, a linear full-resolution term) ran in 1.4 ms but its planner was no better than
     ``pi_0`` on 100 unseen floors (1.013 x naive against 0.90 x): the one-cell detail of the memory
@@ -83,7 +97,7 @@ class OccupancyPrior(nn.Module):
         if not isinstance(lines, bool):
             raise ConfigError("prior.lines", f"must be true or false, got {lines!r}")
         c = channels
-        n_in = len(FEATURES)
+        n_in = len(FEATURES) + (len(LINE_FEATURES) if lines else 0)
         self.channels, self.dilations, self.lines = c, dilations, lines
         self.enc1 = nn.Conv2d(n_in, 16, 3, stride=2, padding=1)
         self.enc2 = nn.Conv2d(16, c, 3, stride=2, padding=1)
@@ -91,9 +105,6 @@ class OccupancyPrior(nn.Module):
         self.dec = nn.Conv2d(c + 16, 16, 3, padding=1)
         self.head = nn.Conv2d(16 + n_in, 8, 1)
         self.out = nn.Conv2d(8, 1, 1)
-        if lines:  # built last: a network without them draws the same weights from a seed as before they existed
-            self.row_mix = nn.Conv2d(c, c, (3, 1), padding=(1, 0))
-            self.col_mix = nn.Conv2d(c, c, (1, 3), padding=(0, 1))
 
     @torch.no_grad()
     def reset_parameters(self, generator: torch.Generator) -> None:
@@ -113,7 +124,7 @@ class OccupancyPrior(nn.Module):
         Every layer's output is zeroed outside each domain's own grid (at that layer's resolution), as
         the convolutions' zero padding is at the edge of an unpadded map, so a domain padded into a
         bigger batch gets the same logits on its own cells as alone (tested)."""
-        x = prior_features(memory, goal, size)
+        x = prior_features(memory, goal, size, self.lines)
         B, _, H, W = x.shape
         if size is None:
             size = torch.tensor([[H, W]], device=x.device).expand(B, 2)
@@ -129,10 +140,6 @@ class OccupancyPrior(nn.Module):
         z = inside(F.relu(self.enc2(a)), quarter)
         for conv in self.mid:
             z = inside(F.relu(conv(z)) + z, quarter)
-        if self.lines:  # each row's and each column's mean feature over the domain, mixed with its neighbours'
-            rows = z.sum(-1, keepdim=True) / quarter[:, 1, None, None, None].to(z.dtype)  # [B, c, h, 1]
-            cols = z.sum(-2, keepdim=True) / quarter[:, 0, None, None, None].to(z.dtype)  # [B, c, 1, w]
-            z = inside(F.relu(self.row_mix(rows) + self.col_mix(cols)) + z, quarter)
         # upsampling by exactly 2, then cropped: every cell reads the same coarse cell at any map size
         z = inside(F.interpolate(z, scale_factor=2, mode="nearest")[..., : a.shape[-2], : a.shape[-1]], half)
         z = inside(F.relu(self.dec(torch.cat([z, a], 1))), half)
