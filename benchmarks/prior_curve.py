@@ -8,8 +8,9 @@ A point is ``NAME`` or ``NAME:FIELD=VALUE,...`` over the config's ``[prior]`` ta
 :class:`torchnav.learn.prior.PriorConfig`; ``domains.n=1000`` sets a field of ``[prior.domains]``;
 values are TOML, a list as ``dilations=1/2/4/8``). Each record: the recipe, the training seconds, the
 prior's quality on the scoring floors (:func:`torchnav.learn.prior_quality.prior_quality`: Brier,
-skill, cross-entropy, AUC, skill by distance) and the learned planner's mean cost there beside ``pi_0``'s
-(paired: mean difference and its standard error, success rate). ``--floors N --seed S`` chooses the
+skill, cross-entropy, AUC, skill by distance) and, for each ``--plan`` setting (default the config's), the
+learned planner's mean cost there beside ``pi_0``'s (paired: mean difference and its standard error,
+success rate). ``--floors N --seed S`` chooses the
 scoring floors (default 200 of seed 1, the held-out floors of ``configs/transfer.toml``; choose a recipe
 on another seed, e.g. ``--seed 2``, and report seed 1).
 """
@@ -23,6 +24,7 @@ import math
 import sys
 import time
 import tomllib
+from pathlib import Path
 
 import torch
 
@@ -62,6 +64,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--every", type=int, default=20, help="a scoring snapshot every N steps of pi_0")
     ap.add_argument("--size", type=int, default=100, help="the scoring floors' rows and columns")
+    ap.add_argument("--plan", action="append", default=[], metavar="lam=L,price=P,trust=T",
+                    help="a planner setting to measure each prior with (repeatable; default the config's [prior])")
+    ap.add_argument("--save", default=None, metavar="DIR", help="keep each trained network as DIR/NAME.pt (a state_dict)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     run = load_config(config_file(args.config, "transfer"))
@@ -75,19 +80,28 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         model = train_prior(pc, run.env)
         train_s = time.perf_counter() - t0
+        if args.save:
+            Path(args.save).mkdir(parents=True, exist_ok=True)
+            torch.save({"spec": model.spec(), "state": model.state_dict()}, Path(args.save) / f"{name}.pt")
         q = prior_quality(model, data)
-        t1 = time.perf_counter()
-        state, _ = prior_rollout(world, model, pc.lam, pc.refresh, price=pc.price, trust=pc.trust)
-        c, ok = costs(world, state)
-        d = [a - b for a, b in zip(c, naive)]
-        mean = sum(d) / len(d)
-        se = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
-        rec = {"point": name, "recipe": text, "train_s": round(train_s, 1), "plan_s": round(time.perf_counter() - t1, 1),
-               "skill": q.skill, "brier": q.brier, "cross_entropy": q.cross_entropy, "auc": q.auc,
-               "skill_by_distance": [b["skill"] for b in q.by_distance],
-               "pi_L": sum(c) / len(c), "pi_0": sum(naive) / len(naive), "ratio": sum(c) / sum(naive),
-               "paired_diff": mean, "paired_se": se, "success_rate": sum(ok) / len(ok),
-               "floors": args.floors, "seed": args.seed, "parameters": sum(p.numel() for p in model.parameters())}
+        rec = {"point": name, "recipe": text, "train_s": round(train_s, 1), "skill": q.skill, "brier": q.brier,
+               "cross_entropy": q.cross_entropy, "auc": q.auc, "skill_by_distance": [b["skill"] for b in q.by_distance],
+               "pi_0": sum(naive) / len(naive), "floors": args.floors, "seed": args.seed,
+               "parameters": sum(p.numel() for p in model.parameters()), "planners": []}
+        for plan in args.plan or [""]:
+            kw = {"lam": pc.lam, "refresh": pc.refresh, "price": pc.price, "trust": pc.trust}
+            for item in filter(None, plan.split(",")):
+                k, _, v = item.partition("=")
+                kw[k] = float(v) if k == "lam" else int(v) if k == "refresh" else v
+            t1 = time.perf_counter()
+            state, _ = prior_rollout(world, model, kw["lam"], kw["refresh"], price=kw["price"], trust=kw["trust"])
+            c, ok = costs(world, state)
+            d = [a - b for a, b in zip(c, naive)]
+            mean = sum(d) / len(d)
+            se = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
+            rec["planners"].append({**kw, "pi_L": sum(c) / len(c), "ratio": sum(c) / sum(naive), "paired_diff": mean,
+                                    "paired_se": se, "success_rate": sum(ok) / len(ok),
+                                    "plan_s": round(time.perf_counter() - t1, 1)})
         out.append(rec)
         print(json.dumps(rec), file=sys.stderr, flush=True)
     text = json.dumps({"config": args.config, "floors": args.floors, "seed": args.seed, "points": out}, indent=1)

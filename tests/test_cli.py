@@ -529,15 +529,23 @@ def test_eval_of_an_older_checkpoint_names_the_version(tmp_path):
 
 
 def test_transfer_run_trains_its_prior_and_eval_shows_the_learned_planner(tmp_path):
-    """A tiny configs/transfer.toml run: the prior is trained first (said on the terminal), eval shows the
-    pools and the learned planner alone next to pi_0, naive --prior evaluates the planner on any maps,
-    and a run without a prior is refused by --prior in one line."""
+    """A tiny configs/transfer.toml run: the prior is trained first (said on the terminal, with its scores on
+    held-out floors), `torchnav prior` scores it, eval shows the pools and the learned planner alone next to
+    pi_0, naive --prior evaluates the planner on any maps in the run's own world, and a run without a prior
+    is refused by --prior in one line."""
     small = ["generations=1", "frozen_every=1", "paths_every=0", "train_domains.n=2", "heldout_domains.n=2",
              "prior.domains.n=3", "prior.epochs=1", "prior.channels=4"]
     small += [f"{t}.{k}=40" for t in ("train_domains", "heldout_domains", "prior.domains") for k in ("height", "width")]
     args = ["train", "--config", "transfer", "--name", "tr"] + [x for o in small for x in ("--set", o)]
     r = run(*args, cwd=tmp_path)
     assert "training the occupancy prior on 3 floors" in r.stdout and "prior ready" in r.stdout
+    assert "on 2 held-out floors: Brier" in r.stdout  # [prior] monitor: scored after each epoch, the last printed
+    r = run("prior", "runs/tr", "--json", cwd=tmp_path)
+    rep = json.loads(r.stdout)
+    assert rep["floors"] == "the run's 2 held-out domains" and len(rep["maps"]) == 2
+    assert 0 < rep["quality"]["cells"] and set(rep["quality"]) >= {"brier", "skill", "auc", "reliability", "by_distance"}
+    r = run("prior", "runs/tr", "--n", "1", "--seed", "0", cwd=tmp_path)
+    assert "overlap the prior's training floors" in r.stdout and "distance to known" in r.stdout
     r = run("eval", "runs/tr", "--heldout", cwd=tmp_path)
     assert "the learned planner pi_L alone" in r.stdout and "pool supervised" in r.stdout
     # the title names the run's own rules (transfer.toml: the excess price, trust from the skill)
@@ -551,6 +559,11 @@ def test_transfer_run_trains_its_prior_and_eval_shows_the_learned_planner(tmp_pa
     assert len(costs) == 2
     r = run("naive", "--prior", "runs/tr", "--unknown-cost", "2", cwd=tmp_path, ok=False)
     assert r.returncode == 2 and "--prior" in r.stderr
+    # the run's own world (vision, radius, cap), not the command's defaults; another one is refused in one line
+    r = run("naive", "--prior", "runs/tr", "--n", "1", "--radius", "3", cwd=tmp_path, ok=False)
+    assert r.returncode == 2 and "plans in its own world" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = run("naive", "--prior", "runs/tr", "--n", "1", "--seed", "1", "--radius", "5", "--vision", "paper", cwd=tmp_path)
+    assert "vision=paper, r=5" in r.stdout
     r = run("train", "--config", "quick", "--name", "plain", "--set", "generations=1", "--set", "train_domains.n=1",
             "--set", "heldout_domains.n=0", "--set", "train_domains.height=40", "--set", "train_domains.width=40",
             cwd=tmp_path)
