@@ -13,7 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from torchnav.learn.config import from_dict
-from torchnav.learn.prior_quality import (DISTANCES, auc_from_counts, distance_bins, format_report, prior_quality,
+from torchnav.learn.prior import DISTANCES, distance_bins
+from torchnav.learn.prior_quality import (auc_from_counts, format_report, prior_quality,
                                           quality_snapshots)
 from torchnav.learn.train import Trainer
 from torchnav.policy.occupancy import OccupancyPrior

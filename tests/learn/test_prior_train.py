@@ -70,6 +70,7 @@ def test_transfer_config_parses_and_names_its_prior():
     ({"predicates": "transfer", "prior": {"dilations": [1, 0]}}, "prior.dilations"),
     ({"predicates": "transfer", "prior": {"lines": 1}}, "prior.lines"),
     ({"predicates": "transfer", "prior": {"monitor": -1}}, "prior.monitor"),
+    ({"predicates": "transfer", "prior": {"frontier": -1.0}}, "prior.frontier"),
 ])
 def test_bad_prior_settings_name_the_field(data, field):
     with pytest.raises(ConfigError) as e:
@@ -141,6 +142,33 @@ def test_augmented_training_is_deterministic_and_differs_from_plain(augment):
     plain = train_prior(cfg)
     assert _same_weights(a.state_dict(), b.state_dict())
     assert not _same_weights(a.state_dict(), plain.state_dict())
+
+
+def test_frontier_weights_by_hand_and_their_effect_on_training():
+    """A 12 x 14 domain padded to 12 x 16 that knows one cell, (2, 3): the cells within FRONTIER_CELLS (8,
+    Chebyshev) of it weigh 1 + frontier, the others 1, the padding's known cells count as nothing; and a
+    frontier weight trains other weights than none."""
+    from torchnav.learn.prior import FRONTIER_CELLS, frontier_weights
+    from torchnav.policy.occupancy import OccupancyPrior
+
+    mem = torch.zeros(1, 12, 16, dtype=torch.int8)
+    mem[0, :, 14:] = 1  # the padding, known occupied in a memory
+    mem[0, 2, 3] = -1
+    w = frontier_weights(mem, torch.tensor([[12, 14]]), 3.0)[0]
+    for r in range(12):
+        for c in range(16):
+            near = max(abs(r - 2), abs(c - 3)) <= FRONTIER_CELLS
+            assert float(w[r, c]) == (4.0 if near else 1.0), (r, c)
+    doms = office(1, seed=0, **SMALL)
+    data = collect_snapshots(make_world(doms, EnvConfig()), every=5)
+
+    def fit(frontier):
+        m = OccupancyPrior(4)
+        m.reset_parameters(torch.Generator().manual_seed(0))
+        fit_prior(m, [data], 1, 4, 1e-2, torch.Generator().manual_seed(0), frontier=frontier)
+        return m.state_dict()
+
+    assert _same_weights(fit(3.0), fit(3.0)) and not _same_weights(fit(0.0), fit(3.0))
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device (benchmarks/gpu.sh runs it on one)")

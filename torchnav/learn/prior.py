@@ -16,18 +16,26 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
 from torchnav.errors import ConfigError, check_fields, setting
 from torchnav.policy.occupancy import OccupancyPrior
+from torchnav.world import kernels
 from torchnav.world.dial import PRICES, TRUSTS, PriorPlanner
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.planning import MemoryField
 from torchnav.world.sets import DomainsConfig
 
-__all__ = ["AUGMENTS", "PriorConfig", "reflect", "Snapshots", "collect_snapshots", "fit_prior", "train_prior"]
+__all__ = ["AUGMENTS", "DISTANCES", "FRONTIER_CELLS", "PriorConfig", "distance_bins", "frontier_weights", "reflect", "Snapshots", "collect_snapshots", "fit_prior", "train_prior"]
 
+
+#: the distance bins' upper edges (Chebyshev cells to the nearest known cell; :func:`distance_bins`)
+DISTANCES = (1, 2, 4, 8, 16)
+
+#: how near a known cell an unknown one is a frontier cell (``[prior] frontier``)
+FRONTIER_CELLS = 8
 
 #: the reflections :func:`fit_prior` may apply to a training snapshot (``[prior] augment``)
 AUGMENTS = ("none", "mirror", "flips")
@@ -61,6 +69,10 @@ class PriorConfig:
     """Training snapshots reflected at random (:data:`AUGMENTS`): ``"none"``; ``"mirror"``, each one mirrored
     left-right with probability 1/2 (a mirrored floor is a floor); ``"flips"``, also upside down with
     probability 1/2 (start and goal change sides; the goal's channels say so)."""
+    frontier: float = setting(0.0, ge=0, lt=1e6)
+    """Extra loss weight of the unknown cells near what the robot knows (Chebyshev distance at most
+    :data:`FRONTIER_CELLS` to a known cell, the ones the planner's next paths cross): each counts ``1 + frontier``
+    times a far cell; 0 weighs every unknown cell alike."""
     lr: float = setting(2e-3, gt=0, lt=1)
     """Adam's learning rate."""
     seed: int = setting(0, ge=0)
@@ -141,6 +153,28 @@ def collect_snapshots(world, every: int = 6, model: OccupancyPrior | None = None
     return Snapshots(memory=torch.cat(mems), robot=torch.cat(robots), world=world)
 
 
+def distance_bins(known: torch.Tensor, inside: torch.Tensor, edges=DISTANCES) -> torch.Tensor:
+    """``[N, H, W] int64`` each cell's distance bin: ``k`` where the Chebyshev distance to the nearest
+    ``known`` cell (only cells ``inside`` count) is in ``(edges[k - 1], edges[k]]`` (bin 0 holds distance
+    1 and the known cells themselves), ``len(edges)`` beyond the last edge
+    (:func:`torchnav.world.kernels.chessboard_distance`)."""
+    src = (known & inside).to(torch.uint8).cpu().numpy()
+    d = np.empty(src.shape, dtype=np.int32)
+    kernels.chessboard_distance(src, d)
+    return torch.bucketize(torch.from_numpy(d).to(known.device), torch.tensor(edges, device=known.device))
+
+
+def frontier_weights(mem: torch.Tensor, size: torch.Tensor, frontier: float) -> torch.Tensor:
+    """``[b, H, W] float32`` each cell's loss weight (:attr:`PriorConfig.frontier`): ``1 + frontier`` within
+    :data:`FRONTIER_CELLS` (Chebyshev) of a cell the memory ``mem [b, H, W]`` knows inside its domain
+    (``size [b, 2]``; the padding counts as nothing), 1 beyond."""
+    dev = mem.device
+    rows = torch.arange(mem.shape[1], device=dev)[None, :, None] < size[:, 0, None, None].to(dev)
+    cols = torch.arange(mem.shape[2], device=dev)[None, None, :] < size[:, 1, None, None].to(dev)
+    near = distance_bins(mem != 0, rows & cols, (FRONTIER_CELLS,)) == 0
+    return 1.0 + frontier * near.to(torch.float32)
+
+
 def reflect(mem, goal, size, target, mask, flip: torch.Tensor, axis: int):
     """The snapshots ``flip [b] bool`` reflected within their own domain along ``axis`` (1 rows, 2
     columns; the padding beyond a domain stays where it is): ``(mem, goal, size, target, mask)`` as
@@ -159,12 +193,15 @@ def reflect(mem, goal, size, target, mask, flip: torch.Tensor, axis: int):
 
 
 def fit_prior(model: OccupancyPrior, data: list[Snapshots], epochs: int, batch: int, lr: float,
-              generator: torch.Generator, log=None, step0: int = 0, on_epoch=None, augment: str = "none") -> int:
+              generator: torch.Generator, log=None, step0: int = 0, on_epoch=None, augment: str = "none",
+              frontier: float = 0.0) -> int:
     """Adam on the binary cross-entropy of the unknown cells, ``epochs`` passes over ``data`` (a list
     of :class:`Snapshots`). ``log(tag, value, step)`` (optional) gets ``prior/loss`` per epoch (the
     mean per-cell loss); ``on_epoch(model, step)`` (optional) is called after each epoch, the model in
     eval mode (it must not draw from ``generator``). ``augment`` (:data:`AUGMENTS`): random reflections
-    of each batch, drawn from ``generator``. Returns the next epoch counter (``step0 + epochs``)."""
+    of each batch, drawn from ``generator``; ``frontier``: the extra weight of the cells near known ones
+    (:attr:`PriorConfig.frontier`; the loss is then the weighted mean). Returns the next epoch counter
+    (``step0 + epochs``)."""
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     index = torch.cat([torch.stack([torch.full((len(d),), i), torch.arange(len(d))], 1) for i, d in enumerate(data)])
     model.train()
@@ -179,7 +216,11 @@ def fit_prior(model: OccupancyPrior, data: list[Snapshots], epochs: int, batch: 
                 flip = torch.rand(len(mem), generator=generator) < 0.5
                 mem, goal, size, target, mask = reflect(mem, goal, size, target, mask, flip.to(mem.device), axis)
             logit = model(mem, goal, size)
-            loss = F.binary_cross_entropy_with_logits(logit[mask], target[mask])
+            if frontier:
+                wt = frontier_weights(mem, size, frontier)[mask].to(logit.dtype)
+                loss = (F.binary_cross_entropy_with_logits(logit[mask], target[mask], reduction="none") * wt).sum() / wt.sum()
+            else:
+                loss = F.binary_cross_entropy_with_logits(logit[mask], target[mask])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -217,5 +258,6 @@ def train_prior(cfg: PriorConfig, env: EnvConfig = EnvConfig(), device="cpu", lo
         data.append(collect_snapshots(world, cfg.every, None if rnd == 0 else model, cfg.lam, cfg.refresh))
         if log is not None:
             log("prior/snapshots", float(sum(len(d) for d in data)), rnd)
-        step0 = fit_prior(model, data, cfg.epochs, cfg.batch, cfg.lr, gen, log, step0, on_epoch, cfg.augment)
+        step0 = fit_prior(model, data, cfg.epochs, cfg.batch, cfg.lr, gen, log, step0, on_epoch, cfg.augment,
+                          cfg.frontier)
     return model

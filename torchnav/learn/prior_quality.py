@@ -28,17 +28,13 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-import numpy as np
 import torch
 
-from torchnav.learn.prior import Snapshots, collect_snapshots
-from torchnav.world import kernels
+from torchnav.learn.prior import DISTANCES, Snapshots, collect_snapshots, distance_bins
 from torchnav.world.env import EnvConfig, make_world
 
-__all__ = ["AUC_BINS", "format_report", "DISTANCES", "PriorQuality", "auc_from_counts", "distance_bins", "planner_skill", "prior_quality", "quality_snapshots"]
+__all__ = ["AUC_BINS", "PriorQuality", "auc_from_counts", "format_report", "planner_skill", "prior_quality", "quality_snapshots"]
 
-#: the distance bins' upper edges (Chebyshev cells to the nearest known cell); the last bin is beyond
-DISTANCES = (1, 2, 4, 8, 16)
 
 _EPS = 1e-6
 
@@ -88,17 +84,6 @@ def quality_snapshots(domains, env: EnvConfig = EnvConfig(), every: int = 20, de
     """The memories a prior is scored on: one episode of ``pi_0`` on each of ``domains``, a snapshot
     every ``every`` steps (:func:`torchnav.learn.prior.collect_snapshots` without a model)."""
     return collect_snapshots(make_world(list(domains), env, device), every)
-
-
-def distance_bins(known: torch.Tensor, inside: torch.Tensor, edges=DISTANCES) -> torch.Tensor:
-    """``[N, H, W] int64`` each cell's distance bin: ``k`` where the Chebyshev distance to the nearest
-    ``known`` cell (only cells ``inside`` count) is in ``(edges[k - 1], edges[k]]`` (bin 0 holds distance
-    1 and the known cells themselves), ``len(edges)`` beyond the last edge
-    (:func:`torchnav.world.kernels.chessboard_distance`)."""
-    src = (known & inside).to(torch.uint8).cpu().numpy()
-    d = np.empty(src.shape, dtype=np.int32)
-    kernels.chessboard_distance(src, d)
-    return torch.bucketize(torch.from_numpy(d).to(known.device), torch.tensor(edges, device=known.device))
 
 
 def _scores(sq: float, y1: float, n: float) -> tuple[float, float, float, float]:
