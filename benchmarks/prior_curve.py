@@ -32,7 +32,9 @@ from torchnav.files import config_file
 from torchnav.learn.config import load_config
 from torchnav.learn.prior import train_prior
 from torchnav.learn.prior_quality import prior_quality, quality_snapshots
+from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.policy.planner import prior_rollout
+from torchnav.world.domain import make_domain
 from torchnav.world.env import make_world
 from torchnav.world.metrics import domain_results
 from torchnav.world.office import office
@@ -61,24 +63,36 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default="transfer")
     ap.add_argument("--point", action="append", default=[], help="NAME or NAME:FIELD=VALUE,... (repeatable)")
     ap.add_argument("--floors", type=int, default=200)
+    ap.add_argument("--turn", action="store_true", help="score on the floors turned a quarter (corridors vertical, the start "
+                    "on the left heading east): generated floors of another kind, for choosing the trust")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--every", type=int, default=20, help="a scoring snapshot every N steps of pi_0")
     ap.add_argument("--size", type=int, default=100, help="the scoring floors' rows and columns")
-    ap.add_argument("--plan", action="append", default=[], metavar="lam=L,price=P,trust=T",
+    ap.add_argument("--plan", action="append", default=[], metavar="lam=L,price=P,trust=T,skill_range=LO/HI",
                     help="a planner setting to measure each prior with (repeatable; default the config's [prior])")
+    ap.add_argument("--model", action="append", default=[], metavar="FILE",
+                    help="a network saved by --save to measure instead of training the points (repeatable)")
     ap.add_argument("--save", default=None, metavar="DIR", help="keep each trained network as DIR/NAME.pt (a state_dict)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     run = load_config(config_file(args.config, "transfer"))
     doms = office(args.floors, seed=args.seed, height=args.size, width=args.size)
+    if args.turn:
+        doms = [make_domain(d.occupied.T, d.start[::-1], d.goal[::-1], f"{d.name}-turned", start_heading=1) for d in doms]
     data = quality_snapshots(doms, run.env, args.every)
     world = make_world(doms, run.env)
     naive, _ = costs(world, naive_rollout(world)[0])
     out = []
-    for text in args.point or ["base"]:
-        name, pc = parse_point(text, run.prior)
+    for text in [f"@{m}" for m in args.model] or args.point or ["base"]:
         t0 = time.perf_counter()
-        model = train_prior(pc, run.env)
+        if text.startswith("@"):  # a saved network (--model), scored and planned with, not trained
+            saved = torch.load(text[1:], weights_only=False)
+            model = OccupancyPrior(**saved["spec"])
+            model.load_state_dict(saved["state"])
+            name, pc = Path(text[1:]).stem, run.prior
+        else:
+            name, pc = parse_point(text, run.prior)
+            model = train_prior(pc, run.env)
         train_s = time.perf_counter() - t0
         if args.save:
             Path(args.save).mkdir(parents=True, exist_ok=True)
@@ -89,12 +103,15 @@ def main(argv=None) -> int:
                "pi_0": sum(naive) / len(naive), "floors": args.floors, "seed": args.seed,
                "parameters": sum(p.numel() for p in model.parameters()), "planners": []}
         for plan in args.plan or [""]:
-            kw = {"lam": pc.lam, "refresh": pc.refresh, "price": pc.price, "trust": pc.trust}
+            kw = {"lam": pc.lam, "refresh": pc.refresh, "price": pc.price, "trust": pc.trust,
+                  "skill_range": tuple(pc.skill_range)}
             for item in filter(None, plan.split(",")):
                 k, _, v = item.partition("=")
-                kw[k] = float(v) if k == "lam" else int(v) if k == "refresh" else v
+                kw[k] = (float(v) if k == "lam" else int(v) if k == "refresh" else
+                         tuple(float(x) for x in v.split("/")) if k == "skill_range" else v)
             t1 = time.perf_counter()
-            state, _ = prior_rollout(world, model, kw["lam"], kw["refresh"], price=kw["price"], trust=kw["trust"])
+            state, _ = prior_rollout(world, model, kw["lam"], kw["refresh"], price=kw["price"], trust=kw["trust"],
+                                     skill_range=kw["skill_range"])
             c, ok = costs(world, state)
             d = [a - b for a, b in zip(c, naive)]
             mean = sum(d) / len(d)

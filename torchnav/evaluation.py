@@ -255,7 +255,9 @@ def planner_price(fam) -> str:
     occ = "q" if fam.price == "absolute" else "max(0, q - qbar)"
     if fam.trust == "always":
         return f"1 + {fam.lam:g} {occ}"
-    return f"1 + {fam.lam:g} trust {occ}, trust from the prior's skill so far"
+    lo, hi = fam.skill_range
+    ramp = "" if (lo, hi) == (0.0, 0.05) else f" ({lo:g} to {hi:g})"
+    return f"1 + {fam.lam:g} trust {occ}, trust from the prior's skill so far{ramp}"
 
 
 def check_fusion(pool, fusion: str | None, own: str = "vote") -> None:
@@ -524,12 +526,13 @@ def evaluate_prior(target, maps=None, *, n: int | None = None, seed: int | None 
         raise _no_maps()
     env = run.cfg.env
     quality = prior_quality(fam.model, quality_snapshots(domains, env, every, device))
-    drive = planner_skill(fam.model, domains, env, fam.lam, fam.refresh, fam.price, device)
+    drive = planner_skill(fam.model, domains, env, fam.lam, fam.refresh, fam.price, device, fam.skill_range)
     per_map = [{"name": d.name, **{k: m[k] for k in ("cells", "base_rate", "brier", "skill")},
                 "planner_skill": r["skill"], "trust": r["trust"]}
                for d, m, r in zip(domains, quality.maps, drive)]
     return {"run": source, "floors": floors, "trained_on": trained_on, "every": every,
-            "settings": {"lam": fam.lam, "refresh": fam.refresh, "price": fam.price, "trust": fam.trust},
+            "settings": {"lam": fam.lam, "refresh": fam.refresh, "price": fam.price, "trust": fam.trust,
+                         "skill_range": list(fam.skill_range)},
             "quality": quality.to_dict(), "maps": per_map}
 
 

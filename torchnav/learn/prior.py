@@ -23,7 +23,7 @@ import torch.nn.functional as F
 from torchnav.errors import ConfigError, check_fields, setting
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.world import kernels
-from torchnav.world.dial import PRICES, TRUSTS, PriorPlanner
+from torchnav.world.dial import PRICES, SKILL_RANGE, TRUSTS, PriorPlanner, check_planner
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.planning import MemoryField
 from torchnav.world.sets import DomainsConfig
@@ -91,6 +91,9 @@ class PriorConfig:
     ``"skill"``: ``lam`` times a factor in [0, 1] from the prior's Brier skill on the cells the robot has
     revealed so far (0 where it predicts them no better than the robot's own obstacle rate: the planner is
     then ``pi_0``)."""
+    skill_range: tuple[float, ...] = SKILL_RANGE
+    """With ``trust = "skill"``: the skill at or below which the trust is 0 and the skill at or above which it
+    is 1 (linear between; default ``[0, 0.05]``)."""
     monitor: int = setting(50, ge=0)
     """How many of the run's held-out domains score the prior after each epoch (Brier skill, AUC, calibration:
     TensorBoard ``prior/quality/*``, the last printed by ``torchnav train``; :mod:`torchnav.learn.prior_quality`).
@@ -101,6 +104,7 @@ class PriorConfig:
 
     def __post_init__(self):
         check_fields(self, "prior.")
+        check_planner(self.lam, self.refresh, self.price, self.trust, self.skill_range)
         if not self.dilations or any(d < 1 for d in self.dilations):
             raise ConfigError("prior.dilations", f"must be a non-empty list of integers >= 1, got {list(self.dilations)}")
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 
 from torchnav.policy.guard import LoopGuard
-from torchnav.world.dial import PriorPlanner
+from torchnav.world.dial import SKILL_RANGE, PriorPlanner
 from torchnav.world.env import World, reset, step
 from torchnav.world.planning import MemoryField
 
@@ -21,13 +21,14 @@ __all__ = ["prior_rollout"]
 
 
 def prior_rollout(world: World, model, lam: float = 10.0, refresh: int = 8, record: bool = False,
-                  guard: bool = True, stats: dict | None = None, price: str = "absolute", trust: str = "always"):
+                  guard: bool = True, stats: dict | None = None, price: str = "absolute", trust: str = "always",
+                  skill_range: tuple[float, float] = SKILL_RANGE):
     """Run the learned planner alone on every robot of ``world`` until all are done, with the policy's
     loop guard (:class:`~torchnav.policy.guard.LoopGuard`; ``guard=False`` without: ``q`` changes at each
     refresh, so the plan can, rarely, send the robot back to a state it left with the same memory).
 
     ``model``: the occupancy model (:class:`~torchnav.policy.occupancy.OccupancyPrior`, or anything with
-    its ``occupancy``); ``lam``, ``refresh``, ``price``, ``trust``: the planner's settings
+    its ``occupancy``); ``lam``, ``refresh``, ``price``, ``trust``, ``skill_range``: the planner's settings
     (:class:`~torchnav.world.dial.PriorPlanner`; a ``prior`` family's are its ``planner_settings``).
     Returns ``(state, trajectory)`` like :func:`torchnav.world.planning.naive_rollout`:
     ``trajectory [T + 1, B, 3] int64`` rows ``(row, col, heading)`` when ``record``, else None.
@@ -37,7 +38,7 @@ def prior_rollout(world: World, model, lam: float = 10.0, refresh: int = 8, reco
     and, with ``trust="skill"``, ``"skill" [B]`` (the prior's skill it came from, NaN where nothing was scored).
     """
     state, seen = reset(world)
-    planner = PriorPlanner(model, world, lam, refresh, price, trust=trust)
+    planner = PriorPlanner(model, world, lam, refresh, price, trust=trust, skill_range=skill_range)
     lower = MemoryField(world, state, "free")
     lg = LoopGuard(*world.occupied.shape, world.device) if guard else None
     dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)

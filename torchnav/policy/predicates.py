@@ -80,7 +80,7 @@ from torchnav.policy import predicate_kernels
 from torchnav.policy.observation import Observation
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.policy.planner import prior_rollout
-from torchnav.world.dial import PriorPlanner, check_planner
+from torchnav.world.dial import SKILL_RANGE, PriorPlanner, check_planner
 from torchnav.world.headings import ACTIONS, DC, DR, HEADINGS, heading_steps, left_of, right_of
 
 __all__ = [
@@ -625,14 +625,16 @@ class Prior(Family):
     """
 
     family_name = "prior"
-    SETTINGS = ("channels", "dilations", "lines", "lam", "refresh", "reach", "price", "trust")
+    SETTINGS = ("channels", "dilations", "lines", "lam", "refresh", "reach", "price", "trust", "skill_range")
     learned = True
 
     def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5, price: str = "absolute",
-                 trust: str = "always", dilations: tuple[int, ...] = (1, 2, 4, 8), lines: bool = False):
+                 trust: str = "always", dilations: tuple[int, ...] = (1, 2, 4, 8), lines: bool = False,
+                 skill_range: tuple[float, float] = SKILL_RANGE):
         super().__init__()
-        check_planner(lam, refresh, price, trust)
+        check_planner(lam, refresh, price, trust, skill_range)
         self.price, self.trust = price, trust
+        self.skill_range = (float(skill_range[0]), float(skill_range[1]))
         if isinstance(reach, bool) or not isinstance(reach, int) or reach < 1:
             raise ConfigError("prior.reach", f"must be an integer >= 1, got {reach!r}")
         self.model = OccupancyPrior(channels, dilations, lines)
@@ -653,9 +655,10 @@ class Prior(Family):
 
     @property
     def planner_settings(self) -> dict:
-        """``lam``, ``refresh``, ``price`` and ``trust``: the keyword arguments of this family's planner
-        (:class:`~torchnav.world.dial.PriorPlanner`, :func:`~torchnav.policy.planner.prior_rollout`)."""
-        return {"lam": self.lam, "refresh": self.refresh, "price": self.price, "trust": self.trust}
+        """``lam``, ``refresh``, ``price``, ``trust`` and ``skill_range``: the keyword arguments of this
+        family's planner (:class:`~torchnav.world.dial.PriorPlanner`, :func:`~torchnav.policy.planner.prior_rollout`)."""
+        return {"lam": self.lam, "refresh": self.refresh, "price": self.price, "trust": self.trust,
+                "skill_range": self.skill_range}
 
     def planner(self, world) -> PriorPlanner:
         """A :class:`~torchnav.world.dial.PriorPlanner` for the robots of ``world``."""
@@ -704,6 +707,8 @@ class Prior(Family):
             out["price"] = self.price
         if self.trust != "always":
             out["trust"] = self.trust
+        if self.skill_range != SKILL_RANGE:
+            out["skill_range"] = list(self.skill_range)
         return out
 
 

@@ -35,7 +35,7 @@ import torch
 from torchnav.errors import ConfigError
 from torchnav.world import kernels
 
-__all__ = ["FULL_SKILL", "PRICES", "PriorPlanner", "PriorView", "TRUSTS", "Twins", "check_planner"]
+__all__ = ["FULL_SKILL", "PRICES", "SKILL_RANGE", "PriorPlanner", "PriorView", "TRUSTS", "Twins", "check_planner"]
 
 
 @dataclass(frozen=True)
@@ -69,11 +69,14 @@ PRICES = ("absolute", "excess")
 TRUSTS = ("always", "skill")
 
 #: the skill (``1 - Brier(q) / Brier(base rate)`` over the revealed cells) at which ``"skill"`` trust is
-#: full; below it the trust falls linearly to 0 at skill 0
+#: full by default; below it the trust falls linearly to 0 at skill 0 (the default ``skill_range``)
 FULL_SKILL = 0.05
 
+#: the default ``skill_range``: trust 0 at or below the first skill, 1 at or above the second, linear between
+SKILL_RANGE = (0.0, FULL_SKILL)
 
-def check_planner(lam, refresh, price="absolute", trust="always"):
+
+def check_planner(lam, refresh, price="absolute", trust="always", skill_range=SKILL_RANGE):
     if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0 <= lam < 1e6:
         raise ConfigError("prior.lam", f"must be a number >= 0, got {lam!r}")
     if price not in PRICES:
@@ -82,6 +85,10 @@ def check_planner(lam, refresh, price="absolute", trust="always"):
         raise ConfigError("prior.trust", f"must be one of {list(TRUSTS)}, got {trust!r}")
     if isinstance(refresh, bool) or not isinstance(refresh, int) or refresh < 1:
         raise ConfigError("prior.refresh", f"must be an integer >= 1, got {refresh!r}")
+    lo_hi = tuple(skill_range)
+    if len(lo_hi) != 2 or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in lo_hi) \
+            or not -1e6 < lo_hi[0] < lo_hi[1] <= 1:
+        raise ConfigError("prior.skill_range", f"must be two skills [lo, hi] with lo < hi <= 1, got {list(lo_hi)!r}")
 
 
 class Twins:
@@ -133,15 +140,17 @@ class PriorPlanner:
 
     ``trust="skill"`` scales ``lam`` per robot by how well the prior has predicted the cells the robot
     has revealed so far (:meth:`skill`, updated at each refresh; ``trust [B] float32`` the factor in
-    use). Only the robot's memory and the planner's own past ``q`` enter it.
+    use): 0 at or below ``skill_range[0]``, 1 at or above ``skill_range[1]``, linear between (default
+    :data:`SKILL_RANGE`, 0 and :data:`FULL_SKILL`). Only the robot's memory and the planner's own past ``q`` enter it.
 
     ``model``: the occupancy model (see the module doc), run in batches of the live robots'
     representatives every ``refresh`` steps.
     """
 
     def __init__(self, model, world, lam: float = 10.0, refresh: int = 8, price: str = "absolute",
-                 share: bool = True, trust: str = "always"):
-        check_planner(lam, refresh, price, trust)
+                 share: bool = True, trust: str = "always", skill_range: tuple[float, float] = SKILL_RANGE):
+        check_planner(lam, refresh, price, trust, skill_range)
+        self.skill_range = (float(skill_range[0]), float(skill_range[1]))
         self.model, self.world, self.lam, self.refresh, self.price = model, world, float(lam), int(refresh), price
         self.trust_mode = trust
         self.goals = np.ascontiguousarray(world.goal.cpu().numpy().astype(np.int64))
@@ -198,7 +207,8 @@ class PriorPlanner:
             sq = self._sq[rows] + ((self.q[rows] - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
             s0 = self._s0[rows] + ((self._rate[rows, None, None] - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
             skill = 1 - sq / s0.clamp(min=1e-12)
-            trust = torch.where(s0 > 0, (skill / FULL_SKILL).clamp(0, 1), 1.0).to(torch.float32)
+            lo, hi = self.skill_range
+            trust = torch.where(s0 > 0, ((skill - lo) / (hi - lo)).clamp(0, 1), 1.0).to(torch.float32)
             self._sq[rows], self._s0[rows], self._trust[rows] = sq, s0, trust
         known = (m != 0) & inside
         self._rate[rows] = ((m > 0) & inside).sum((1, 2)) / known.sum((1, 2)).clamp(min=1)
