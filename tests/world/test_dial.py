@@ -16,6 +16,7 @@ from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.policy.planner import prior_rollout
 from torchnav.world import kernels
 from torchnav.world.dial import FULL_SKILL, PriorPlanner, PriorView, Twins
+from torchnav.errors import ConfigError
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.office import office
 from torchnav.world.planning import MemoryField
@@ -174,6 +175,29 @@ def test_the_skill_is_the_brier_score_of_the_revealed_cells_by_hand():
         skill = 1 - sq / s0
         assert float(pl.skill()[b]) == pytest.approx(skill, rel=1e-5, abs=1e-6)
         assert float(pl.trust[b]) == pytest.approx(min(1.0, max(0.0, skill / FULL_SKILL)), abs=1e-5)
+
+
+@pytest.mark.parametrize("skill_range", [(0.0, 0.05), (-0.5, 0.5), (0.1, 0.25), (-0.2, -0.1)])
+def test_the_trust_is_the_skill_on_its_ramp(skill_range):
+    """trust = clamp((skill - lo) / (hi - lo), 0, 1) for each robot. With lam = 0 the plan is pi_0's whatever
+    the trust, so every ramp sees the same episodes and the same skill."""
+    lo, hi = skill_range
+    world = make_world(office(3, seed=12, height=30, width=30), EnvConfig())
+    pl = PriorPlanner(_model(7), world, 0.0, refresh=2, trust="skill", share=False, skill_range=skill_range)
+    state, _ = reset(world)
+    for _ in range(15):
+        state, _ = step(world, state, pl.view(state).action)
+    skill = pl.skill()
+    assert bool(torch.isfinite(skill).all())
+    want = ((skill - lo) / (hi - lo)).clamp(0, 1)
+    assert torch.allclose(pl.trust, want, atol=1e-6)
+
+
+def test_a_bad_skill_range_is_refused():
+    world = make_world(office(1, seed=12, height=30, width=30), EnvConfig())
+    for bad in ((0.2, 0.1), (0.1, 1.5), (0.1,), ("a", 0.2)):
+        with pytest.raises(ConfigError, match="skill_range"):
+            PriorPlanner(_model(7), world, 10.0, trust="skill", skill_range=bad)
 
 
 def test_a_prior_worse_than_the_base_rate_makes_the_planner_pi0():
