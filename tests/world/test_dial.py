@@ -12,11 +12,11 @@ import torch
 
 from conftest import random_domain
 from reference import py_cheapest_action
+from torchnav.errors import ConfigError
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.policy.planner import prior_rollout
 from torchnav.world import kernels
 from torchnav.world.dial import FULL_SKILL, PriorPlanner, PriorView, Twins
-from torchnav.errors import ConfigError
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.office import office
 from torchnav.world.planning import MemoryField
