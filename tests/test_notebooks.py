@@ -114,9 +114,10 @@ def test_the_transfer_notebook_states_the_shipped_planners_price():
 
     cfg = load_config(REPO / "torchnav" / "configs" / "transfer.toml")
     text = nbformat.read(NOTEBOOKS / "04_transfer.ipynb", as_version=4).cells[0].source
-    assert (cfg.prior.price, cfg.prior.trust, cfg.prior.lam) == ("excess", "skill", 10.0)
-    assert '`price = "excess"`, `trust = "skill"`, and the default `lam = 10`' in text
-    assert "$1 + \\lambda\\, t \\max(0, q - \\bar q)$" in text and "s / 0.05" in text
+    assert (cfg.prior.price, cfg.prior.trust, tuple(cfg.prior.skill_range), cfg.prior.lam) == (
+        "absolute", "skill", (0.1, 0.25), 10.0)
+    assert '`price = "absolute"`, `trust = "skill"`, `skill_range = [0.1, 0.25]` and the default `lam = 10`' in text
+    assert "$1 + \\lambda\\, t\\, q$" in text and "(s - 0.1) / 0.15" in text
 
 
 def test_the_notebooks_are_what_the_build_script_writes(tmp_path):

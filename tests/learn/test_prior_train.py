@@ -286,7 +286,7 @@ def test_an_unseen_change_of_the_floor_changes_nothing(trust):
     every cell the robot never saw (unknown in its final memory) inverted, free <-> occupied, gives the
     same path, the same trust and, with ``trust="skill"``, the same skill. The shipped settings: the
     transfer run's network (its ``[prior]`` channels, dilations, lines) and planner (lam, refresh,
-    price "excess"); the weights are random from a fixed generator, as the invariance holds for any
+    price, skill_range); the weights are random from a fixed generator, as the invariance holds for any
     weights (generator 2: with ``trust="always"`` its prior moves pi_L off pi_0's action, asserted; with
     ``trust="skill"`` its negative skill drops the trust to 0 after the first scored refresh, so that
     case checks the trust and skill bookkeeping more than the priced search).
@@ -299,8 +299,8 @@ def test_an_unseen_change_of_the_floor_changes_nothing(trust):
     from torchnav.policy.occupancy import OccupancyPrior
 
     cfg = load_config(REPO / "configs" / "transfer.toml").prior
-    assert (cfg.channels, tuple(cfg.dilations), cfg.lines, cfg.lam, cfg.refresh, cfg.price) == (
-        24, (1, 2, 4, 8), False, 10.0, 8, "excess")
+    assert (cfg.channels, tuple(cfg.dilations), cfg.lines, cfg.lam, cfg.refresh, cfg.price, tuple(cfg.skill_range)) == (
+        24, (1, 2, 4, 8), True, 10.0, 8, "absolute", (0.1, 0.25))
     model = OccupancyPrior(cfg.channels, cfg.dilations, cfg.lines)
     model.reset_parameters(torch.Generator().manual_seed(2))
     model.eval()
@@ -310,7 +310,7 @@ def test_an_unseen_change_of_the_floor_changes_nothing(trust):
         world = make_world([dom], EnvConfig())
         stats: dict = {}
         state, traj = prior_rollout(world, model, lam=cfg.lam, refresh=cfg.refresh, record=True, price=cfg.price,
-                                    trust=trust, stats=stats)
+                                    trust=trust, stats=stats, skill_range=cfg.skill_range)
         assert bool(state.success[0]) and int(state.steps[0]) < int(world.cap[0])
         return world, state, traj, stats
 
