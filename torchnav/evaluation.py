@@ -255,8 +255,10 @@ def planner_price(fam) -> str:
     occ = "q" if fam.price == "absolute" else "max(0, q - qbar)"
     if fam.trust == "always":
         return f"1 + {fam.lam:g} {occ}"
+    from torchnav.world.dial import SKILL_RANGE
+
     lo, hi = fam.skill_range
-    ramp = "" if (lo, hi) == (0.0, 0.05) else f" ({lo:g} to {hi:g})"
+    ramp = "" if (lo, hi) == SKILL_RANGE else f" ({lo:g} to {hi:g})"
     return f"1 + {fam.lam:g} trust {occ}, trust from the prior's skill so far{ramp}"
 
 
@@ -507,6 +509,8 @@ def evaluate_prior(target, maps=None, *, n: int | None = None, seed: int | None 
                           "e.g. --config transfer)")
     if n is not None and n < 1:
         raise ConfigError("--n", f"must be >= 1, got {n}")
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ConfigError("--every", f"must be an integer >= 1, got {every!r}")
     pset, _, held = run_predicates(run)
     fam, pc, hd = pset.family("prior"), run.cfg.prior, run.cfg.heldout_domains
     trained_on = False

@@ -232,3 +232,5 @@ def test_evaluate_prior_and_its_report(tmp_path):
     assert "Brier" in text and "distance to known" in text and tr.heldout_domains[0].name in text
     with pytest.raises(ConfigError, match="--n"):
         evaluate_prior(tmp_path / "q", n=0)
+    with pytest.raises(ConfigError, match="--every"):
+        evaluate_prior(tmp_path / "q", every=0)

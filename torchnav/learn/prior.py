@@ -28,7 +28,8 @@ from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.planning import MemoryField
 from torchnav.world.sets import DomainsConfig
 
-__all__ = ["AUGMENTS", "DISTANCES", "FRONTIER_CELLS", "PriorConfig", "distance_bins", "frontier_weights", "reflect", "Snapshots", "collect_snapshots", "fit_prior", "train_prior"]
+__all__ = ["AUGMENTS", "DISTANCES", "FRONTIER_CELLS", "PriorConfig", "Snapshots", "collect_snapshots", "distance_bins",
+           "fit_prior", "frontier_weights", "reflect", "train_prior"]
 
 
 #: the distance bins' upper edges (Chebyshev cells to the nearest known cell; :func:`distance_bins`)
@@ -54,8 +55,9 @@ class PriorConfig:
     """The network's residual convolutions at a quarter of the resolution, one per entry, each with that
     dilation: their number is the depth, their dilations the receptive field."""
     lines: bool = False
-    """Add each coarse cell's row and column means to it (a residual block after the dilated ones): what the
-    robot saw anywhere along a row or a column reaches every cell of it."""
+    """Give the network 4 more input channels: for each cell, how much of its row and of its column the robot
+    knows and how much of that is wall (:data:`~torchnav.policy.occupancy.LINE_FEATURES`), so that a wall or
+    a corridor seen anywhere along a row or a column reaches every cell of it."""
     every: int = setting(6, ge=1)
     """A memory snapshot every ``every`` steps of each training episode."""
     rounds: int = setting(2, ge=1)

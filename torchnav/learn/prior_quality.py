@@ -2,8 +2,9 @@
 
 A prior is scored on *quality snapshots*: memories of robots driven by ``pi_0`` (not by the prior's
 own planner, so that two priors are scored on the same cells) on floors outside its training set, one
-every ``every`` steps of each episode (default 20: 3,098 memories on 200 office floors; :func:`quality_snapshots`). Each cell such a memory holds
-unknown inside its domain is one prediction ``q`` of a label ``y`` (1 occupied in the true map).
+every ``every`` steps of each episode (default 20: 3,098 memories on 200 office floors;
+:func:`quality_snapshots`). Each cell such a memory holds unknown inside its domain is one prediction
+``q`` of a label ``y`` (1 occupied in the true map).
 :func:`prior_quality` returns, over all of them (:class:`PriorQuality`):
 
 - the Brier score ``mean (q - y)^2`` and its skill ``1 - Brier / Brier_base`` over the base rate (the
@@ -31,9 +32,11 @@ from dataclasses import asdict, dataclass
 import torch
 
 from torchnav.learn.prior import DISTANCES, Snapshots, collect_snapshots, distance_bins
+from torchnav.world.dial import SKILL_RANGE
 from torchnav.world.env import EnvConfig, make_world
 
-__all__ = ["AUC_BINS", "PriorQuality", "auc_from_counts", "format_report", "planner_skill", "prior_quality", "quality_snapshots"]
+__all__ = ["AUC_BINS", "PriorQuality", "auc_from_counts", "format_report", "planner_skill", "prior_quality",
+           "quality_snapshots"]
 
 
 _EPS = 1e-6
@@ -166,7 +169,7 @@ def auc_from_counts(pos: torch.Tensor, neg: torch.Tensor) -> float:
 
 
 def planner_skill(model, domains, env: EnvConfig = EnvConfig(), lam: float = 10.0, refresh: int = 8,
-                  price: str = "absolute", device="cpu", skill_range=(0.0, 0.05)) -> list[dict]:
+                  price: str = "absolute", device="cpu", skill_range=SKILL_RANGE) -> list[dict]:
     """Per map of ``domains``: the skill and trust the learned planner computes as it drives itself
     with ``trust = "skill"`` (:meth:`~torchnav.world.dial.PriorPlanner.skill` at the episode's end,
     :func:`~torchnav.policy.planner.prior_rollout`) and the episode's record. One dict per map: ``name,

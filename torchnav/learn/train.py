@@ -22,7 +22,7 @@ from torchnav.learn.covering import CoverLedger, accept_covers, add_covers, froz
 from torchnav.learn.episode import EpisodeResult, EpisodeStats, learner_of, learning_episode
 from torchnav.learn.genetic import evolve
 from torchnav.learn.prior import train_prior
-from torchnav.learn.prior_quality import prior_quality
+from torchnav.learn.prior_quality import prior_quality, quality_snapshots
 from torchnav.learn.rules import make_rule
 from torchnav.learn.state import GeneStats, LearnerState
 from torchnav.learn.runs import CHECKPOINT, CKPT_FORMAT, CKPT_VERSION, check_resumable, load_checkpoint, load_prior_weights
@@ -235,8 +235,6 @@ class Trainer:
         """The ``on_epoch`` of :func:`train_prior`: the prior scored on the first ``prior.monitor`` held-out
         domains (:func:`~torchnav.learn.prior_quality.prior_quality`), logged (scalars and images) and kept
         in :attr:`prior_scores` for ``torchnav train`` to print; None where there is nothing to score."""
-        from torchnav.learn.prior_quality import quality_snapshots
-
         doms = self.heldout_domains[: self.cfg.prior.monitor]
         if not doms:
             return None
