@@ -548,8 +548,8 @@ def test_transfer_run_trains_its_prior_and_eval_shows_the_learned_planner(tmp_pa
     assert "overlap the prior's training floors" in r.stdout and "distance to known" in r.stdout
     r = run("eval", "runs/tr", "--heldout", cwd=tmp_path)
     assert "the learned planner pi_L alone" in r.stdout and "pool supervised" in r.stdout
-    # the title names the run's own rules (transfer.toml: the excess price, trust from the skill)
-    assert "(unknown cells cost 1 + 10 trust max(0, q - qbar), trust from the prior's skill so far)" in r.stdout
+    # the title names the run's own rules (transfer.toml: the absolute price, trust from the skill on its ramp)
+    assert "(unknown cells cost 1 + 10 trust q, trust from the prior's skill so far (0.1 to 0.25))" in r.stdout
     r = run("eval", "runs/tr", "--heldout", "--json", cwd=tmp_path)
     pools = {p["name"]: p for p in json.loads(r.stdout)["pools"]}
     assert {"supervised", "retrospective", "learned planner"} <= set(pools)

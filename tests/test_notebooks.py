@@ -180,5 +180,5 @@ def test_the_transfer_notebook_trains_once_then_loads_the_clones_run(clone_run):
     again = printed(execute(upto(reduced("04_transfer.ipynb", clone_run), "load_run(run_dir)"), NOTEBOOKS))
     assert f"loading the run in {REPO / 'runs' / clone_run}" in again and "training the prior" not in again
     # the price the notebook's text says the shipped planner uses
-    assert "the planner: price 'excess' with trust 'skill', lam = 10" in again
+    assert "the planner: price 'absolute' with trust 'skill', lam = 10" in again
     assert ck.stat().st_mtime_ns == stamp
