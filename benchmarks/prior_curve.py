@@ -10,9 +10,14 @@ values are TOML, a list as ``dilations=1/2/4/8``). Each record: the recipe, the 
 prior's quality on the scoring floors (:func:`torchnav.learn.prior_quality.prior_quality`: Brier,
 skill, cross-entropy, AUC, skill by distance) and, for each ``--plan`` setting (default the config's), the
 learned planner's mean cost there beside ``pi_0``'s (paired: mean difference and its standard error,
-success rate). ``--floors N --seed S`` chooses the
+success rate, and the worst floor's ratio). ``--floors N --seed S`` chooses the
 scoring floors (default 200 of seed 1, the held-out floors of ``configs/transfer.toml``; choose a recipe
-on another seed, e.g. ``--seed 2``, and report seed 1).
+on another seed, e.g. ``--seed 2``, and report seed 1); ``--size``, ``--params`` and ``--turn`` make them
+floors of another kind; ``--maps`` scores map files instead. ``--model`` measures a trained network (a
+run folder, or a file written by ``--save``) instead of training points:
+
+    python benchmarks/prior_curve.py --model runs/transfer --floors 100 --seed 2 --turn \
+        --plan skill_cells=0 --plan skill_cells=100
 """
 
 from __future__ import annotations
@@ -28,16 +33,19 @@ from pathlib import Path
 
 import torch
 
+from torchnav.evaluation import is_run, run_predicates
 from torchnav.files import config_file
 from torchnav.learn.config import load_config
 from torchnav.learn.prior import train_prior
+from torchnav.learn.runs import load_run
 from torchnav.learn.prior_quality import prior_quality, quality_snapshots
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.policy.planner import prior_rollout
 from torchnav.world.domain import make_domain
 from torchnav.world.env import make_world
 from torchnav.world.metrics import domain_results
-from torchnav.world.office import office
+from torchnav.world.maps import load_many
+from torchnav.world.office import OfficeParams, office
 from torchnav.world.planning import naive_rollout
 
 
@@ -68,15 +76,23 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--every", type=int, default=20, help="a scoring snapshot every N steps of pi_0")
     ap.add_argument("--size", type=int, default=100, help="the scoring floors' rows and columns")
-    ap.add_argument("--plan", action="append", default=[], metavar="lam=L,price=P,trust=T,skill_range=LO/HI",
+    ap.add_argument("--params", default="", metavar="FIELD=VALUE,...",
+                    help="the scoring floors' generator settings (torchnav.world.office.OfficeParams fields)")
+    ap.add_argument("--maps", nargs="+", default=None, metavar="PATH", help="score on these map files or folders instead")
+    ap.add_argument("--plan", action="append", default=[], metavar="lam=L,price=P,trust=T,skill_range=LO/HI,skill_cells=N",
                     help="a planner setting to measure each prior with (repeatable; default the config's [prior])")
     ap.add_argument("--model", action="append", default=[], metavar="FILE",
-                    help="a network saved by --save to measure instead of training the points (repeatable)")
+                    help="a run folder, or a network saved by --save, to measure instead of training the points "
+                    "(repeatable)")
     ap.add_argument("--save", default=None, metavar="DIR", help="keep each trained network as DIR/NAME.pt (a state_dict)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     run = load_config(config_file(args.config, "transfer"))
-    doms = office(args.floors, seed=args.seed, height=args.size, width=args.size)
+    params = {k: tomllib.loads(f"v = {v}")["v"] for k, _, v in (x.partition("=") for x in filter(None, args.params.split(",")))}
+    if args.maps:
+        doms = load_many(args.maps)
+    else:
+        doms = office(args.floors, seed=args.seed, height=args.size, width=args.size, params=OfficeParams(**params))
     if args.turn:
         doms = [make_domain(d.occupied.T, d.start[::-1], d.goal[::-1], f"{d.name}-turned", start_heading=1) for d in doms]
     data = quality_snapshots(doms, run.env, args.every)
@@ -85,7 +101,10 @@ def main(argv=None) -> int:
     out = []
     for text in [f"@{m}" for m in args.model] or args.point or ["base"]:
         t0 = time.perf_counter()
-        if text.startswith("@"):  # a saved network (--model), scored and planned with, not trained
+        if text.startswith("@") and is_run(text[1:]):  # a run's trained network, with the run's planner
+            trained = load_run(text[1:])
+            model, pc, name = run_predicates(trained)[0].family("prior").model, trained.cfg.prior, Path(text[1:]).name
+        elif text.startswith("@"):  # a saved network (--model), scored and planned with, not trained
             saved = torch.load(text[1:], weights_only=False)
             model = OccupancyPrior(**saved["spec"])
             model.load_state_dict(saved["state"])
@@ -100,28 +119,29 @@ def main(argv=None) -> int:
         q = prior_quality(model, data)
         rec = {"point": name, "recipe": text, "train_s": round(train_s, 1), "skill": q.skill, "brier": q.brier,
                "cross_entropy": q.cross_entropy, "auc": q.auc, "skill_by_distance": [b["skill"] for b in q.by_distance],
-               "pi_0": sum(naive) / len(naive), "floors": args.floors, "seed": args.seed,
+               "pi_0": sum(naive) / len(naive), "floors": len(doms), "seed": args.seed,
                "parameters": sum(p.numel() for p in model.parameters()), "planners": []}
         for plan in args.plan or [""]:
             kw = {"lam": pc.lam, "refresh": pc.refresh, "price": pc.price, "trust": pc.trust,
-                  "skill_range": tuple(pc.skill_range)}
+                  "skill_range": tuple(pc.skill_range), "skill_cells": pc.skill_cells}
             for item in filter(None, plan.split(",")):
                 k, _, v = item.partition("=")
-                kw[k] = (float(v) if k == "lam" else int(v) if k == "refresh" else
+                kw[k] = (float(v) if k in ("lam", "skill_cells") else int(v) if k == "refresh" else
                          tuple(float(x) for x in v.split("/")) if k == "skill_range" else v)
             t1 = time.perf_counter()
             state, _ = prior_rollout(world, model, kw["lam"], kw["refresh"], price=kw["price"], trust=kw["trust"],
-                                     skill_range=kw["skill_range"])
+                                     skill_range=kw["skill_range"], skill_cells=kw["skill_cells"])
             c, ok = costs(world, state)
             d = [a - b for a, b in zip(c, naive)]
             mean = sum(d) / len(d)
             se = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
             rec["planners"].append({**kw, "pi_L": sum(c) / len(c), "ratio": sum(c) / sum(naive), "paired_diff": mean,
                                     "paired_se": se, "success_rate": sum(ok) / len(ok),
+                                    "worst": max(zip((a / b for a, b in zip(c, naive)), (d.name for d in doms))),
                                     "plan_s": round(time.perf_counter() - t1, 1)})
         out.append(rec)
         print(json.dumps(rec), file=sys.stderr, flush=True)
-    text = json.dumps({"config": args.config, "floors": args.floors, "seed": args.seed, "points": out}, indent=1)
+    text = json.dumps({"config": args.config, "floors": len(doms), "seed": args.seed, "points": out}, indent=1)
     if args.json:
         with open(args.json, "w") as f:
             f.write(text + "\n")

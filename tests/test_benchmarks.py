@@ -30,7 +30,8 @@ TINY = {
     "sweep.py": None,  # needs Ray: a one-trial sweep, written in the test
     "prior_throughput.py": ["--floors", "2", "--size", "30", "--steps", "2", "--channels", "4", "--lines"],
     "prior_curve.py": ["--floors", "2", "--size", "30", "--point",
-                       "tiny:domains.n=2,domains.height=30,domains.width=30,epochs=1,channels=4,rounds=1,monitor=0"],
+                       "tiny:domains.n=2,domains.height=30,domains.width=30,epochs=1,channels=4,rounds=1,monitor=0",
+                       "--params", "corridor_width=2", "--plan", "trust=skill,skill_cells=50"],
     "step_profile.py": ["--set", "train_domains.n=2", "--set", "train_domains.height=30", "--set", "train_domains.width=30"],
 }
 

@@ -259,6 +259,8 @@ def planner_price(fam) -> str:
 
     lo, hi = fam.skill_range
     ramp = "" if (lo, hi) == SKILL_RANGE else f" ({lo:g} to {hi:g})"
+    if fam.skill_cells:
+        ramp += f", earned over {fam.skill_cells:g} cells"
     return f"1 + {fam.lam:g} trust {occ}, trust from the prior's skill so far{ramp}"
 
 
@@ -530,13 +532,14 @@ def evaluate_prior(target, maps=None, *, n: int | None = None, seed: int | None 
         raise _no_maps()
     env = run.cfg.env
     quality = prior_quality(fam.model, quality_snapshots(domains, env, every, device))
-    drive = planner_skill(fam.model, domains, env, fam.lam, fam.refresh, fam.price, device, fam.skill_range)
+    drive = planner_skill(fam.model, domains, env, fam.lam, fam.refresh, fam.price, device, fam.skill_range,
+                          fam.skill_cells)
     per_map = [{"name": d.name, **{k: m[k] for k in ("cells", "base_rate", "brier", "skill")},
                 "planner_skill": r["skill"], "trust": r["trust"]}
                for d, m, r in zip(domains, quality.maps, drive)]
     return {"run": source, "floors": floors, "trained_on": trained_on, "every": every,
             "settings": {"lam": fam.lam, "refresh": fam.refresh, "price": fam.price, "trust": fam.trust,
-                         "skill_range": list(fam.skill_range)},
+                         "skill_range": list(fam.skill_range), "skill_cells": fam.skill_cells},
             "quality": quality.to_dict(), "maps": per_map}
 
 

@@ -193,6 +193,54 @@ def test_the_trust_is_the_skill_on_its_ramp(skill_range):
     assert torch.allclose(pl.trust, want, atol=1e-6)
 
 
+@pytest.mark.parametrize("cells", [0.0, 40.0, 400.0])
+def test_earned_trust_reads_the_skill_shrunk_by_the_evidence(cells):
+    """With ``skill_cells = k`` the trust after ``n`` scored cells is the ramp at ``skill * n / (n + k)``,
+    ``n`` counted by hand from the memories at the refreshes; before any cell is scored it is the ramp at
+    0. lam = 0: every setting drives pi_0's episodes, so they see the same cells."""
+    lo, hi = -0.2, 0.3
+    world = make_world(office(3, seed=12, height=30, width=30), EnvConfig())
+    pl = PriorPlanner(_model(7), world, 0.0, refresh=2, trust="skill", share=False, skill_range=(lo, hi),
+                      skill_cells=cells)
+    state, _ = reset(world)
+    refreshes = []  # the memory at each refresh (every second view, the first included)
+    for t in range(14):
+        v = pl.view(state)
+        if t == 0:
+            start = 0.4 if cells else 1.0  # the ramp at skill 0, (0 - lo) / (hi - lo); full without earning
+            assert pl.trust.tolist() == pytest.approx([start] * 3)
+        if t % 2 == 0:
+            refreshes.append(state.memory.clone())
+        state, _ = step(world, state, v.action)
+    pl.view(state)  # the refresh at step 14 scores the cells revealed since step 12
+    refreshes.append(state.memory.clone())
+    inside = ~world.outside()
+    for b in range(3):
+        n = sum(int(((m0[b] == 0) & (m1[b] != 0) & inside[b]).sum()) for m0, m1 in zip(refreshes, refreshes[1:]))
+        assert n > 0
+        skill = float(pl.skill()[b]) * n / (n + cells)
+        assert float(pl.trust[b]) == pytest.approx(min(1.0, max(0.0, (skill - lo) / (hi - lo))), abs=1e-5)
+
+
+def test_no_earned_trust_is_the_planner_as_before():
+    """``skill_cells = 0`` (the default) is bit for bit the planner without the setting."""
+    world = make_world(office(3, seed=12, height=30, width=30), EnvConfig())
+    a, b = (PriorPlanner(_model(7), world, 10.0, refresh=2, trust="skill", skill_range=(0.1, 0.25), **kw)
+            for kw in ({}, {"skill_cells": 0}))
+    state, _ = reset(world)
+    for _ in range(20):
+        va, vb = a.view(state), b.view(state)
+        assert torch.equal(va.action, vb.action) and torch.equal(a.trust, b.trust)
+        state, _ = step(world, state, va.action)
+
+
+def test_a_bad_skill_cells_is_refused():
+    world = make_world(office(1, seed=12, height=30, width=30), EnvConfig())
+    for bad in (-1.0, "many", True):
+        with pytest.raises(ConfigError, match="skill_cells"):
+            PriorPlanner(_model(7), world, 10.0, trust="skill", skill_cells=bad)
+
+
 def test_a_bad_skill_range_is_refused():
     world = make_world(office(1, seed=12, height=30, width=30), EnvConfig())
     for bad in ((0.2, 0.1), (0.1, 1.5), (0.1,), ("a", 0.2)):

@@ -96,6 +96,11 @@ class PriorConfig:
     skill_range: tuple[float, ...] = SKILL_RANGE
     """With ``trust = "skill"``: the skill at or below which the trust is 0 and the skill at or above which it
     is 1 (linear between; default ``[0, 0.05]``)."""
+    skill_cells: float = setting(0.0, ge=0)
+    """With ``trust = "skill"``: how many cells of evidence the prior must earn its trust against on each
+    floor: after ``n`` scored cells the trust reads the skill times ``n / (n + skill_cells)``, so it starts
+    at the ramp's value at skill 0 (:class:`torchnav.world.dial.PriorPlanner`); 0 (the default) trusts in
+    full until the first cells are scored."""
     monitor: int = setting(50, ge=0)
     """How many of the run's held-out domains score the prior after each epoch (Brier skill, AUC, calibration:
     TensorBoard ``prior/quality/*``, the last printed by ``torchnav train``; :mod:`torchnav.learn.prior_quality`).
@@ -106,7 +111,7 @@ class PriorConfig:
 
     def __post_init__(self):
         check_fields(self, "prior.")
-        check_planner(self.lam, self.refresh, self.price, self.trust, self.skill_range)
+        check_planner(self.lam, self.refresh, self.price, self.trust, self.skill_range, self.skill_cells)
         if not self.dilations or any(d < 1 for d in self.dilations):
             raise ConfigError("prior.dilations", f"must be a non-empty list of integers >= 1, got {list(self.dilations)}")
 

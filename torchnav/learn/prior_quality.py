@@ -169,12 +169,13 @@ def auc_from_counts(pos: torch.Tensor, neg: torch.Tensor) -> float:
 
 
 def planner_skill(model, domains, env: EnvConfig = EnvConfig(), lam: float = 10.0, refresh: int = 8,
-                  price: str = "absolute", device="cpu", skill_range=SKILL_RANGE) -> list[dict]:
+                  price: str = "absolute", device="cpu", skill_range=SKILL_RANGE,
+                  skill_cells: float = 0.0) -> list[dict]:
     """Per map of ``domains``: the skill and trust the learned planner computes as it drives itself
     with ``trust = "skill"`` (:meth:`~torchnav.world.dial.PriorPlanner.skill` at the episode's end,
     :func:`~torchnav.policy.planner.prior_rollout`) and the episode's record. One dict per map: ``name,
-    pstar, length, cost, success, skill, trust``; 128 maps a batch. ``skill_range``: the trust's ramp
-    (:class:`~torchnav.world.dial.PriorPlanner`)."""
+    pstar, length, cost, success, skill, trust``; 128 maps a batch. ``skill_range``, ``skill_cells``: the
+    trust's ramp and its evidence (:class:`~torchnav.world.dial.PriorPlanner`)."""
     from torchnav.policy.planner import prior_rollout
     from torchnav.world.metrics import domain_results
 
@@ -184,7 +185,7 @@ def planner_skill(model, domains, env: EnvConfig = EnvConfig(), lam: float = 10.
         world = make_world(doms[i:i + 128], env, device)
         stats: dict = {}
         state, _ = prior_rollout(world, model, lam, refresh, stats=stats, price=price, trust="skill",
-                                 skill_range=skill_range)
+                                 skill_range=skill_range, skill_cells=skill_cells)
         for rec, s, t in zip(domain_results(world, state), stats["skill"].tolist(), stats["trust"].tolist()):
             out.append({**rec, "skill": s, "trust": t})
     return out

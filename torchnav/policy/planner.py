@@ -22,13 +22,13 @@ __all__ = ["prior_rollout"]
 
 def prior_rollout(world: World, model, lam: float = 10.0, refresh: int = 8, record: bool = False,
                   guard: bool = True, stats: dict | None = None, price: str = "absolute", trust: str = "always",
-                  skill_range: tuple[float, float] = SKILL_RANGE):
+                  skill_range: tuple[float, float] = SKILL_RANGE, skill_cells: float = 0.0):
     """Run the learned planner alone on every robot of ``world`` until all are done, with the policy's
     loop guard (:class:`~torchnav.policy.guard.LoopGuard`; ``guard=False`` without: ``q`` changes at each
     refresh, so the plan can, rarely, send the robot back to a state it left with the same memory).
 
     ``model``: the occupancy model (:class:`~torchnav.policy.occupancy.OccupancyPrior`, or anything with
-    its ``occupancy``); ``lam``, ``refresh``, ``price``, ``trust``, ``skill_range``: the planner's settings
+    its ``occupancy``); ``lam``, ``refresh``, ``price``, ``trust``, ``skill_range``, ``skill_cells``: the planner's settings
     (:class:`~torchnav.world.dial.PriorPlanner`; a ``prior`` family's are its ``planner_settings``).
     Returns ``(state, trajectory)`` like :func:`torchnav.world.planning.naive_rollout`:
     ``trajectory [T + 1, B, 3] int64`` rows ``(row, col, heading)`` when ``record``, else None.
@@ -38,7 +38,8 @@ def prior_rollout(world: World, model, lam: float = 10.0, refresh: int = 8, reco
     and, with ``trust="skill"``, ``"skill" [B]`` (the prior's skill it came from, NaN where nothing was scored).
     """
     state, seen = reset(world)
-    planner = PriorPlanner(model, world, lam, refresh, price, trust=trust, skill_range=skill_range)
+    planner = PriorPlanner(model, world, lam, refresh, price, trust=trust, skill_range=skill_range,
+                           skill_cells=skill_cells)
     lower = MemoryField(world, state, "free")
     lg = LoopGuard(*world.occupied.shape, world.device) if guard else None
     dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)

@@ -625,16 +625,18 @@ class Prior(Family):
     """
 
     family_name = "prior"
-    SETTINGS = ("channels", "dilations", "lines", "lam", "refresh", "reach", "price", "trust", "skill_range")
+    SETTINGS = ("channels", "dilations", "lines", "lam", "refresh", "reach", "price", "trust", "skill_range",
+                "skill_cells")
     learned = True
 
     def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5, price: str = "absolute",
                  trust: str = "always", dilations: tuple[int, ...] = (1, 2, 4, 8), lines: bool = False,
-                 skill_range: tuple[float, float] = SKILL_RANGE):
+                 skill_range: tuple[float, float] = SKILL_RANGE, skill_cells: float = 0.0):
         super().__init__()
-        check_planner(lam, refresh, price, trust, skill_range)
+        check_planner(lam, refresh, price, trust, skill_range, skill_cells)
         self.price, self.trust = price, trust
         self.skill_range = (float(skill_range[0]), float(skill_range[1]))
+        self.skill_cells = float(skill_cells)
         if isinstance(reach, bool) or not isinstance(reach, int) or reach < 1:
             raise ConfigError("prior.reach", f"must be an integer >= 1, got {reach!r}")
         self.model = OccupancyPrior(channels, dilations, lines)
@@ -655,10 +657,10 @@ class Prior(Family):
 
     @property
     def planner_settings(self) -> dict:
-        """``lam``, ``refresh``, ``price``, ``trust`` and ``skill_range``: the keyword arguments of this
+        """``lam``, ``refresh``, ``price``, ``trust``, ``skill_range`` and ``skill_cells``: the keyword arguments of this
         family's planner (:class:`~torchnav.world.dial.PriorPlanner`, :func:`~torchnav.policy.planner.prior_rollout`)."""
         return {"lam": self.lam, "refresh": self.refresh, "price": self.price, "trust": self.trust,
-                "skill_range": self.skill_range}
+                "skill_range": self.skill_range, "skill_cells": self.skill_cells}
 
     def planner(self, world) -> PriorPlanner:
         """A :class:`~torchnav.world.dial.PriorPlanner` for the robots of ``world``."""
@@ -709,6 +711,8 @@ class Prior(Family):
             out["trust"] = self.trust
         if self.skill_range != SKILL_RANGE:
             out["skill_range"] = list(self.skill_range)
+        if self.skill_cells:
+            out["skill_cells"] = self.skill_cells
         return out
 
 

@@ -76,7 +76,7 @@ FULL_SKILL = 0.05
 SKILL_RANGE = (0.0, FULL_SKILL)
 
 
-def check_planner(lam, refresh, price="absolute", trust="always", skill_range=SKILL_RANGE):
+def check_planner(lam, refresh, price="absolute", trust="always", skill_range=SKILL_RANGE, skill_cells=0.0):
     if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0 <= lam < 1e6:
         raise ConfigError("prior.lam", f"must be a number >= 0, got {lam!r}")
     if price not in PRICES:
@@ -89,6 +89,8 @@ def check_planner(lam, refresh, price="absolute", trust="always", skill_range=SK
     if len(lo_hi) != 2 or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in lo_hi) \
             or not -1e6 < lo_hi[0] < lo_hi[1] <= 1:
         raise ConfigError("prior.skill_range", f"must be two skills [lo, hi] with lo < hi <= 1, got {list(lo_hi)!r}")
+    if isinstance(skill_cells, bool) or not isinstance(skill_cells, (int, float)) or not 0 <= skill_cells < 1e9:
+        raise ConfigError("prior.skill_cells", f"must be a number of cells >= 0, got {skill_cells!r}")
 
 
 class Twins:
@@ -142,15 +144,22 @@ class PriorPlanner:
     has revealed so far (:meth:`skill`, updated at each refresh; ``trust [B] float32`` the factor in
     use): 0 at or below ``skill_range[0]``, 1 at or above ``skill_range[1]``, linear between (default
     :data:`SKILL_RANGE`, 0 and :data:`FULL_SKILL`). Only the robot's memory and the planner's own past ``q`` enter it.
+    ``skill_cells`` (default 0) makes the prior earn that trust on the robot's own floor: after ``n``
+    scored cells the trust reads the skill times ``n / (n + skill_cells)`` (a skill of 0 on
+    ``skill_cells`` cells of evidence before the robot's own), so it starts at the ramp's value at skill
+    0 (0 for a ramp that starts above 0) instead of full; with 0 the trust is full until the first cells
+    are scored.
 
     ``model``: the occupancy model (see the module doc), run in batches of the live robots'
     representatives every ``refresh`` steps.
     """
 
     def __init__(self, model, world, lam: float = 10.0, refresh: int = 8, price: str = "absolute",
-                 share: bool = True, trust: str = "always", skill_range: tuple[float, float] = SKILL_RANGE):
-        check_planner(lam, refresh, price, trust, skill_range)
+                 share: bool = True, trust: str = "always", skill_range: tuple[float, float] = SKILL_RANGE,
+                 skill_cells: float = 0.0):
+        check_planner(lam, refresh, price, trust, skill_range, skill_cells)
         self.skill_range = (float(skill_range[0]), float(skill_range[1]))
+        self.skill_cells = float(skill_cells)
         self.model, self.world, self.lam, self.refresh, self.price = model, world, float(lam), int(refresh), price
         self.trust_mode = trust
         self.goals = np.ascontiguousarray(world.goal.cpu().numpy().astype(np.int64))
@@ -193,10 +202,13 @@ class PriorPlanner:
         its twins, whose memory and ``q`` are the representative's."""
         B, dev = mem.shape[0], mem.device
         first = self._seen is None
+        lo, hi = self.skill_range
+        unscored = min(max(-lo / (hi - lo), 0.0), 1.0) if self.skill_cells > 0 else 1.0  # the trust before evidence
         if first:
             self._sq = torch.zeros(B, dtype=torch.float64, device=dev)
             self._s0 = torch.zeros_like(self._sq)
-            self._trust = torch.ones(B, dtype=torch.float32, device=dev)
+            self._n = torch.zeros_like(self._sq)
+            self._trust = torch.full((B,), unscored, dtype=torch.float32, device=dev)
             self._rate = torch.zeros(B, dtype=torch.float32, device=dev)
         reps = torch.from_numpy(self.twins.is_rep).to(dev)
         rows = reps.nonzero()[:, 0]
@@ -206,16 +218,16 @@ class PriorPlanner:
             y = (m > 0).to(torch.float32)
             sq = self._sq[rows] + ((self.q[rows] - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
             s0 = self._s0[rows] + ((self._rate[rows, None, None] - y) ** 2 * new).sum((1, 2), dtype=torch.float64)
-            skill = 1 - sq / s0.clamp(min=1e-12)
-            lo, hi = self.skill_range
-            trust = torch.where(s0 > 0, ((skill - lo) / (hi - lo)).clamp(0, 1), 1.0).to(torch.float32)
-            self._sq[rows], self._s0[rows], self._trust[rows] = sq, s0, trust
+            n = self._n[rows] + new.sum((1, 2), dtype=torch.float64)
+            skill = (1 - sq / s0.clamp(min=1e-12)) * (n / (n + self.skill_cells)).clamp(min=0)
+            trust = torch.where(s0 > 0, ((skill - lo) / (hi - lo)).clamp(0, 1), unscored).to(torch.float32)
+            self._sq[rows], self._s0[rows], self._n[rows], self._trust[rows] = sq, s0, n, trust
         known = (m != 0) & inside
         self._rate[rows] = ((m > 0) & inside).sum((1, 2)) / known.sum((1, 2)).clamp(min=1)
         others = (~reps).nonzero()[:, 0]
         if len(others):
             of = torch.from_numpy(self.twins.rep).to(dev)[others]
-            for t in (self._sq, self._s0, self._trust, self._rate):
+            for t in (self._sq, self._s0, self._n, self._trust, self._rate):
                 t[others] = t[of]
         self._seen = mem.clone()
 
