@@ -71,6 +71,9 @@ def test_transfer_config_parses_and_names_its_prior():
     ({"predicates": "transfer", "prior": {"lines": 1}}, "prior.lines"),
     ({"predicates": "transfer", "prior": {"monitor": -1}}, "prior.monitor"),
     ({"predicates": "transfer", "prior": {"frontier": -1.0}}, "prior.frontier"),
+    ({"predicates": "transfer", "prior": {"skill_cells": -1.0}}, "prior.skill_cells"),
+    ({"predicates": "transfer", "prior": {"portfolio": ["cautious=0"]}}, "prior.portfolio"),
+    ({"predicates": "transfer", "prior": {"portfolio": "lam=3"}}, "prior.portfolio"),
 ])
 def test_bad_prior_settings_name_the_field(data, field):
     with pytest.raises(ConfigError) as e:
@@ -93,6 +96,22 @@ def test_the_planners_settings_reach_the_family_and_its_saved_spec(tmp_path):
     assert (again.trust, again.price) == ("skill", "excess")
     plain = tiny_run(tmp_path).predicate_set((40, 40)).spec()
     assert all("trust" not in f and "price" not in f for f in plain["families"])
+
+
+def test_a_run_with_a_portfolio_trains_and_its_checkpoint_keeps_it(tmp_path):
+    """``[prior] portfolio`` reaches the family (its predicates in the pools' layout), a run trains with
+    it, and the run read back has the same predicates (the checkpoint's spec keeps the plans)."""
+    plans = ["cautious=3", "lam=3,price=excess"]
+    cfg = tiny_run(tmp_path, prior={"channels": 4, "every": 5, "epochs": 1, "batch": 8, "trust": "skill",
+                                    "domains": {"n": 3, "seed": 0, **SMALL}, "portfolio": plans})
+    tr = Trainer(cfg, tmp_path / "p", log=False)
+    tr.train()
+    names = tr.pset.names
+    assert "prior.plan[cautious=3][left]" in names and "prior.off[pi_L]" in names
+    assert tr.pool.alpha.shape[-1] == len(names)
+    run = load_run(tmp_path / "p")
+    assert run.predicate_set((40, 40)).names == names
+    assert run.predicate_set((40, 40)).family("prior").portfolio == tuple(plans)
 
 
 # -------------------------------------------------------------------------------------- training

@@ -24,6 +24,7 @@ from torchnav.errors import ConfigError, check_fields, setting
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.world import kernels
 from torchnav.world.dial import PRICES, SKILL_RANGE, TRUSTS, PriorPlanner, check_planner
+from torchnav.world.portfolio import check_portfolio
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.planning import MemoryField
 from torchnav.world.sets import DomainsConfig
@@ -101,6 +102,12 @@ class PriorConfig:
     floor: after ``n`` scored cells the trust reads the skill times ``n / (n + skill_cells)``, so it starts
     at the ramp's value at skill 0 (:class:`torchnav.world.dial.PriorPlanner`); 0 (the default) trusts in
     full until the first cells are scored."""
+    portfolio: tuple[str, ...] = ()
+    """More complete planners for the ``prior`` family's predicates, priced from the same prior (one
+    network pass a refresh): plan strings ``"cautious=K"`` or ``"lam=L[,price=P][,trust=T][,skill_range=LO/HI]
+    [,skill_cells=N]"`` (:mod:`torchnav.world.portfolio`). Each adds ``prior.plan[PLAN][a]`` and
+    ``prior.off[PLAN]``; any adds ``prior.last[a]`` and ``prior.off[pi_L]`` (docs/model.md, section 4b).
+    Empty (the default): the six predicates alone."""
     monitor: int = setting(50, ge=0)
     """How many of the run's held-out domains score the prior after each epoch (Brier skill, AUC, calibration:
     TensorBoard ``prior/quality/*``, the last printed by ``torchnav train``; :mod:`torchnav.learn.prior_quality`).
@@ -112,6 +119,9 @@ class PriorConfig:
     def __post_init__(self):
         check_fields(self, "prior.")
         check_planner(self.lam, self.refresh, self.price, self.trust, self.skill_range, self.skill_cells)
+        check_portfolio(self.portfolio, {"lam": self.lam, "refresh": self.refresh, "price": self.price,
+                                         "trust": self.trust, "skill_range": self.skill_range,
+                                         "skill_cells": self.skill_cells})
         if not self.dilations or any(d < 1 for d in self.dilations):
             raise ConfigError("prior.dilations", f"must be a non-empty list of integers >= 1, got {list(self.dilations)}")
 

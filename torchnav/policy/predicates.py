@@ -81,6 +81,7 @@ from torchnav.policy.observation import Observation
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.policy.planner import prior_rollout
 from torchnav.world.dial import SKILL_RANGE, PriorPlanner, check_planner
+from torchnav.world.portfolio import Portfolio, check_portfolio
 from torchnav.world.headings import ACTIONS, DC, DR, HEADINGS, heading_steps, left_of, right_of
 
 __all__ = [
@@ -621,17 +622,24 @@ class Prior(Family):
     ``price`` and ``trust`` configure the planner (:class:`~torchnav.world.dial.PriorPlanner`): the
     family's one input (:meth:`inputs`), which the rollout builds at each episode's start and whose
     view (a :class:`~torchnav.world.dial.PriorView`) the family reads in ``obs.inputs["prior"]``.
-    ``[B, 6]``.
+    ``[B, 6]``; with a ``portfolio`` of ``P`` plan strings (:mod:`torchnav.world.portfolio`) ``[B, 6 + 3P +
+    3 + 1 + P]``, after the six:
+
+    * ``prior.plan[PLAN][a] = 2 [plan = a] - 1``, three per plan (its action, as ``prior[a]`` for ``pi_L``);
+    * ``prior.last[a]``: +1 for the action that led to this state, all -1 at an episode's start;
+    * ``prior.off[pi_L]``, ``prior.off[PLAN]``: +1 where that action was not the planner's choice at the
+      state before (the robot just left it), else -1.
     """
 
     family_name = "prior"
     SETTINGS = ("channels", "dilations", "lines", "lam", "refresh", "reach", "price", "trust", "skill_range",
-                "skill_cells")
+                "skill_cells", "portfolio")
     learned = True
 
     def __init__(self, channels: int = 24, lam: float = 10.0, refresh: int = 8, reach: int = 5, price: str = "absolute",
                  trust: str = "always", dilations: tuple[int, ...] = (1, 2, 4, 8), lines: bool = False,
-                 skill_range: tuple[float, float] = SKILL_RANGE, skill_cells: float = 0.0):
+                 skill_range: tuple[float, float] = SKILL_RANGE, skill_cells: float = 0.0,
+                 portfolio: tuple[str, ...] = ()):
         super().__init__()
         check_planner(lam, refresh, price, trust, skill_range, skill_cells)
         self.price, self.trust = price, trust
@@ -641,7 +649,12 @@ class Prior(Family):
             raise ConfigError("prior.reach", f"must be an integer >= 1, got {reach!r}")
         self.model = OccupancyPrior(channels, dilations, lines)
         self.lam, self.refresh, self.reach = float(lam), int(refresh), int(reach)
+        self.portfolio = check_portfolio(portfolio, self.planner_settings)
         self.names = [f"prior[{a}]" for a in ACTIONS] + [f"prior.occupied[{d}]" for d in ("ahead", "left", "right")]
+        if self.portfolio:
+            self.names += [f"prior.plan[{p}][{a}]" for p in self.portfolio for a in ACTIONS]
+            self.names += [f"prior.last[{a}]" for a in ACTIONS]
+            self.names += [f"prior.off[{p}]" for p in ("pi_L", *self.portfolio)]
 
     @property
     def channels(self) -> int:
@@ -667,7 +680,10 @@ class Prior(Family):
         return PriorPlanner(self.model, world, **self.planner_settings)
 
     def inputs(self, world) -> dict[str, object]:
-        """``{"prior": self.planner(world)}``."""
+        """``{"prior": self.planner(world)}``, or with a ``portfolio`` its
+        :class:`~torchnav.world.portfolio.Portfolio` (the planner and the plans, one network pass a refresh)."""
+        if self.portfolio:
+            return {"prior": Portfolio(self.model, world, self.planner_settings, self.portfolio)}
         return {"prior": self.planner(world)}
 
     def rollout(self, world, record: bool = False, guard: bool = True, stats: dict | None = None):
@@ -696,7 +712,17 @@ class Prior(Family):
             inb = (r >= 0) & (r < H) & (c >= 0) & (c < W)
             v = q[bidx, r.clamp(0, H - 1), c.clamp(0, W - 1)]
             cols.append(torch.where(inb, v, torch.ones_like(v)).mean(1))
-        return torch.cat([act, 2.0 * torch.stack(cols, 1) - 1.0], 1)
+        out = [act, 2.0 * torch.stack(cols, 1) - 1.0]
+        if self.portfolio:
+            if view.plans is None:
+                raise ConfigError("predicates", "a prior family with a portfolio needs its Portfolio's view in "
+                                  "obs.inputs['prior'] (build the inputs with pset.inputs(world))")
+            plans = view.plans.to(obs.memory.device, torch.int64)
+            out.append((2.0 * torch.nn.functional.one_hot(plans, 3).to(torch.float32) - 1.0).reshape(B, -1))
+            last = view.last.to(obs.memory.device, torch.int64)
+            out.append(2.0 * torch.nn.functional.one_hot(last.clamp(min=0), 3).to(torch.float32) * (last >= 0)[:, None] - 1.0)
+            out.append(2.0 * view.off.to(obs.memory.device, torch.float32) - 1.0)
+        return torch.cat(out, 1)
 
     def spec(self):
         out = {"family": self.family_name, "channels": self.model.channels, "lam": self.lam,
@@ -713,6 +739,8 @@ class Prior(Family):
             out["skill_range"] = list(self.skill_range)
         if self.skill_cells:
             out["skill_cells"] = self.skill_cells
+        if self.portfolio:
+            out["portfolio"] = list(self.portfolio)
         return out
 
 

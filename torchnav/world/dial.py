@@ -42,10 +42,16 @@ __all__ = ["FULL_SKILL", "PRICES", "SKILL_RANGE", "PriorPlanner", "PriorView", "
 class PriorView:
     """What the learned planner offers a policy at one step: ``action [B] int64`` (``pi_L``'s action,
     0 forward, 1 left, 2 right) and ``q [B, H, W] float32`` (the prior's occupancy map, exact on
-    known cells, as of the last refresh)."""
+    known cells, as of the last refresh). A :class:`~torchnav.world.portfolio.Portfolio`'s view adds
+    ``plans [B, P] int64`` (each plan's action), ``last [B] int64`` (the action that led here, -1 at the
+    start) and ``off [B, 1 + P] bool`` (that action was not ``pi_L``'s, then each plan's, at the state
+    before); a plain planner's leaves them None."""
 
     action: torch.Tensor
     q: torch.Tensor
+    plans: torch.Tensor | None = None
+    last: torch.Tensor | None = None
+    off: torch.Tensor | None = None
 
     def take(self, idx) -> "PriorView":
         """The view of the robots ``idx`` (an int, a slice, or ``[B'] int64 / bool`` on any device)."""
@@ -53,7 +59,9 @@ class PriorView:
             idx = slice(idx, idx + 1)
         if isinstance(idx, torch.Tensor):
             idx = idx.to(self.action.device)
-        return PriorView(action=self.action[idx], q=self.q[idx])
+        pick = lambda t: None if t is None else t[idx]  # noqa: E731
+        return PriorView(action=self.action[idx], q=self.q[idx], plans=pick(self.plans), last=pick(self.last),
+                         off=pick(self.off))
 
 
 #: how the planner prices an unknown cell from ``q``: ``"absolute"`` ``1 + lam * q``; ``"excess"``
