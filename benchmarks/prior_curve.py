@@ -33,7 +33,7 @@ from pathlib import Path
 
 import torch
 
-from torchnav.evaluation import is_run, run_predicates
+from torchnav.evaluation import is_run
 from torchnav.files import config_file
 from torchnav.learn.config import load_config
 from torchnav.learn.prior import train_prior
@@ -103,7 +103,10 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         if text.startswith("@") and is_run(text[1:]):  # a run's trained network, with the run's planner
             trained = load_run(text[1:])
-            model, pc, name = run_predicates(trained)[0].family("prior").model, trained.cfg.prior, Path(text[1:]).name
+            if trained.cfg.env != run.env:
+                sys.exit(f"prior_curve.py: --model {text[1:]}: its world ({trained.cfg.env}) is not --config's "
+                         f"({run.env}); pass the run's own config")
+            model, pc, name = trained.predicate_set().family("prior").model, trained.cfg.prior, Path(text[1:]).name
         elif text.startswith("@"):  # a saved network (--model), scored and planned with, not trained
             saved = torch.load(text[1:], weights_only=False)
             model = OccupancyPrior(**saved["spec"])
@@ -126,6 +129,8 @@ def main(argv=None) -> int:
                   "skill_range": tuple(pc.skill_range), "skill_cells": pc.skill_cells}
             for item in filter(None, plan.split(",")):
                 k, _, v = item.partition("=")
+                if k not in kw:
+                    sys.exit(f"prior_curve.py: --plan {plan!r}: unknown setting {k!r} (expected one of {sorted(kw)})")
                 kw[k] = (float(v) if k in ("lam", "skill_cells") else int(v) if k == "refresh" else
                          tuple(float(x) for x in v.split("/")) if k == "skill_range" else v)
             t1 = time.perf_counter()

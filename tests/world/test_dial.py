@@ -17,6 +17,7 @@ from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.policy.planner import prior_rollout
 from torchnav.world import kernels
 from torchnav.world.dial import FULL_SKILL, PriorPlanner, PriorView, Twins
+from torchnav.world.domain import make_domain
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.office import office
 from torchnav.world.planning import MemoryField
@@ -198,7 +199,7 @@ def test_earned_trust_reads_the_skill_shrunk_by_the_evidence(cells):
     """With ``skill_cells = k`` the trust after ``n`` scored cells is the ramp at ``skill * n / (n + k)``,
     ``n`` counted by hand from the memories at the refreshes; before any cell is scored it is the ramp at
     0. lam = 0: every setting drives pi_0's episodes, so they see the same cells."""
-    lo, hi = -0.2, 0.3
+    lo, hi = -3.0, 0.5  # an untrained network's skill is about -1.5: inside this ramp, so nothing is clamped
     world = make_world(office(3, seed=12, height=30, width=30), EnvConfig())
     pl = PriorPlanner(_model(7), world, 0.0, refresh=2, trust="skill", share=False, skill_range=(lo, hi),
                       skill_cells=cells)
@@ -207,7 +208,7 @@ def test_earned_trust_reads_the_skill_shrunk_by_the_evidence(cells):
     for t in range(14):
         v = pl.view(state)
         if t == 0:
-            start = 0.4 if cells else 1.0  # the ramp at skill 0, (0 - lo) / (hi - lo); full without earning
+            start = 3 / 3.5 if cells else 1.0  # the ramp at skill 0, (0 - lo) / (hi - lo); full without earning
             assert pl.trust.tolist() == pytest.approx([start] * 3)
         if t % 2 == 0:
             refreshes.append(state.memory.clone())
@@ -219,19 +220,29 @@ def test_earned_trust_reads_the_skill_shrunk_by_the_evidence(cells):
         n = sum(int(((m0[b] == 0) & (m1[b] != 0) & inside[b]).sum()) for m0, m1 in zip(refreshes, refreshes[1:]))
         assert n > 0
         skill = float(pl.skill()[b]) * n / (n + cells)
-        assert float(pl.trust[b]) == pytest.approx(min(1.0, max(0.0, (skill - lo) / (hi - lo))), abs=1e-5)
+        assert 0 < (skill - lo) / (hi - lo) < 1
+        assert float(pl.trust[b]) == pytest.approx((skill - lo) / (hi - lo), abs=1e-5)
 
 
-def test_no_earned_trust_is_the_planner_as_before():
-    """``skill_cells = 0`` (the default) is bit for bit the planner without the setting."""
-    world = make_world(office(3, seed=12, height=30, width=30), EnvConfig())
-    a, b = (PriorPlanner(_model(7), world, 10.0, refresh=2, trust="skill", skill_range=(0.1, 0.25), **kw)
+def test_no_earned_trust_is_the_trust_as_before():
+    """``skill_cells = 0`` (the default): at every step the trust is the formula as it was before the
+    setting, the ramp at the raw skill and 1 where nothing has been scored (on an empty floor too, where
+    the base rate predicts every revealed cell and ``S_0`` stays 0); the same actions as with
+    ``skill_cells = 0`` given."""
+    empty = make_domain(np.zeros((20, 20), dtype=bool), (0, 10), (19, 10), name="empty")
+    world = make_world(office(3, seed=12, height=30, width=30) + [empty], EnvConfig())
+    lo, hi = -3.0, 0.5
+    a, b = (PriorPlanner(_model(7), world, 10.0, refresh=2, trust="skill", skill_range=(lo, hi), **kw)
             for kw in ({}, {"skill_cells": 0}))
     state, _ = reset(world)
     for _ in range(20):
         va, vb = a.view(state), b.view(state)
         assert torch.equal(va.action, vb.action) and torch.equal(a.trust, b.trust)
+        skill = a.skill()
+        old = torch.where(torch.isnan(skill), 1.0, ((skill - lo) / (hi - lo)).clamp(0, 1))
+        assert torch.allclose(a.trust, old, atol=1e-6)
         state, _ = step(world, state, va.action)
+    assert bool(torch.isnan(a.skill()[3])) and float(a.trust[3]) == 1.0  # the empty floor: nothing to score against
 
 
 def test_a_bad_skill_cells_is_refused():

@@ -17,7 +17,6 @@ from torchnav.policy.predicates import Prior
 from torchnav.world import kernels
 from torchnav.world.dial import PriorPlanner
 from torchnav.world.env import EnvConfig, make_world, reset, step
-from torchnav.world.headings import left_of, right_of
 from torchnav.world.office import office
 from torchnav.world.planning import MemoryField
 from torchnav.world.portfolio import ConstantOccupancy, Portfolio, SharedOccupancy, parse_plan
@@ -41,13 +40,15 @@ class _Counting:
         return self.model.occupancy(*a)
 
 
-def _drive(world, steps, chooser):
-    """States of ``steps`` steps, each action ``chooser(t, state, lower)``."""
+def _drive(world, steps, chooser, actions=None):
+    """States of ``steps`` steps, each action ``chooser(t, state, lower)`` (appended to ``actions``)."""
     state, _ = reset(world)
     lower = MemoryField(world, state, "free")
     out = [state]
     for t in range(steps):
         a = chooser(t, state, lower)
+        if actions is not None:
+            actions.append(a.clone())
         state, seen = step(world, state, a)
         lower.update(seen)
         out.append(state)
@@ -105,23 +106,23 @@ def test_the_cautious_plan_is_a_plain_dijkstras_first_action():
 
 
 def test_last_action_and_leaving_a_planner_by_hand():
-    """``last`` is the action between the two states (from the headings); ``off[:, k]`` is whether it
-    differs from planner k's choice at the state before; nothing at the start or after arriving."""
-    world = make_world(office(3, seed=23, height=40, width=40), EnvConfig())
-    states = _drive(world, 30, _zigzag)
+    """``last`` is the action the robot took (as driven); ``off[:, k]`` is whether it differs from
+    planner k's choice at the state before; nothing at the start or once the robot has arrived."""
+    world = make_world(office(3, seed=23, height=30, width=30), EnvConfig())
+    taken = []
+    states = _drive(world, 90, _zigzag, taken)
+    assert bool(states[-1].done.any())  # a robot arrives, so the check after arriving runs
     pf = Portfolio(_model(), world, BASE, PLANS)
     views = [pf.view(s) for s in states]
     assert views[0].last.tolist() == [-1, -1, -1] and not views[0].off.any()
-    for before, after, v0, v1 in zip(states, states[1:], views, views[1:]):
+    for before, a, v0, v1 in zip(states, taken, views, views[1:]):
         chose = torch.cat([v0.action[:, None], v0.plans], 1)
         for b in range(3):
-            h0, h1 = int(before.heading[b]), int(after.heading[b])
             if bool(before.done[b]):
                 assert int(v1.last[b]) == -1 and not v1.off[b].any()
                 continue
-            a = 1 if h1 == left_of(h0) else 2 if h1 == right_of(h0) else 0
-            assert int(v1.last[b]) == a
-            assert v1.off[b].tolist() == [int(x) != a for x in chose[b]]
+            assert int(v1.last[b]) == int(a[b])
+            assert v1.off[b].tolist() == [int(x) != int(a[b]) for x in chose[b]]
     assert any(bool(v.off[:, 0].any()) for v in views)  # the zigzag does leave pi_L
 
 
@@ -176,7 +177,8 @@ def test_the_shared_occupancy_runs_the_model_for_new_inputs_only():
 @pytest.mark.parametrize("bad, says", [
     ("cautious=0.5", "K must be a number >= 1"), ("cautious=3,lam=2", "takes no other settings"),
     ("lam", "KEY=VALUE"), ("lam=3,colour=red", "unknown setting 'colour'"), ("lam=x", "must be a number"),
-    ("lam=3,price=cheap", "price"), ("lam=3,lam=4", "given twice"), ("", "string"),
+    ("lam=3,price=cheap", "price must be one of"), ("lam=3,lam=4", "given twice"), ("", "string"),
+    ("skill_range=0.3", "skill_range must be two skills"), ("lam=10", "the family's own planner"),
 ])
 def test_a_bad_plan_is_refused_naming_the_field_and_the_plan(bad, says):
     with pytest.raises(ConfigError, match="prior.portfolio") as e:
@@ -185,23 +187,39 @@ def test_a_bad_plan_is_refused_naming_the_field_and_the_plan(bad, says):
 
 
 def test_a_plan_given_twice_is_refused():
-    with pytest.raises(ConfigError, match="twice"):
-        Prior(channels=4, portfolio=("lam=3", "lam = 3"))
+    for plans in (("lam=3", "lam = 3"), ("lam=3", "lam=3.0,price=absolute"), ("cautious=2", "cautious=2.0")):
+        with pytest.raises(ConfigError, match="the same planner as"):
+            Prior(channels=4, portfolio=plans)
+
+
+def _last_actions(actions):
+    world = make_world(office(1, seed=25, height=30, width=30), EnvConfig())
+    pf = Portfolio(ConstantOccupancy(), world, {**BASE, "trust": "always"}, ("cautious=2",))
+    state, _ = reset(world)
+    pf.view(state)
+    out = []
+    for a in actions:
+        before = state
+        state, _ = step(world, state, torch.tensor([a]))
+        out.append((int(pf.view(state).last[0]), before, state))
+    return out
 
 
 @settings(max_examples=20, deadline=None)
 @given(st.lists(st.integers(0, 2), min_size=1, max_size=12))
 def test_last_is_the_action_taken_for_any_actions(actions):
-    """Whatever the robot does, ``last`` is the action it took (a blocked forward included)."""
-    world = make_world(office(1, seed=25, height=30, width=30), EnvConfig())
-    pf = Portfolio(ConstantOccupancy(), world, {**BASE, "trust": "always"}, ("cautious=2",))
-    state, _ = reset(world)
-    pf.view(state)
-    for a in actions:
-        if bool(state.done.all()):
-            break
-        state, _ = step(world, state, torch.tensor([a]))
-        assert int(pf.view(state).last[0]) == a
+    """Whatever the robot does, ``last`` is the action it took."""
+    for a, (last, before, _) in zip(actions, _last_actions(actions)):
+        assert last == (a if not bool(before.done[0]) else -1)
+
+
+def test_a_blocked_forward_is_a_forward():
+    """Two left turns from the start (row 0, heading south) face the grid's edge: the forward that
+    follows leaves the robot where it was, and ``last`` says forward."""
+    (l1, *_), (l2, *_), (f, before, after) = _last_actions([1, 1, 0])
+    assert (l1, l2, f) == (1, 1, 0)
+    assert torch.equal(before.pos, after.pos) and torch.equal(before.heading, after.heading)
+    assert int(after.steps[0]) == int(before.steps[0]) + 1
 
 
 def test_a_pool_over_the_portfolio_arrives_under_the_loop_guard():
@@ -246,4 +264,4 @@ def test_a_pool_over_the_portfolio_arrives_under_the_loop_guard():
     assert sum(r["deviations"] for r in res["domains"]) > 0
     assert sum(r["fallbacks"] for r in res["domains"]) > 0
     loose = evaluate_pools(pset, pool, doms + [edited], EnvConfig(), guard=False)[0]
-    assert not all(r["success"] for r in loose["domains"])  # without the guard it goes round
+    assert not any(r["success"] for r in loose["domains"])  # without the guard it goes round

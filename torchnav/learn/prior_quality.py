@@ -175,7 +175,8 @@ def planner_skill(model, domains, env: EnvConfig = EnvConfig(), lam: float = 10.
     with ``trust = "skill"`` (:meth:`~torchnav.world.dial.PriorPlanner.skill` at the episode's end,
     :func:`~torchnav.policy.planner.prior_rollout`) and the episode's record. One dict per map: ``name,
     pstar, length, cost, success, skill, trust``; 128 maps a batch. ``skill_range``, ``skill_cells``: the
-    trust's ramp and its evidence (:class:`~torchnav.world.dial.PriorPlanner`)."""
+    trust's ramp and its evidence (:class:`~torchnav.world.dial.PriorPlanner`; the skill is the raw one,
+    which with ``skill_cells > 0`` the trust reads shrunk)."""
     from torchnav.policy.planner import prior_rollout
     from torchnav.world.metrics import domain_results
 

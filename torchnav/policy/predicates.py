@@ -619,7 +619,7 @@ class Prior(Family):
 
     The module owns the network (:class:`~torchnav.policy.occupancy.OccupancyPrior`, ``self.model``), so
     its weights are in the predicate set's ``state_dict`` and a run's checkpoint. ``lam``, ``refresh``,
-    ``price`` and ``trust`` configure the planner (:class:`~torchnav.world.dial.PriorPlanner`): the
+    ``price``, ``trust``, ``skill_range`` and ``skill_cells`` configure the planner (:class:`~torchnav.world.dial.PriorPlanner`): the
     family's one input (:meth:`inputs`), which the rollout builds at each episode's start and whose
     view (a :class:`~torchnav.world.dial.PriorView`) the family reads in ``obs.inputs["prior"]``.
     ``[B, 6]``; with a ``portfolio`` of ``P`` plan strings (:mod:`torchnav.world.portfolio`) ``[B, 6 + 3P +
@@ -692,7 +692,7 @@ class Prior(Family):
         return prior_rollout(world, self.model, record=record, guard=guard, stats=stats, **self.planner_settings)
 
     def forward(self, obs: Observation) -> torch.Tensor:
-        """``[B, 6] float32``."""
+        """``[B, n] float32`` (``n = 6`` without a portfolio; see the class doc)."""
         view = obs.inputs.get("prior")
         if view is None:
             raise ConfigError("predicates", "the prior family needs obs.inputs['prior'] (build the observation "

@@ -98,7 +98,7 @@ def check_planner(lam, refresh, price="absolute", trust="always", skill_range=SK
             or not -1e6 < lo_hi[0] < lo_hi[1] <= 1:
         raise ConfigError("prior.skill_range", f"must be two skills [lo, hi] with lo < hi <= 1, got {list(lo_hi)!r}")
     if isinstance(skill_cells, bool) or not isinstance(skill_cells, (int, float)) or not 0 <= skill_cells < 1e9:
-        raise ConfigError("prior.skill_cells", f"must be a number of cells >= 0, got {skill_cells!r}")
+        raise ConfigError("prior.skill_cells", f"must be a number of cells in [0, 1e9), got {skill_cells!r}")
 
 
 class Twins:

@@ -8,14 +8,15 @@ plan string (:func:`parse_plan`):
 
 * ``"cautious=K"``: the cautious planner, an unknown cell costs ``K`` (``pi_L`` with ``q = 1`` on every
   unknown cell and ``lam = K - 1``: Dial's search with the same tie-breaks as ``pi_L``);
-* ``"lam=L"`` with any of ``price=P``, ``trust=T``, ``skill_range=LO/HI``, ``skill_cells=N``: ``pi_L``
-  with these settings (the others the main planner's), priced from the same prior.
+* any of ``lam=L``, ``price=P``, ``trust=T``, ``skill_range=LO/HI``, ``skill_cells=N`` (e.g. ``"lam=3"``,
+  ``"price=excess"``): ``pi_L`` with these settings (the others the main planner's), priced from the
+  same prior. A plan whose settings are the main planner's, or another plan's, is refused.
 
 Every planner refreshes with the main one (``refresh``) on the same memory, so the prior network runs
 once a refresh however many planners price from it (:class:`SharedOccupancy`; tested by counting).
 The view also says what the robot did: ``last [B] int64``, the action that led to this state (read from
 the two states: a turn changes the heading, a forward, blocked or not, does not; ``-1`` at an episode's
-start) and ``off [B, 1 + P] bool``, whether that action was not what ``pi_L`` (column 0) or plan ``k``
+start, for a robot that was done, and where the state is not one step after the last one viewed) and ``off [B, 1 + P] bool``, whether that action was not what ``pi_L`` (column 0) or plan ``k``
 (column ``k``) chose at the previous state, so that a rule can see that the robot just left a planner.
 
 Shapes: ``B`` robots, ``P`` plans; ``plans [B, P] int64`` each plan's action (0 forward, 1 left, 2 right).
@@ -67,17 +68,22 @@ def parse_plan(text: str, base: dict) -> dict:
     unknown = sorted(set(items) - set(PLAN_KEYS))
     if unknown:
         raise ConfigError(field, f"plan {text!r}: unknown setting {unknown[0]!r} (expected cautious, or any of {list(PLAN_KEYS)})")
-    try:
-        for key, raw in items.items():
+    for key, raw in items.items():
+        try:
             out[key] = (float(raw) if key in ("lam", "skill_cells") else
                         tuple(float(x) for x in raw.split("/")) if key == "skill_range" else raw)
-    except ValueError:
-        raise ConfigError(field, f"plan {text!r}: {key} must be a number (skill_range LO/HI), got {raw!r}") from None
+        except ValueError:
+            what = "two numbers LO/HI" if key == "skill_range" else "a number"
+            raise ConfigError(field, f"plan {text!r}: {key} must be {what}, got {raw!r}") from None
     try:
         check_planner(out["lam"], out["refresh"], out["price"], out["trust"], out["skill_range"], out["skill_cells"])
     except ConfigError as e:
-        raise ConfigError(field, f"plan {text!r}: {e.message}") from None
+        raise ConfigError(field, f"plan {text!r}: {e.field.removeprefix('prior.')} {e.message}") from None
     return out
+
+
+def _settings_key(kw: dict) -> tuple:
+    return tuple(sorted((k, tuple(v) if isinstance(v, (list, tuple)) else v) for k, v in kw.items()))
 
 
 def plan_label(text: str) -> str:
@@ -86,16 +92,17 @@ def plan_label(text: str) -> str:
 
 
 def check_portfolio(plans, base: dict) -> tuple[str, ...]:
-    """``plans`` as a tuple of plan strings, each checked (:func:`parse_plan`) over ``base``; duplicates
-    refused."""
+    """``plans`` as a tuple of plan strings (without spaces), each checked (:func:`parse_plan`) over
+    ``base``; a plan that is the main planner, or the same planner as another plan, is refused."""
     if isinstance(plans, str) or not isinstance(plans, (list, tuple)):
         raise ConfigError("prior.portfolio", f"must be a list of plan strings, got {plans!r}")
-    labels = [plan_label(p) if isinstance(p, str) else p for p in plans]
+    seen = {_settings_key({**base, "cautious": None}): "the family's own planner (pi_L)"}
     for p in plans:
-        parse_plan(p, base)
-    if len(set(labels)) < len(labels):
-        raise ConfigError("prior.portfolio", f"has a plan twice: {list(plans)!r}")
-    return tuple(labels)
+        key = _settings_key(parse_plan(p, base))
+        if key in seen:
+            raise ConfigError("prior.portfolio", f"plan {p!r} is the same planner as {seen[key]}")
+        seen[key] = repr(p)
+    return tuple(plan_label(p) for p in plans)
 
 
 class ConstantOccupancy:
@@ -165,7 +172,7 @@ class Portfolio:
         if self._prev is not None:
             before, chose = self._prev
             h0, h1 = before.heading.to(dev), state.heading.to(dev)
-            moved = ~before.done.to(dev)
+            moved = ~before.done.to(dev) & (state.steps.to(dev) == before.steps.to(dev) + 1)
             last = torch.where(h1 == left_of(h0), 1, torch.where(h1 == right_of(h0), 2, 0))
             last = torch.where(moved, last, -1)
             off = (chose != last[:, None]) & moved[:, None]
