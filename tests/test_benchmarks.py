@@ -32,6 +32,7 @@ TINY = {
     "prior_curve.py": ["--floors", "2", "--size", "30", "--point",
                        "tiny:domains.n=2,domains.height=30,domains.width=30,epochs=1,channels=4,rounds=1,monitor=0",
                        "--params", "corridor_width=2", "--plan", "trust=skill,skill_cells=50"],
+    "fork_headroom.py": None,  # needs a run with a prior: a tiny one, trained in the test
     "step_profile.py": ["--set", "train_domains.n=2", "--set", "train_domains.height=30", "--set", "train_domains.width=30"],
 }
 
@@ -68,6 +69,8 @@ def test_benchmark_runs_and_prints_json(script, tmp_path):
         args = TINY[script]
     else:
         args = _one_trial_sweep(tmp_path) if script == "sweep.py" else _tiny_transfer_run(tmp_path)
+        if script == "fork_headroom.py":
+            args = ["--model", args[1], "--floors", "2", "--size", "30", "--every", "10"]
     p = subprocess.run([sys.executable, str(REPO / "benchmarks" / script), *args], cwd=REPO,
                        capture_output=True, text=True, timeout=600, env=dict(os.environ))
     assert p.returncode == 0, p.stderr[-2000:]

@@ -237,3 +237,31 @@ def test_the_prior_pool_is_the_learned_planner_alone_and_shares_its_planner():
     assert [d["deviations"] for d in res[0]["domains"]] == [0] * 4  # the naive pool beside it is pi_0
     with pytest.raises(ConfigError, match="same slots"):
         cat_pools([naive_pool(pset, G=3), prior_pool(pset, 6)])
+
+
+def test_a_forced_branch_that_takes_the_episodes_own_actions_is_the_episode():
+    """``forced`` replays recorded actions exactly (the planner and the guard see the same states), all
+    -1 is no forcing, and a branch forked at step t with another action takes it there, then drives on
+    (pi_L's, guarded) to the goal."""
+    from torchnav.policy.planner import recorded_actions
+
+    doms = office(3, seed=13, height=40, width=40)
+    world = make_world(doms, EnvConfig())
+    kw = dict(lam=10.0, refresh=3, trust="skill", skill_range=(0.1, 0.25))
+    model = _model(2)
+    s0, t0 = prior_rollout(world, model, record=True, **kw)
+    acts = recorded_actions(t0, s0.steps)
+    assert acts.shape == (3, t0.shape[0] - 1)
+    assert all(bool((acts[b, int(s0.steps[b]):] == -1).all()) and bool((acts[b, :int(s0.steps[b])] >= 0).all())
+               for b in range(3))
+    s1, t1 = prior_rollout(world, model, record=True, forced=acts, **kw)
+    assert torch.equal(t1, t0) and torch.equal(s1.steps, s0.steps)
+    s2, t2 = prior_rollout(world, model, record=True, forced=torch.full((3, 5), -1), **kw)
+    assert torch.equal(t2, t0)
+    t = 12
+    other = (acts[:, t] + 1) % 3
+    forced = torch.cat([acts[:, :t], other[:, None]], 1)  # [B, t + 1]
+    s3, t3 = prior_rollout(world, model, record=True, forced=forced, **kw)
+    assert torch.equal(t3[: t + 1], t0[: t + 1]) and not torch.equal(t3[t + 1], t0[t + 1])
+    assert torch.equal(recorded_actions(t3, s3.steps)[:, t], other)
+    assert bool(s3.success.all())

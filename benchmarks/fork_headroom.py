@@ -1,0 +1,91 @@
+"""How much one deviation from the learned planner can buy: at states of pi_L's own episodes, the
+episode forked with each of the three actions and then driven by pi_L on (the forked continuation of
+docs/model.md, 4b; :func:`torchnav.policy.planner.prior_rollout` with ``forced``). Prints JSON.
+
+    python benchmarks/fork_headroom.py --model runs/transfer --floors 20 --seed 2 --every 20
+
+For each sampled state (every ``--every`` steps of each episode, the start included) the branch that
+takes pi_L's own action is the episode itself (checked); a state's *regret* is the episode's length minus
+the shortest branch's. A rule set that knew these payoffs and deviated once would save the regret of that
+one state; the records say how often and how much there is to save, and by which action.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import torch
+
+from torchnav.files import config_file
+from torchnav.learn.config import load_config
+from torchnav.learn.runs import load_run
+from torchnav.policy.planner import prior_rollout, recorded_actions
+from torchnav.world.env import make_world
+from torchnav.world.office import office
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", required=True, metavar="RUN", help="a run trained with a [prior] table")
+    ap.add_argument("--floors", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=2, help="office seed (not the held-out floors' 1 by default)")
+    ap.add_argument("--size", type=int, default=100)
+    ap.add_argument("--every", type=int, default=20, help="fork every N steps of each episode")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    if args.every < 1 or args.floors < 1:
+        sys.exit("fork_headroom.py: --every and --floors must be >= 1")
+    run = load_run(args.model)
+    env = run.cfg.env
+    fam = run.predicate_set().family("prior")
+    if fam is None:
+        sys.exit(f"fork_headroom.py: {args.model} has no learned prior")
+    kw = fam.planner_settings
+    doms = office(args.floors, seed=args.seed, height=args.size, width=args.size)
+    t0 = time.perf_counter()
+    world = make_world(doms, env)
+    state, traj = prior_rollout(world, fam.model, record=True, **kw)
+    steps = state.steps.clone()
+    acts = recorded_actions(traj, steps)  # [B, T]
+    states, regrets, best_actions, own = [], [], [], []
+    for t in range(0, int(steps.max()), args.every):
+        idx = (steps > t).nonzero()[:, 0].tolist()
+        if not idx:
+            break
+        bdoms = [doms[i] for i in idx for _ in range(3)]
+        forced = torch.stack([torch.cat([acts[i, :t], torch.tensor([a])]) for i in idx for a in range(3)])
+        bstate, _ = prior_rollout(make_world(bdoms, env), fam.model, forced=forced, **kw)
+        branch = bstate.steps.reshape(len(idx), 3)
+        ok = bstate.success.reshape(len(idx), 3)
+        for j, i in enumerate(idx):
+            a = int(acts[i, t])
+            if int(branch[j, a]) != int(steps[i]) or not bool(ok[j, a]):
+                sys.exit(f"fork_headroom.py: the branch of {doms[i].name} at step {t} that takes pi_L's own action "
+                         f"took {int(branch[j, a])} steps, the episode {int(steps[i])}")
+            cost = torch.where(ok[j], branch[j], torch.full_like(branch[j], 10**9))
+            states.append((doms[i].name, t))
+            regrets.append(int(steps[i]) - int(cost.min()))
+            best_actions.append(int(cost.argmin()))
+            own.append(a)
+    n = len(regrets)
+    better = [r for r in regrets if r > 0]
+    out = {"model": args.model, "floors": args.floors, "seed": args.seed, "every": args.every, "states": n,
+           "pi_L_steps": int(steps.sum()), "share_better": len(better) / n, "mean_regret": sum(regrets) / n,
+           "mean_gain_where_better": sum(better) / max(1, len(better)),
+           "largest_gain": max(regrets), "better_by_action": {name: sum(1 for r, b in zip(regrets, best_actions)
+                                                                         if r > 0 and b == k)
+                                                               for k, name in enumerate(("forward", "left", "right"))},
+           "seconds": round(time.perf_counter() - t0, 1)}
+    text = json.dumps(out, indent=1)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
