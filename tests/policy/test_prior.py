@@ -265,3 +265,6 @@ def test_a_forced_branch_that_takes_the_episodes_own_actions_is_the_episode():
     assert torch.equal(t3[: t + 1], t0[: t + 1]) and not torch.equal(t3[t + 1], t0[t + 1])
     assert torch.equal(recorded_actions(t3, s3.steps)[:, t], other)
     assert bool(s3.success.all())
+    for bad in (torch.zeros(2, 4, dtype=torch.int64), torch.zeros(3, 4), torch.full((3, 4), 3), torch.zeros(3)):
+        with pytest.raises(ConfigError, match="forced"):
+            prior_rollout(world, model, forced=bad, **kw)

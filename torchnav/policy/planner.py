@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import torch
 
+from torchnav.errors import ConfigError
 from torchnav.policy.guard import LoopGuard
 from torchnav.world.dial import SKILL_RANGE, PriorPlanner
 from torchnav.world.env import World, reset, step
@@ -58,6 +59,11 @@ def prior_rollout(world: World, model, lam: float = 10.0, refresh: int = 8, reco
     that takes the episode's own action is the episode (tested), and the others cost what ``a`` costs
     when pi_L drives on afterwards (``benchmarks/fork_headroom.py``).
     """
+    if forced is not None and (not isinstance(forced, torch.Tensor) or forced.ndim != 2
+                               or forced.shape[0] != world.batch_size or forced.is_floating_point()
+                               or bool(((forced < -1) | (forced > 2)).any())):
+        raise ConfigError("forced", f"must be a [B, T0] integer tensor of actions 0-2 or -1 with B = "
+                          f"{world.batch_size}, got {getattr(forced, 'shape', type(forced).__name__)}")
     state, seen = reset(world)
     planner = PriorPlanner(model, world, lam, refresh, price, trust=trust, skill_range=skill_range,
                            skill_cells=skill_cells)
