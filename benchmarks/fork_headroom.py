@@ -8,6 +8,11 @@ For each sampled state (every ``--every`` steps of each episode, the start inclu
 takes pi_L's own action is the episode itself (checked); a state's *regret* is the episode's length minus
 the shortest branch's. A rule set that knew these payoffs and deviated once would save the regret of that
 one state; the records say how often and how much there is to save, and by which action.
+
+``--improve`` also drives each floor by the forks themselves: every ``--every`` steps the robot takes the
+action whose branch arrives soonest (ties to pi_L's), then pi_L until the next choice. It reads the true
+floor, so it is no policy: it bounds what rules predicting this payoff perfectly, choosing that often,
+could reach (``improved``: mean C, beside pi_L's and pi_0's on the same floors).
 """
 
 from __future__ import annotations
@@ -27,6 +32,40 @@ from torchnav.world.env import make_world
 from torchnav.world.office import office
 
 
+def improve(doms, env, fam, kw, acts, steps, every) -> dict:
+    """Drive every floor by its forks (see the module doc): ``{"pi_L", "improved", "pi_0", "choices",
+    "deviations"}``, C means over the floors, and how many choices were made and how many left pi_L."""
+    from torchnav.world.metrics import domain_results
+    from torchnav.world.planning import naive_rollout
+
+    B = len(doms)
+    world = make_world(doms, env)
+    pstar = world.pstar.to(torch.float64)
+    cont = [acts[i, : int(steps[i])] for i in range(B)]  # each floor's best episode so far: its actions
+    choices = deviations = 0
+    t = 0
+    while True:
+        idx = [i for i in range(B) if len(cont[i]) > t]
+        if not idx:
+            break
+        forced = torch.stack([torch.cat([cont[i][:t], torch.tensor([a])]) for i in idx for a in range(3)])
+        bstate, btraj = prior_rollout(make_world([doms[i] for i in idx for _ in range(3)], env), fam.model,
+                                      forced=forced, record=True, **kw)
+        bacts = recorded_actions(btraj, bstate.steps)
+        cost = torch.where(bstate.success, bstate.steps, torch.full_like(bstate.steps, 10**9)).reshape(len(idx), 3)
+        for j, i in enumerate(idx):
+            own = int(cont[i][t])  # what the episode so far (pi_L from the last choice on) does here
+            best = own if int(cost[j, own]) == int(cost[j].min()) else int(cost[j].argmin())
+            choices += 1
+            deviations += best != own
+            cont[i] = bacts[3 * j + best, : int(bstate.steps[3 * j + best])]
+        t += every
+    length = torch.tensor([len(c) for c in cont], dtype=torch.float64)
+    naive = [r["cost"] for r in domain_results(world, naive_rollout(world)[0])]
+    return {"pi_L": float((steps / pstar).mean()), "improved": float((length / pstar).mean()),
+            "pi_0": sum(naive) / B, "choices": choices, "deviations": deviations}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True, metavar="RUN", help="a run trained with a [prior] table")
@@ -34,6 +73,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=2, help="office seed (not the held-out floors' 1 by default)")
     ap.add_argument("--size", type=int, default=100)
     ap.add_argument("--every", type=int, default=20, help="fork every N steps of each episode")
+    ap.add_argument("--improve", action="store_true", help="also drive every floor by its forks (see above)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     if args.every < 1 or args.floors < 1:
@@ -79,6 +119,9 @@ def main(argv=None) -> int:
                                                                          if r > 0 and b == k)
                                                                for k, name in enumerate(("forward", "left", "right"))},
            "seconds": round(time.perf_counter() - t0, 1)}
+    if args.improve:
+        out["improved"] = improve(doms, env, fam, kw, acts, steps, args.every)
+        out["seconds"] = round(time.perf_counter() - t0, 1)
     text = json.dumps(out, indent=1)
     if args.json:
         with open(args.json, "w") as f:

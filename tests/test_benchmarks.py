@@ -70,7 +70,7 @@ def test_benchmark_runs_and_prints_json(script, tmp_path):
     else:
         args = _one_trial_sweep(tmp_path) if script == "sweep.py" else _tiny_transfer_run(tmp_path)
         if script == "fork_headroom.py":
-            args = ["--model", args[1], "--floors", "2", "--size", "30", "--every", "10"]
+            args = ["--model", args[1], "--floors", "2", "--size", "30", "--every", "10", "--improve"]
     p = subprocess.run([sys.executable, str(REPO / "benchmarks" / script), *args], cwd=REPO,
                        capture_output=True, text=True, timeout=600, env=dict(os.environ))
     assert p.returncode == 0, p.stderr[-2000:]
@@ -83,6 +83,8 @@ def test_benchmark_runs_and_prints_json(script, tmp_path):
         assert all(cases[k]["robot_steps_per_s"] > 0 and cases[k]["peak_mib"] > 0 for k in cases if k[1] == 20)
         assert all("over the budget" in cases[k]["skipped"] for k in cases if k[1] == 100)
         assert set(out["marginal_kib_per_robot"]) == {"naive@20"}
+    if script == "fork_headroom.py":  # a choice by the forks never lengthens an episode (ties go to pi_L's)
+        assert out["states"] > 0 and out["improved"]["improved"] <= out["improved"]["pi_L"] + 1e-12
     if script == "step_profile.py":  # every phase timed and counted, the total their sum
         for key in ("ms_per_step", "torch_calls_per_step"):
             phases = {k: v for k, v in out[key].items() if k != "total"}
