@@ -32,6 +32,19 @@ from torchnav.world.env import make_world
 from torchnav.world.office import office
 
 
+def forks(doms, env, fam, kw, prefixes, t, record=False):
+    """Each floor ``doms[i]`` of ``prefixes`` (``{i: its episode's actions [>= t]}``) forked at step ``t``
+    with each action, then driven on by pi_L: ``(cost [n, 3], actions [n, 3, T] or None)`` in the order of
+    ``prefixes``; ``cost`` the branch's steps, 10**9 where it failed."""
+    idx = list(prefixes)
+    forced = torch.stack([torch.cat([prefixes[i][:t], torch.tensor([a])]) for i in idx for a in range(3)])
+    state, traj = prior_rollout(make_world([doms[i] for i in idx for _ in range(3)], env), fam.model,
+                                forced=forced, record=record, **kw)
+    cost = torch.where(state.success, state.steps, torch.full_like(state.steps, 10**9)).reshape(len(idx), 3)
+    acts = recorded_actions(traj, state.steps).reshape(len(idx), 3, -1) if record else None
+    return cost, acts
+
+
 def improve(doms, env, fam, kw, acts, steps, every) -> dict:
     """Drive every floor by its forks (see the module doc): ``{"pi_L", "improved", "pi_0", "choices",
     "deviations"}``, C means over the floors, and how many choices were made and how many left pi_L."""
@@ -48,17 +61,13 @@ def improve(doms, env, fam, kw, acts, steps, every) -> dict:
         idx = [i for i in range(B) if len(cont[i]) > t]
         if not idx:
             break
-        forced = torch.stack([torch.cat([cont[i][:t], torch.tensor([a])]) for i in idx for a in range(3)])
-        bstate, btraj = prior_rollout(make_world([doms[i] for i in idx for _ in range(3)], env), fam.model,
-                                      forced=forced, record=True, **kw)
-        bacts = recorded_actions(btraj, bstate.steps)
-        cost = torch.where(bstate.success, bstate.steps, torch.full_like(bstate.steps, 10**9)).reshape(len(idx), 3)
+        cost, bacts = forks(doms, env, fam, kw, {i: cont[i] for i in idx}, t, record=True)
         for j, i in enumerate(idx):
             own = int(cont[i][t])  # what the episode so far (pi_L from the last choice on) does here
             best = own if int(cost[j, own]) == int(cost[j].min()) else int(cost[j].argmin())
             choices += 1
             deviations += best != own
-            cont[i] = bacts[3 * j + best, : int(bstate.steps[3 * j + best])]
+            cont[i] = bacts[j, best, : int(cost[j, best])]
         t += every
     length = torch.tensor([len(c) for c in cont], dtype=torch.float64)
     naive = [r["cost"] for r in domain_results(world, naive_rollout(world)[0])]
@@ -90,26 +99,19 @@ def main(argv=None) -> int:
     state, traj = prior_rollout(world, fam.model, record=True, **kw)
     steps = state.steps.clone()
     acts = recorded_actions(traj, steps)  # [B, T]
-    states, regrets, best_actions, own = [], [], [], []
+    regrets, best_actions = [], []
     for t in range(0, int(steps.max()), args.every):
         idx = (steps > t).nonzero()[:, 0].tolist()
         if not idx:
             break
-        bdoms = [doms[i] for i in idx for _ in range(3)]
-        forced = torch.stack([torch.cat([acts[i, :t], torch.tensor([a])]) for i in idx for a in range(3)])
-        bstate, _ = prior_rollout(make_world(bdoms, env), fam.model, forced=forced, **kw)
-        branch = bstate.steps.reshape(len(idx), 3)
-        ok = bstate.success.reshape(len(idx), 3)
+        cost, _ = forks(doms, env, fam, kw, {i: acts[i] for i in idx}, t)
         for j, i in enumerate(idx):
             a = int(acts[i, t])
-            if int(branch[j, a]) != int(steps[i]) or not bool(ok[j, a]):
+            if int(cost[j, a]) != int(steps[i]):
                 sys.exit(f"fork_headroom.py: the branch of {doms[i].name} at step {t} that takes pi_L's own action "
-                         f"took {int(branch[j, a])} steps, the episode {int(steps[i])}")
-            cost = torch.where(ok[j], branch[j], torch.full_like(branch[j], 10**9))
-            states.append((doms[i].name, t))
-            regrets.append(int(steps[i]) - int(cost.min()))
-            best_actions.append(int(cost.argmin()))
-            own.append(a)
+                         f"took {int(cost[j, a])} steps, the episode {int(steps[i])}")
+            regrets.append(int(steps[i]) - int(cost[j].min()))
+            best_actions.append(int(cost[j].argmin()))
     n = len(regrets)
     better = [r for r in regrets if r > 0]
     out = {"model": args.model, "floors": args.floors, "seed": args.seed, "every": args.every, "states": n,

@@ -42,6 +42,7 @@ from torchnav.learn.prior_quality import prior_quality, quality_snapshots
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.policy.planner import prior_rollout
 from torchnav.world.domain import make_domain
+from torchnav.world.dial import planner_settings
 from torchnav.world.env import make_world
 from torchnav.world.metrics import domain_results
 from torchnav.world.maps import load_many
@@ -125,8 +126,7 @@ def main(argv=None) -> int:
                "pi_0": sum(naive) / len(naive), "floors": len(doms), "seed": args.seed,
                "parameters": sum(p.numel() for p in model.parameters()), "planners": []}
         for plan in args.plan or [""]:
-            kw = {"lam": pc.lam, "refresh": pc.refresh, "price": pc.price, "trust": pc.trust,
-                  "skill_range": tuple(pc.skill_range), "skill_cells": pc.skill_cells}
+            kw = {**planner_settings(pc), "skill_range": tuple(pc.skill_range)}
             for item in filter(None, plan.split(",")):
                 k, _, v = item.partition("=")
                 if k not in kw:

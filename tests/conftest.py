@@ -147,6 +147,25 @@ def random_domain(rng: np.random.Generator, H: int, W: int, p: float, name="rand
     raise RuntimeError("could not draw a connected map")
 
 
+def edited_on_path(domain, path):
+    """``domain`` (named ``edited``) with one cell of a recorded path blocked: the first from the path's
+    middle on, neither start nor goal, whose blocking keeps the goal reachable. ``path [T + 1, 3]``: one
+    robot's ``(row, col, heading)`` rows of a recorded rollout (e.g. pi_0's, so its plan must go round)."""
+    from torchnav.errors import MapFormatError
+    from torchnav.world.domain import make_domain
+
+    for r, c, _ in path[len(path) // 2:].tolist():
+        if (r, c) in (domain.start, domain.goal):
+            continue
+        occ = domain.occupied.copy()
+        occ[r, c] = True
+        try:
+            return make_domain(occ, domain.start, domain.goal, name="edited")
+        except MapFormatError:
+            continue
+    raise AssertionError(f"no cell of the path's second half can be blocked on {domain.name}")
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

@@ -502,6 +502,7 @@ def evaluate_prior(target, maps=None, *, n: int | None = None, seed: int | None 
     ``name, cells, base_rate, brier, skill, planner_skill, trust``."""
     from torchnav.learn.prior_quality import planner_skill, prior_quality, quality_snapshots
     from torchnav.learn.runs import Run, load_run
+    from torchnav.world.dial import planner_settings
     from torchnav.world.office import office
 
     run = target if isinstance(target, Run) else load_run(target)
@@ -538,8 +539,7 @@ def evaluate_prior(target, maps=None, *, n: int | None = None, seed: int | None 
                 "planner_skill": r["skill"], "trust": r["trust"]}
                for d, m, r in zip(domains, quality.maps, drive)]
     return {"run": source, "floors": floors, "trained_on": trained_on, "every": every,
-            "settings": {"lam": fam.lam, "refresh": fam.refresh, "price": fam.price, "trust": fam.trust,
-                         "skill_range": list(fam.skill_range), "skill_cells": fam.skill_cells},
+            "settings": {**planner_settings(fam), "skill_range": list(fam.skill_range)},
             "quality": quality.to_dict(), "maps": per_map}
 
 

@@ -10,7 +10,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import random_domain
+from conftest import edited_on_path, random_domain
 from torchnav.errors import ConfigError
 from torchnav.policy.observation import make_observation
 from torchnav.policy.predicates import Prior, predicate_set
@@ -97,23 +97,7 @@ def test_planner_arrives_wherever_pi0_does_with_any_weights():
     s0, t0 = naive_rollout(world, record=True)
     assert bool(s0.success.all())
     # an edited floor: block a corridor cell of pi_0's path that keeps the goal reachable
-    from torchnav.errors import MapFormatError
-    from torchnav.world.domain import make_domain
-
-    d = doms[0]
-    edited = None
-    for r, c, _ in t0[len(t0) // 2 :, 0].tolist():
-        occ = d.occupied.copy()
-        occ[r, c] = True
-        if (r, c) in (d.start, d.goal):
-            continue
-        try:
-            edited = make_domain(occ, d.start, d.goal, name="edited")
-            break
-        except MapFormatError:
-            continue
-    assert edited is not None
-    world = make_world(doms + [edited], EnvConfig())
+    world = make_world(doms + [edited_on_path(doms[0], t0[:, 0])], EnvConfig())
     for seed in range(3):
         for lam in (1.0, 10.0, 100.0):
             for trust in TRUSTS:

@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 from numba import njit
 
 from torchnav.world.headings import (DC, DC_NP, DR, DR_NP, EAST, FORWARD, LEFT, NORTH, RIGHT, SOUTH, WEST, heading_steps,
-                                     left_of, left_of_jit, right_of, right_of_jit, turn)
+                                     action_between, left_of, left_of_jit, right_of, right_of_jit, turn)
 
 
 def test_each_heading_steps_one_cell_its_way_and_turns_as_a_walker_does():
@@ -43,3 +43,9 @@ def test_every_form_of_the_turn_rule_agrees(pairs):
     assert left_of(h.numpy()).tolist() == [left_of(x) for x, _ in pairs]
     assert right_of(h).tolist() == [right_of(x) for x, _ in pairs]
     assert RIGHT != LEFT != FORWARD
+
+
+def test_action_between_inverts_turn():
+    h = torch.arange(4).repeat_interleave(3)
+    a = torch.arange(3).repeat(4)
+    assert torch.equal(action_between(h, turn(h, a)), a)

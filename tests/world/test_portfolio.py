@@ -9,6 +9,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import edited_on_path
 from reference import py_cheapest_action
 from torchnav.errors import ConfigError
 from torchnav.policy.observation import make_observation
@@ -226,11 +227,9 @@ def test_a_pool_over_the_portfolio_arrives_under_the_loop_guard():
     """Genes that answer every turn with the other and turn left whenever the robot just left a plan (a
     pool made to go round in circles: without the guard it reaches no goal) arrive on every floor, an
     edited one included: the loop guard keeps a pool over these predicates complete."""
-    from torchnav.errors import MapFormatError
     from torchnav.policy.genes import empty_pool
     from torchnav.policy.predicates import predicate_set
     from torchnav.policy.rollout import evaluate_pools
-    from torchnav.world.domain import make_domain
     from torchnav.world.planning import naive_rollout
 
     with torch.random.fork_rng(devices=[]):
@@ -240,18 +239,7 @@ def test_a_pool_over_the_portfolio_arrives_under_the_loop_guard():
     names = pset.names
     doms = office(3, seed=26, height=40, width=40)
     _, traj = naive_rollout(make_world(doms[:1], EnvConfig()), record=True)
-    d, edited = doms[0], None
-    for r, c, _ in traj[len(traj) // 2:, 0].tolist():  # block a cell of pi_0's path, the goal still reachable
-        occ = d.occupied.copy()
-        occ[r, c] = True
-        if (r, c) in (d.start, d.goal):
-            continue
-        try:
-            edited = make_domain(occ, d.start, d.goal, name="edited")
-            break
-        except MapFormatError:
-            continue
-    assert edited is not None
+    edited = edited_on_path(doms[0], traj[:, 0])  # a cell of pi_0's path blocked, the goal still reachable
     pool = empty_pool(1, 12, pset.spec())  # no naive seeds: they would win every tie
     genes = [("prior.last[left]", 2), ("prior.last[right]", 1), ("prior.off[lam=3,price=excess]", 1)]
     for slot, (name, action) in enumerate(genes, start=3):

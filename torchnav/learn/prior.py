@@ -23,7 +23,7 @@ import torch.nn.functional as F
 from torchnav.errors import ConfigError, check_fields, setting
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.world import kernels
-from torchnav.world.dial import PRICES, SKILL_RANGE, TRUSTS, PriorPlanner, check_planner
+from torchnav.world.dial import PRICES, SKILL_RANGE, TRUSTS, PriorPlanner, check_planner, planner_settings
 from torchnav.world.portfolio import check_portfolio
 from torchnav.world.env import EnvConfig, make_world, reset, step
 from torchnav.world.planning import MemoryField
@@ -118,10 +118,8 @@ class PriorConfig:
 
     def __post_init__(self):
         check_fields(self, "prior.")
-        check_planner(self.lam, self.refresh, self.price, self.trust, self.skill_range, self.skill_cells)
-        check_portfolio(self.portfolio, {"lam": self.lam, "refresh": self.refresh, "price": self.price,
-                                         "trust": self.trust, "skill_range": self.skill_range,
-                                         "skill_cells": self.skill_cells})
+        check_planner(**planner_settings(self))
+        check_portfolio(self.portfolio, planner_settings(self))
         if not self.dilations or any(d < 1 for d in self.dilations):
             raise ConfigError("prior.dilations", f"must be a non-empty list of integers >= 1, got {list(self.dilations)}")
 

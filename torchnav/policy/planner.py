@@ -16,6 +16,7 @@ from torchnav.errors import ConfigError
 from torchnav.policy.guard import LoopGuard
 from torchnav.world.dial import SKILL_RANGE, PriorPlanner
 from torchnav.world.env import World, reset, step
+from torchnav.world.headings import action_between
 from torchnav.world.planning import MemoryField
 
 __all__ = ["prior_rollout", "recorded_actions"]
@@ -26,10 +27,7 @@ def recorded_actions(trajectory: torch.Tensor, steps: torch.Tensor) -> torch.Ten
     heading)``, as :func:`prior_rollout` records them; ``steps [B]`` each episode's length), read from the
     headings (a turn changes it, a forward, blocked or not, does not); -1 from each episode's end on.
     ``forced=recorded_actions(...)`` replays the episodes."""
-    from torchnav.world.headings import left_of, right_of
-
-    h0, h1 = trajectory[:-1, :, 2], trajectory[1:, :, 2]
-    a = torch.where(h1 == left_of(h0), 1, torch.where(h1 == right_of(h0), 2, 0))
+    a = action_between(trajectory[:-1, :, 2], trajectory[1:, :, 2])
     k = torch.arange(a.shape[0], device=a.device)[:, None]
     return torch.where(k < steps.to(a.device)[None, :], a, -1).T
 

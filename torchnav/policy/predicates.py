@@ -80,7 +80,7 @@ from torchnav.policy import predicate_kernels
 from torchnav.policy.observation import Observation
 from torchnav.policy.occupancy import OccupancyPrior
 from torchnav.policy.planner import prior_rollout
-from torchnav.world.dial import SKILL_RANGE, PriorPlanner, check_planner
+from torchnav.world.dial import SKILL_RANGE, PriorPlanner, check_planner, planner_settings
 from torchnav.world.portfolio import Portfolio, check_portfolio
 from torchnav.world.headings import ACTIONS, DC, DR, HEADINGS, heading_steps, left_of, right_of
 
@@ -126,6 +126,12 @@ def _check_radius(radius, field="radius"):
     if not math.isfinite(float(radius)) or radius <= 0:
         raise ConfigError(field, f"must be a positive number, got {radius!r}")
     return float(radius)
+
+
+def action_signs(a: torch.Tensor) -> torch.Tensor:
+    """``[B, 3] float32``: +1 at each row's action of ``a [B] int64`` (0 forward, 1 left, 2 right), -1
+    elsewhere; all -1 where ``a`` is -1 (no action)."""
+    return 2.0 * torch.nn.functional.one_hot(a.clamp(min=0), 3).to(torch.float32) * (a >= 0)[:, None] - 1.0
 
 
 def _check_obs(obs: Observation, H: int, W: int, family: str):
@@ -352,7 +358,7 @@ class Naive(Family):
     def forward(self, obs: Observation) -> torch.Tensor:
         """``[B, 3] float32``."""
         a = obs.naive.to(torch.int64)
-        return 2.0 * torch.nn.functional.one_hot(a, 3).to(torch.float32) - 1.0
+        return action_signs(a)
 
 
 def _ahead(obs: Observation):
@@ -672,8 +678,7 @@ class Prior(Family):
     def planner_settings(self) -> dict:
         """``lam``, ``refresh``, ``price``, ``trust``, ``skill_range`` and ``skill_cells``: the keyword arguments of this
         family's planner (:class:`~torchnav.world.dial.PriorPlanner`, :func:`~torchnav.policy.planner.prior_rollout`)."""
-        return {"lam": self.lam, "refresh": self.refresh, "price": self.price, "trust": self.trust,
-                "skill_range": self.skill_range, "skill_cells": self.skill_cells}
+        return planner_settings(self)
 
     def planner(self, world) -> PriorPlanner:
         """A :class:`~torchnav.world.dial.PriorPlanner` for the robots of ``world``."""
@@ -699,7 +704,7 @@ class Prior(Family):
                               "with the set's inputs, make_observation(..., inputs=pset.inputs(world)): "
                               "torchnav.policy.rollout.Rollout does)")
         a = view.action.to(obs.memory.device, torch.int64)
-        act = 2.0 * torch.nn.functional.one_hot(a, 3).to(torch.float32) - 1.0
+        act = action_signs(a)
         q = view.q.to(obs.memory.device, torch.float32)
         B, H, W = q.shape
         DR_T, DC_T = heading_steps(obs.memory.device)
@@ -718,9 +723,8 @@ class Prior(Family):
                 raise ConfigError("predicates", "a prior family with a portfolio needs its Portfolio's view in "
                                   "obs.inputs['prior'] (build the inputs with pset.inputs(world))")
             plans = view.plans.to(obs.memory.device, torch.int64)
-            out.append((2.0 * torch.nn.functional.one_hot(plans, 3).to(torch.float32) - 1.0).reshape(B, -1))
-            last = view.last.to(obs.memory.device, torch.int64)
-            out.append(2.0 * torch.nn.functional.one_hot(last.clamp(min=0), 3).to(torch.float32) * (last >= 0)[:, None] - 1.0)
+            out.append(action_signs(plans.reshape(-1)).reshape(B, -1))
+            out.append(action_signs(view.last.to(obs.memory.device, torch.int64)))
             out.append(2.0 * view.off.to(obs.memory.device, torch.float32) - 1.0)
         return torch.cat(out, 1)
 

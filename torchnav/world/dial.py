@@ -35,7 +35,8 @@ import torch
 from torchnav.errors import ConfigError
 from torchnav.world import kernels
 
-__all__ = ["FULL_SKILL", "PRICES", "SKILL_RANGE", "PriorPlanner", "PriorView", "TRUSTS", "Twins", "check_planner"]
+__all__ = ["FULL_SKILL", "PLANNER_SETTINGS", "PRICES", "SKILL_RANGE", "PriorPlanner", "PriorView", "TRUSTS", "Twins",
+           "check_planner", "planner_settings"]
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,17 @@ FULL_SKILL = 0.05
 
 #: the default ``skill_range``: trust 0 at or below the first skill, 1 at or above the second, linear between
 SKILL_RANGE = (0.0, FULL_SKILL)
+
+
+#: the planner's settings: the keyword arguments of :class:`PriorPlanner` after ``share`` (and of
+#: :func:`check_planner`, :func:`torchnav.policy.planner.prior_rollout`)
+PLANNER_SETTINGS = ("lam", "refresh", "price", "trust", "skill_range", "skill_cells")
+
+
+def planner_settings(source) -> dict:
+    """``{name: source.name}`` for each of :data:`PLANNER_SETTINGS` (a ``[prior]`` config, a ``prior``
+    family, anything that carries them)."""
+    return {k: getattr(source, k) for k in PLANNER_SETTINGS}
 
 
 def check_planner(lam, refresh, price="absolute", trust="always", skill_range=SKILL_RANGE, skill_cells=0.0):

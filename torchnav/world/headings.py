@@ -68,7 +68,14 @@ def turn(heading: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     return (heading + _turns(heading.device)[action]) % 4
 
 
+def action_between(before: torch.Tensor, after: torch.Tensor) -> torch.Tensor:
+    """The action that took ``before`` to ``after`` (headings, int64 tensors of one shape): left or right
+    where the heading turned, forward where it did not (a forward, blocked or not, keeps it); the inverse
+    of :func:`turn`."""
+    return torch.where(after == left_of(before), LEFT, torch.where(after == right_of(before), RIGHT, FORWARD))
+
+
 __all__ = [
     "ACTIONS", "DC", "DC_NP", "DR", "DR_NP", "EAST", "FORWARD", "HEADINGS", "LEFT", "NORTH", "RIGHT", "SOUTH", "TURN",
-    "WEST", "heading_steps", "left_of", "left_of_jit", "right_of", "right_of_jit", "turn",
+    "WEST", "action_between", "heading_steps", "left_of", "left_of_jit", "right_of", "right_of_jit", "turn",
 ]

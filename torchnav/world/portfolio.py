@@ -28,13 +28,13 @@ from __future__ import annotations
 import torch
 
 from torchnav.errors import ConfigError
-from torchnav.world.dial import PriorPlanner, PriorView, check_planner
-from torchnav.world.headings import left_of, right_of
+from torchnav.world.dial import PLANNER_SETTINGS, PriorPlanner, PriorView, check_planner
+from torchnav.world.headings import action_between
 
 __all__ = ["ConstantOccupancy", "Portfolio", "SharedOccupancy", "check_portfolio", "parse_plan", "plan_label"]
 
-#: the settings a ``pi_L`` plan may set (the rest are the main planner's)
-PLAN_KEYS = ("lam", "price", "trust", "skill_range", "skill_cells")
+#: the settings a ``pi_L`` plan may set (the rest are the main planner's; ``refresh`` is shared by all)
+PLAN_KEYS = tuple(k for k in PLANNER_SETTINGS if k != "refresh")
 
 
 def parse_plan(text: str, base: dict) -> dict:
@@ -173,8 +173,7 @@ class Portfolio:
             before, chose = self._prev
             h0, h1 = before.heading.to(dev), state.heading.to(dev)
             moved = ~before.done.to(dev) & (state.steps.to(dev) == before.steps.to(dev) + 1)
-            last = torch.where(h1 == left_of(h0), 1, torch.where(h1 == right_of(h0), 2, 0))
-            last = torch.where(moved, last, -1)
+            last = torch.where(moved, action_between(h0, h1), -1)
             off = (chose != last[:, None]) & moved[:, None]
         self._prev = (state, now)
         view = PriorView(action=main.action, q=main.q, plans=now[:, 1:], last=last, off=off)
