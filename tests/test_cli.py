@@ -173,7 +173,7 @@ def test_tune_then_eval_the_pool(tmp_path):
         (["train", "--config", "configs/quick.toml", "--set", "learn.capacity=2"], "learn.capacity"),
         (["train", "--set", "learn.capacity=2"], "configs/paper.toml: learn.capacity"),  # the default: paper
         (["tune", "--set", "tune.lr=0"], "configs/tune.toml: tune.lr"),
-        (["train", "--config", "nosuch"], "built-in name: paper-as-written, paper, quick, single-as-written, single, transfer, tune"),
+        (["train", "--config", "nosuch"], "built-in name: accuracy, paper-as-written, paper, quick, single-as-written, single, transfer, tune"),
         (["train", "--config", "configs"], "is a folder"),
         (["maps", "--out", "/dev/null/x"], "/dev/null is not a folder"),
         (["render", "--n", "1", "--out", "/dev/null/x.png"], "/dev/null is not a folder"),

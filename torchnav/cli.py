@@ -266,6 +266,11 @@ def _progress_line(command: str, m: dict) -> str:
                 f"{100 * v['deviation_rate']:.1f}%" for k, v in pools.items()) + f"  ({m['seconds']:.1f} s)")
     keys = " ".join(f"{k} {v['covering_genes']}" for k, v in pools.items() if "covering_genes" in v)
     devs = " ".join(f"{k} {100 * v['deviation_rate']:.1f}%" for k, v in pools.items())
+    if "samples" in m:  # a rule that learns from samples (the accuracy rule)
+        left = " ".join(f"{k} {100 * v['left_pi_L']:.1f}% (genes {v['live']}, error {v['accuracy']['error']:.2f})"
+                        for k, v in pools.items())
+        return (f"generation {m['generation']:3d}  C {_costs_line(pools)}  left pi_L {left}  "
+                f"({m['samples']} samples, {m['seconds']:.0f} s)")
     return (f"generation {m['generation']:3d}  C {_costs_line(pools)}  deviations {devs}"
             + (f"  keys {keys}" if keys else "") + f"  ({m['robot_steps_per_s']:.0f} robot-steps/s)")
 

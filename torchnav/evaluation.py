@@ -30,7 +30,7 @@ Example::
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from itertools import islice
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -382,7 +382,10 @@ def _eval_run(run, source, domains, heldout, fusion, env, device, planner, basel
         # pi_L alone as one more pool: on each floor its robot and the pools' share the planner
         from torchnav.policy.genes import cat_pools, prior_pool
 
-        both = cat_pools([run.pool, prior_pool(pset, run.pool.shape[1], run.pool.device)])
+        alone_pool = prior_pool(pset, run.pool.shape[1], run.pool.device)
+        if run.pool.predict is not None:  # beside an accuracy pool: pi_L's genes predict 0, the only action matched
+            alone_pool = replace(alone_pool, predict=run.pool.predict[:1] * 0)
+        both = cat_pools([run.pool, alone_pool])
         *res, last = _pool_evals(pset, both, domains, env, fusion, device, progress)
         alone = Evaluation("learned planner", "planner", last, env, generation=run.generation, price=planner_price(fam))
     else:

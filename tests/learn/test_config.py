@@ -156,7 +156,7 @@ def test_no_record_checks_a_field_by_hand(cls):
     (lambda: LearnConfig(capacity=2, active_size=2), "learn.capacity: must be an integer >= 3 (it holds the 3 naive genes), got 2"),
     (lambda: LearnConfig(p_add_term=1.5), "learn.p_add_term: must be a number in [0, 1], got 1.5"),
     (lambda: LearnConfig(keep_seeds=1), "learn.keep_seeds: must be true or false, got 1"),
-    (lambda: LearnConfig(fusion="sum"), "learn.fusion: must be one of ['max', 'vote'], got 'sum'"),
+    (lambda: LearnConfig(fusion="sum"), "learn.fusion: must be one of ['max', 'vote', 'prediction'], got 'sum'"),
     (lambda: LearnConfig(gene_families=("naive", 3)), "learn.gene_families: must be a list of strings, got ('naive', 3)"),
     (lambda: LearnConfig(cover=3), "learn.cover: must be CoverConfig or none, got 3"),
     (lambda: CoverConfig(seed_margin=1.0), "learn.cover.seed_margin: must be a number in [0, 1), got 1.0"),

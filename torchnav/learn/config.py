@@ -22,8 +22,9 @@ from pathlib import Path
 
 from torchnav.errors import ConfigError, check_fields, field_type, is_kind, setting, tuple_item, type_name
 from torchnav.learn.prior import PriorConfig
+from torchnav.learn.rules.accuracy import AccuracyConfig
 from torchnav.policy.fusion import FUSIONS
-from torchnav.learn.potentials import POTENTIALS
+from torchnav.learn.potentials import IN_EPISODES, POTENTIALS, SAMPLED
 from torchnav.policy.predicates import DEFAULT_GENE_FAMILIES, LEARNED_PRESETS, PRESETS, Prior, predicate_set
 from torchnav.world.env import EnvConfig
 from torchnav.world.sets import DomainsConfig
@@ -49,7 +50,7 @@ class CoverConfig:
     measurement behind each value.
     """
 
-    potentials: tuple[str, ...] = setting(("supervised", "retrospective", "classical"), choices=tuple(POTENTIALS))
+    potentials: tuple[str, ...] = setting(("supervised", "retrospective", "classical"), choices=IN_EPISODES)
     """The potentials whose pools cover."""
     capacity: int = setting(320, ge=1)
     """Keyed slots ``K`` per pool (a full block gives the slot of the gene idle longest; the paper's run
@@ -133,6 +134,9 @@ class LearnConfig:
     cover: CoverConfig | None = setting(factory=CoverConfig)
     """The covering learner (:class:`CoverConfig`, the ``[learn.cover]`` table), or None (``cover =
     false``: the paper's learner)."""
+    accuracy: AccuracyConfig = setting(factory=AccuracyConfig)
+    """The accuracy rule's settings (:class:`AccuracyConfig`, the ``[learn.accuracy]`` table; read by
+    ``rule = "accuracy"`` only)."""
     loop_guard: bool = False
     """The learning episodes run the policy with its loop guard (:class:`~torchnav.policy.guard.LoopGuard`:
     at a state repeated with unchanged memory the robot takes pi_0's action), as every evaluation does;
@@ -154,6 +158,12 @@ class LearnConfig:
             raise ConfigError("learn.active_size", f"must hold the 3 kept naive genes (>= 3) with keep_seeds, got {self.active_size}")
         if self.active_size > self.capacity:
             raise ConfigError("learn.active_size", f"N = {self.active_size} exceeds the capacity {self.capacity}")
+        if (self.rule == "accuracy") != (self.fusion == "prediction"):
+            raise ConfigError("learn.fusion", "the accuracy rule acts by its prediction array and only it has one: "
+                              f"rule = 'accuracy' goes with fusion = 'prediction' (got rule {self.rule!r}, fusion "
+                              f"{self.fusion!r})")
+        if self.rule == "accuracy" and self.cover is not None:
+            raise ConfigError("learn.cover", "the accuracy rule covers by itself ([learn.accuracy] covering): set cover = false")
 
     def covers(self, potential: str) -> bool:
         """Whether pools of ``potential`` cover."""
@@ -204,7 +214,8 @@ class PoolSpec:
     """Label in logs and tables."""
     potential: str = setting("supervised", choices=tuple(POTENTIALS))
     """``supervised`` (true-map distance), ``classical`` (memory-map distance, M = 0) or ``retrospective``
-    (credit for step t settled at t + M, ``M = M0 + dM * generation``)."""
+    (credit for step t settled at t + M, ``M = M0 + dM * generation``); with the accuracy rule
+    ``forked`` (the forked continuation) or ``supervised`` (:mod:`torchnav.learn.potentials`)."""
     M0: int = setting(0, ge=0)
     """The retrospective delay at generation 0."""
     dM: int = setting(2, ge=0)
@@ -301,6 +312,16 @@ class TrainConfig:
         if self.predicates not in LEARNED_PRESETS and any(p.seed_prior for p in self.pools):
             raise ConfigError("pools.seed_prior", f"needs a predicate set with the prior family (e.g. predicates = "
                               f"\"transfer\"), got {self.predicates!r}")
+        for p in self.pools:
+            if self.learn.rule == "accuracy" and p.potential not in SAMPLED:
+                raise ConfigError("pools.potential", f"pool {p.name!r}: the accuracy rule's payoff is one of {SAMPLED}, "
+                                  f"got {p.potential!r}")
+            if self.learn.rule != "accuracy" and p.potential == "forked":
+                raise ConfigError("pools.potential", f"pool {p.name!r}: 'forked' is the accuracy rule's payoff "
+                                  "(learn.rule = 'accuracy')")
+        if self.learn.rule == "accuracy" and (self.prior is None or self.mode != "batch"):
+            raise ConfigError("learn.rule", "the accuracy rule forks the learned planner: it needs a [prior] table "
+                              "(predicates = 'transfer') and mode = 'batch'")
 
     def family_settings(self) -> dict[str, dict]:
         """The predicate families' own settings from the run file, by family name (the ``settings`` of

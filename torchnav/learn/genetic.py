@@ -4,7 +4,8 @@ learning rule's (:meth:`~torchnav.learn.rules.LearningRule.parent_weight`, ``fre
 ``newborn``); the per-step rules (zones, death) are the rule's too (:mod:`torchnav.learn.rules`).
 
 Randomness is drawn from an explicit ``torch.Generator`` (``pick_parents``, the draws in
-:func:`evolve`) and applied by pure transforms (:func:`mutate_alpha`, :func:`crossover_alpha`), so
+:func:`evolve`) and applied by pure transforms (:func:`mutate_alpha`, :func:`crossover_alpha`, from
+:mod:`torchnav.learn.operators`), so
 tests and notebooks can pass hand-made noise. Tested in tests/learn/test_genetic.py.
 """
 
@@ -15,31 +16,10 @@ from dataclasses import replace
 import torch
 
 from torchnav.learn.config import LearnConfig
+from torchnav.learn.operators import crossover_alpha, mutate_alpha
 from torchnav.learn.rules import LearningRule, make_rule
 from torchnav.learn.state import LearnerState
 from torchnav.policy.genes import sample_alpha
-
-# --------------------------------------------------------------------------------------------------
-# genetic operators: draws (sample_*) separated from transforms
-# --------------------------------------------------------------------------------------------------
-def mutate_alpha(alpha: torch.Tensor, noise: torch.Tensor, add: torch.Tensor) -> torch.Tensor:
-    """Pure Gaussian mutation: ``alpha + noise * scale`` on the nonzero terms, plus the new terms ``add``.
-
-    ``alpha, noise, add [k, n]``; ``scale`` is each row's mean nonzero ``|alpha|``. A row that would
-    become all zero keeps its parent's alpha.
-    """
-    nz = alpha != 0
-    scale = alpha.abs().sum(-1, keepdim=True) / nz.sum(-1, keepdim=True).clamp(min=1)
-    child = torch.where(nz, alpha + noise * scale, alpha) + torch.where(nz, torch.zeros_like(add), add * scale)
-    bad = child.abs().sum(-1) == 0
-    return torch.where(bad[:, None], alpha, child)
-
-
-def crossover_alpha(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Pure uniform crossover: ``where(mask, a, b)``; an all-zero child falls back to ``a``. ``[k, n]``."""
-    child = torch.where(mask, a, b)
-    bad = child.abs().sum(-1) == 0
-    return torch.where(bad[:, None], a, child)
 
 
 def pick_parents(generator: torch.Generator, weight: torch.Tensor, alive: torch.Tensor, k: int) -> torch.Tensor:

@@ -6,7 +6,11 @@ A pool's ``potential`` names one of :data:`POTENTIALS`:
   covers a bad action before it is taken (``covers_now``);
 * ``classical``: the distance on the robot's memory map (unknown cells free), settled at once;
 * ``retrospective``: the same, but the step taken at ``t`` is settled at ``t + M`` on the field of then
-  (``M = M0 + dM * generation``, a :class:`~torchnav.learn.credit.StepBuffer`).
+  (``M = M0 + dM * generation``, a :class:`~torchnav.learn.credit.StepBuffer`);
+* ``forked`` (the accuracy rule's only, with ``supervised``): an action is worth what it costs given what
+  follows it, the steps to the goal of a branch of the robot forked at that state with that action and
+  driven on by the learned planner on the true floor (:mod:`torchnav.learn.forks`). It is measured on
+  samples, not settled within a learning episode.
 
 A potential turns a step into ``(share [E, R, S], dC [E, R, 3], taken [E, R])`` for the ``E`` steps of
 one pool's ``R`` robots due now; the learning rule (:mod:`torchnav.learn.rules`) turns that into a
@@ -124,11 +128,31 @@ class OnMemory(Potential):
         return share, dc3, taken.view(E, R)
 
 
+class Forked(Potential):
+    """The forked continuation (see the module doc): the accuracy rule's payoff, measured on samples by
+    :func:`torchnav.learn.forks.collect`; no learning episode settles it."""
+
+    name, true_field = "forked", True
+
+    def settle(self, ep, learner, p, step, succ, share, taken):
+        from torchnav.errors import ConfigError
+
+        raise ConfigError("pools.potential", "'forked' is measured on samples by the accuracy rule "
+                          "(rule = 'accuracy'), not in a learning episode")
+
+
 #: name -> potential (the ``potential`` of a ``[[pools]]`` entry)
 POTENTIALS: dict[str, Potential] = {
     "supervised": Supervised(),
     "classical": OnMemory("classical"),
     "retrospective": OnMemory("retrospective"),
+    "forked": Forked(),
 }
 
-__all__ = ["OnMemory", "POTENTIALS", "Potential", "SettleStep", "Supervised"]
+#: the potentials a learning episode settles (the strength rule's, and the covering learner's)
+IN_EPISODES = ("supervised", "classical", "retrospective")
+
+#: the potentials the accuracy rule's pools may name (its payoffs, :meth:`torchnav.learn.forks.Samples.payoff`)
+SAMPLED = ("forked", "supervised")
+
+__all__ = ["Forked", "IN_EPISODES", "OnMemory", "POTENTIALS", "Potential", "SAMPLED", "SettleStep", "Supervised"]

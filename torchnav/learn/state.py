@@ -29,7 +29,12 @@ STAT_DTYPES = {
     "fitness": torch.float32,
     "experience": torch.int64,
     "numerosity": torch.int64,
+    "niche": torch.float32,
+    "last_ga": torch.int64,
 }
+
+#: statistics added after format version 3's first files: a file without them gets their newborn values
+LATER_STATS = ("niche", "last_ga")
 
 
 @dataclass(frozen=True)
@@ -45,6 +50,8 @@ class GeneStats:
         fitness: ``float32`` a fitness (for example the prediction's relative accuracy).
         experience: ``int64`` updates received.
         numerosity: ``int64`` how many identical genes the slot stands for (1 where a rule does not merge).
+        niche: ``float32`` an estimate of the size (in copies) of the action sets the gene takes part in.
+        last_ga: ``int64`` the sample clock at the last genetic algorithm in an action set of the gene.
         G: the number of dense slots (the keyed ones follow).
     """
 
@@ -55,6 +62,8 @@ class GeneStats:
     fitness: torch.Tensor
     experience: torch.Tensor
     numerosity: torch.Tensor
+    niche: torch.Tensor
+    last_ga: torch.Tensor
     G: int
 
     # ------------------------------------------------------------------------------------------ make
@@ -98,8 +107,8 @@ class GeneStats:
 
     # ------------------------------------------------------------------------------------- changes
     def born(self, slots: torch.Tensor, strength: float | torch.Tensor) -> "GeneStats":
-        """New genes in ``slots [P, S] bool``: the given ``strength``, age 0, prediction, error, fitness
-        and experience 0, numerosity 1."""
+        """New genes in ``slots [P, S] bool``: the given ``strength``, age 0, prediction, error, fitness,
+        experience, action-set size and GA time 0, numerosity 1."""
         out = {}
         for name in STAT_DTYPES:
             t = getattr(self, name)
@@ -131,6 +140,10 @@ class GeneStats:
     def from_state_dict(cls, sd: dict, pool: GenePool, source: str = "checkpoint") -> "GeneStats":
         """Rebuild the statistics of ``pool`` (their shape is checked against the pool's)."""
         want = (pool.shape[0], pool.shape[1] + pool.K)
+        sd = dict(sd)
+        for name in LATER_STATS:  # a file from before these statistics: their newborn values
+            if name not in sd and "strength" in sd:
+                sd[name] = torch.zeros(tuple(sd["strength"].shape), dtype=STAT_DTYPES[name])
         for name in list(STAT_DTYPES) + ["G"]:
             if name not in sd:
                 raise ConfigError(f"gene_stats.{name}", "missing from the checkpoint", source=source)
@@ -177,4 +190,4 @@ def upgrade_checkpoint_v2(ck: dict) -> dict:
     return dict(ck, version=3, gene_stats=stats(ck["pool"]), best_stats=stats(ck.get("best_pool")))
 
 
-__all__ = ["GeneStats", "LearnerState", "STAT_DTYPES", "upgrade_checkpoint_v2"]
+__all__ = ["GeneStats", "LATER_STATS", "LearnerState", "STAT_DTYPES", "upgrade_checkpoint_v2"]

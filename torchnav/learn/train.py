@@ -20,6 +20,7 @@ from torchnav.errors import ConfigError
 from torchnav.learn.config import TrainConfig, from_dict, to_dict
 from torchnav.learn.covering import CoverLedger, accept_covers, add_covers, frozen_zone, seed_margin_alpha
 from torchnav.learn.episode import EpisodeResult, EpisodeStats, learner_of, learning_episode
+from torchnav.learn.forks import Samples, collect
 from torchnav.learn.genetic import evolve
 from torchnav.learn.prior import train_prior
 from torchnav.learn.prior_quality import prior_quality, quality_snapshots
@@ -124,6 +125,8 @@ class Trainer:
         # the config as a TensorBoard HParams session (``runs/<name>/hparams``); a sweep trial writes
         # its own, with its final costs, instead
         self.log_hparams = True
+        # the accuracy rule's forked samples (torchnav.learn.forks), collected before its first generation
+        self.samples = None
 
     # -------------------------------------------------------------------------------- the learner
     @property
@@ -164,6 +167,7 @@ class Trainer:
             "best_len": self.best_len.clone(),
             "prior": None if self.pset.family("prior") is None else self.pset.family("prior").state_dict(),
             "prior_ready": self.prior_ready,
+            "samples": None if self.samples is None else self.samples.state_dict(),
         }
 
     def save_checkpoint(self) -> Path:
@@ -199,6 +203,8 @@ class Trainer:
         if ck.get("prior") is not None:
             load_prior_weights(tr.pset, ck["prior"], source)
             tr.prior_ready = bool(ck.get("prior_ready", True))
+        if ck.get("samples") is not None:
+            tr.samples = Samples.from_state_dict(ck["samples"], source)
         return tr
 
     # -------------------------------------------------------------------------------- learned prior
@@ -269,6 +275,8 @@ class Trainer:
         covering genes), its metrics, the genetic operators, the frozen evaluations due, logging and the
         checkpoint. Returns the generation's metrics (also appended to :attr:`history`)."""
         self.fit_prior()
+        if not getattr(self.rule, "learns_in_episodes", True):
+            return self.train_sampled_generation()
         start = self.evaluate_start() if self.cfg.elitist and self.best_pool is None else None
         t0 = time.perf_counter()
         gen = self.run_episodes()
@@ -279,6 +287,73 @@ class Trainer:
         self.learner, _ = evolve(self.learner, self.cfg.learn, self.generator, self.allowed, self.rule)
         paths = self.evaluate_frozen(metrics)
         self.log(metrics, paths)
+        self.generation += 1
+        self.history.append(metrics)
+        if self.run_dir is not None:
+            self.save_checkpoint()
+        if self.logger is not None:
+            self.logger.flush()
+        return metrics
+
+    def collect_samples(self) -> None:
+        """The accuracy rule's samples (:func:`torchnav.learn.forks.collect` on the training floors, one state
+        every ``learn.accuracy.every`` steps), once; checkpointed with the run."""
+        if self.samples is not None:
+            return
+        t0 = time.perf_counter()
+        acc = self.rule.acc
+        self.samples = collect(self.train_domains, self.pset, self.cfg.env, acc.every, self.generator, self.device,
+                               self.shape)
+        if self.logger is not None:
+            self.logger.writer.add_scalar("accuracy/samples", len(self.samples), 0)
+            self.logger.writer.add_scalar("accuracy/collect_seconds", time.perf_counter() - t0, 0)
+
+    def train_sampled_generation(self) -> dict:
+        """A generation of a rule that learns from samples (the accuracy rule): its passes over the forked
+        samples (collected first), then the pools frozen on the training floors (the generation's costs;
+        the best pool kept, as for every rule), the held-out floors when due, logging and the checkpoint."""
+        cfg, g = self.cfg, self.generation
+        self.collect_samples()
+        t0 = time.perf_counter()
+        acc, S = self.rule.acc, self.samples
+        x = S.x.to(self.device)
+        y = torch.stack([S.payoff(spec.potential, acc.clip) for spec in cfg.pools]).to(self.device)  # [P, N, 3]
+        counts = {}
+        for k in range(acc.passes):
+            self.learner, c = self.rule.learn(self.learner, x, y, self.generator, clock=(g * acc.passes + k) * len(S),
+                                              allowed=self.allowed)
+            counts = {key: counts.get(key, 0) + v for key, v in c.items()}
+        counts["set_size"] = counts.get("set_size", 0.0) / acc.passes
+        learn_s = time.perf_counter() - t0
+        D = len(self.train_domains)
+        held = bool(cfg.eval_every) and bool(self.heldout_domains) and (g + 1) % cfg.eval_every == 0
+        doms = self.train_domains + (self.heldout_domains if held else [])
+        res = evaluate_pools(self.pset, self.pool, doms, cfg.env, cfg.learn.fusion, self.device)
+        metrics = {"generation": g, "robot_steps": 0, "robot_steps_per_s": 0.0, "seconds": time.perf_counter() - t0,
+                   "learn_seconds": learn_s, "samples": len(S), "pools": {}}
+        st = self.gene_stats
+        for p, spec in enumerate(cfg.pools):
+            rs = res[p]["domains"]
+            alive = self.pool.alive[p]
+            m = metrics["pools"][spec.name] = {
+                **summarize(rs[:D]), "costs": [r["cost"] for r in rs[:D]],
+                "live": int(alive.sum()), "active": int(self.pool.active[p].sum()), "M": 0,
+                "credit_pos": 0.0, "credit_neg": 0.0,
+                "deviations": sum(r["deviations"] for r in rs[:D]),
+                "deviation_rate": sum(r["deviations"] for r in rs[:D]) / max(1, sum(r["length"] for r in rs[:D])),
+                "left_pi_L": sum(r["left_pi_L"] for r in rs[:D]) / max(1, sum(r["length"] for r in rs[:D])),
+                "accuracy": {**{k: v for k, v in counts.items()},
+                             "error": float(st.error[p][alive].mean()) if bool(alive.any()) else 0.0,
+                             "numerosity": int(st.numerosity[p][alive].sum())},
+            }
+            m["frozen"] = dict(summarize(rs[:D]), costs=m["costs"])
+            self._keep_if_best(p, m["frozen"])
+            m["best"] = dict(self.best[p])
+            if held:
+                m["heldout"] = summarize(rs[D:])
+        if self.logger is not None:
+            self.log(metrics, None)
+            self.logger.log_accuracy(metrics, self.pool, st, [s.name for s in cfg.pools])
         self.generation += 1
         self.history.append(metrics)
         if self.run_dir is not None:

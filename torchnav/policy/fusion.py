@@ -1,7 +1,10 @@
 """Fusion rules: gene activations to actions, batched over pools and robots (docs/model.md, section 5).
 
 Shapes: conditions ``c [P, R, G]`` (pool ``p``'s ``R`` robots, ``G`` gene slots), gene tensors
-``[P, G]``. Both rules return the actions ``[P, R] int64`` and what credit assignment needs.
+``[P, G]``. Every rule returns the actions ``[P, R] int64`` and what credit assignment needs.
+``"max"`` (pi_1) and ``"vote"`` (pi_2) read the conditions and vote weights; ``"prediction"`` (the
+accuracy rule's prediction array) also reads each gene's predicted payoff ``prediction [P, R, G]`` and
+the action ties go to, ``default [P, R]`` (:data:`NEEDS`).
 """
 
 from __future__ import annotations
@@ -52,11 +55,47 @@ def fuse_vote(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor, activ
     return actions, score
 
 
-FUSIONS = {"max": fuse_max, "vote": fuse_vote}
+def prediction_array(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor, active: torch.Tensor,
+                     prediction: torch.Tensor) -> torch.Tensor:
+    """XCS's prediction array ``[P, R, A]``: per action, the mean predicted payoff of the active genes of
+    that action that match (``c > 0``), each weighted by its match degree ``c`` times its ``weight``
+    (the accuracy rule's fitness); ``+inf`` where no such gene (or only weight 0) matches."""
+    onehot = torch.nn.functional.one_hot(action, A).to(c.dtype) * active[..., None].to(c.dtype)  # [P, G, A]
+    w = c.clamp(min=0) * weight[:, None, :]  # [P, R, G]
+    num = torch.einsum("prg,pga->pra", w * prediction, onehot)
+    den = torch.einsum("prg,pga->pra", w, onehot)
+    has = den > 0
+    return torch.where(has, num / torch.where(has, den, torch.ones_like(den)), torch.tensor(float("inf"), device=c.device))
 
 
-def fuse(name: str, c, weight, action, active):
-    """Dispatch by name: ``"max"`` (pi_1) or ``"vote"`` (pi_2). Returns ``(actions [P, R], info)``."""
+def fuse_prediction(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor, active: torch.Tensor,
+                    prediction: torch.Tensor, default: torch.Tensor):
+    """The prediction array's best action: the lowest predicted payoff (payoffs are costs), ties to the
+    ``default [P, R]`` action (then to the lowest action); where no gene matches at all, the default.
+    ``prediction [P, R, G]`` each gene's prediction at the robot's state. The rollout's default is the
+    learned planner's action where the predicate set has it (the accuracy rule's payoffs are measured
+    beside it: a tie is no evidence against it), else pi_0's. Returns ``(actions [P, R], array [P, R, A])``."""
+    pa = prediction_array(c, weight, action, active, prediction)
+    best = pa.min(-1, keepdim=True).values
+    tied = pa == best
+    default = default.to(pa.device)
+    actions = torch.where(tied.gather(2, default[..., None])[..., 0], default, tied.to(torch.int8).argmax(-1))
+    actions = torch.where(torch.isinf(best[..., 0]), default, actions)
+    return actions, pa
+
+
+FUSIONS = {"max": fuse_max, "vote": fuse_vote, "prediction": fuse_prediction}
+
+#: what a fusion rule reads beyond ``(c, weight, action, active)``
+NEEDS = {"max": (), "vote": (), "prediction": ("prediction", "default")}
+
+
+def fuse(name: str, c, weight, action, active, **extra):
+    """Dispatch by name: ``"max"`` (pi_1), ``"vote"`` (pi_2) or ``"prediction"`` (``extra`` gives its
+    ``prediction`` and ``default``). Returns ``(actions [P, R], info)``."""
     if name not in FUSIONS:
         raise ConfigError("fusion", f"must be one of {sorted(FUSIONS)}, got {name!r}")
-    return FUSIONS[name](c, weight, action, active)
+    missing = [k for k in NEEDS[name] if extra.get(k) is None]
+    if missing:
+        raise ConfigError("fusion", f"{name!r} needs {', '.join(missing)} (a pool with payoff predictions)")
+    return FUSIONS[name](c, weight, action, active, **{k: extra[k] for k in NEEDS[name]})

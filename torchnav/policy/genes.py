@@ -32,6 +32,9 @@ class GenePool:
         alive: ``[P, G] bool`` slot in use.
         active: ``[P, G] bool`` gene is in the active zone (acts); alive but inactive genes incubate.
         spec: the predicate set's :meth:`~torchnav.policy.predicates.PredicateSet.spec` (checked on load).
+        predict: optional ``[P, G, 1 + n] float32`` each gene's payoff prediction, a constant then one
+            coefficient per predicate (the accuracy rule's, :mod:`torchnav.learn.rules.accuracy`; read by the
+            ``"prediction"`` fusion rule); None = none.
         keyed: optional :class:`KeyedGenes`, ``K`` more gene slots whose condition has one key term
             (covering genes and their diluters, :mod:`torchnav.learn.covering`); None = none. Wherever genes
             vote, take credit, age and die together, the keyed slots follow the ``G`` dense ones
@@ -45,6 +48,7 @@ class GenePool:
     active: torch.Tensor
     spec: dict
     keyed: "KeyedGenes | None" = None
+    predict: torch.Tensor | None = None
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -59,8 +63,13 @@ class GenePool:
         """Number of keyed slots (0 without a keyed block)."""
         return 0 if self.keyed is None else self.keyed.K
 
+    def tensors(self) -> tuple[str, ...]:
+        """The names of the pool's own tensors (``alpha``, ..., ``predict`` where it has one)."""
+        return tuple(f.name for f in fields(self) if f.name not in ("spec", "keyed")
+                     and getattr(self, f.name) is not None)
+
     def to(self, device) -> "GenePool":
-        kw = {f.name: getattr(self, f.name).to(device) for f in fields(self) if f.name not in ("spec", "keyed")}
+        kw = {name: getattr(self, name).to(device) for name in self.tensors()}
         return replace(self, **kw, keyed=None if self.keyed is None else self.keyed.to(device))
 
     def l1(self) -> torch.Tensor:
@@ -68,7 +77,7 @@ class GenePool:
         return self.alpha.abs().sum(-1)
 
     def state_dict(self) -> dict:
-        out = {f.name: getattr(self, f.name).detach().cpu().clone() for f in fields(self) if f.name not in ("spec", "keyed")}
+        out = {name: getattr(self, name).detach().cpu().clone() for name in self.tensors()}
         out["spec"] = dict(self.spec)
         if self.keyed is not None:
             out["keyed"] = self.keyed.state_dict()
@@ -176,7 +185,9 @@ def set_pool_slice(dst: GenePool, p: int, src: GenePool) -> GenePool:
         out[p] = b[p]
         return out
 
-    kw = {f.name: put(getattr(dst, f.name), getattr(src, f.name)) for f in fields(dst) if f.name not in ("spec", "keyed")}
+    if (dst.predict is None) != (src.predict is None):
+        raise ConfigError("predict", "one pool has payoff predictions and the other none")
+    kw = {name: put(getattr(dst, name), getattr(src, name)) for name in dst.tensors()}
     keyed = dst.keyed
     if dst.keyed is not None and src.keyed is not None:
         keyed = replace(dst.keyed, **{k: put(getattr(dst.keyed, k), getattr(src.keyed, k)) for k in KEYED_TENSORS})
@@ -282,7 +293,9 @@ def cat_pools(pools: list[GenePool]) -> GenePool:
         raise ConfigError("pools", "cannot concatenate pools with keyed (covering) genes")
     if any(p.shape[1:] != first.shape[1:] or p.spec != first.spec for p in pools):
         raise ConfigError("pools", "the pools to concatenate need the same slots and predicate set")
-    kw = {f.name: torch.cat([getattr(p, f.name) for p in pools]) for f in fields(first) if f.name not in ("spec", "keyed")}
+    if any((p.predict is None) != (first.predict is None) for p in pools):
+        raise ConfigError("pools", "cannot concatenate pools with and without payoff predictions")
+    kw = {name: torch.cat([getattr(p, name) for p in pools]) for name in first.tensors()}
     return replace(first, **kw)
 
 
@@ -332,16 +345,23 @@ def check_pool(pool: GenePool, n: int | None = None) -> None:
         raise ConfigError("action", "action indices must be 0 (forward), 1 (left) or 2 (right)")
     if bool((pool.active & ~pool.alive).any()):
         raise ConfigError("active", "an active slot is not alive")
+    if pool.predict is not None:
+        if tuple(pool.predict.shape) != (P, G, 1 + nn):
+            raise ConfigError("predict", f"expected shape {(P, G, 1 + nn)} (a constant and one coefficient per "
+                              f"predicate), got {tuple(pool.predict.shape)}")
+        if not bool(torch.isfinite(pool.predict[alive]).all()):
+            raise ConfigError("predict", "NaN or infinite prediction in a live gene")
 
 
 def pool_from_state_dict(sd: dict, source: str = "pool") -> GenePool:
     """Rebuild a pool from :meth:`GenePool.state_dict` output, checking it (errors name ``source``).
     A pool saved without a keyed block (older files) gets none."""
-    missing = [f.name for f in fields(GenePool) if f.name != "keyed" and f.name not in sd]
+    missing = [f.name for f in fields(GenePool) if f.name not in ("keyed", "predict") and f.name not in sd]
     if missing:
         raise ConfigError(missing[0], "missing from the saved pool", source=source)
     keyed = keyed_from_state_dict(sd["keyed"], source) if sd.get("keyed") is not None else None
-    pool = GenePool(**{f.name: sd[f.name] for f in fields(GenePool) if f.name != "keyed"}, keyed=keyed)
+    pool = GenePool(**{f.name: sd[f.name] for f in fields(GenePool) if f.name not in ("keyed", "predict")}, keyed=keyed,
+                    predict=sd.get("predict"))
     try:
         check_pool(pool)
     except ConfigError as e:
@@ -388,6 +408,11 @@ def transfer_pool(pool: GenePool, names_from: list[str], pset_to) -> GenePool:
     alpha = torch.zeros(P, G, pset_to.n, device=pool.device, dtype=pool.alpha.dtype)
     alpha[:, :, dst] = pool.alpha[:, :, src]
     alive = pool.alive & (alpha.abs().sum(-1) > 0)
+    predict = None
+    if pool.predict is not None:  # the constant, then the coefficients of the predicates kept
+        predict = torch.zeros(P, G, 1 + pset_to.n, device=pool.device, dtype=pool.predict.dtype)
+        predict[..., 0] = pool.predict[..., 0]
+        predict[:, :, [1 + i for i in dst]] = pool.predict[:, :, [1 + j for j in src]]
     keyed = pool.keyed
     if keyed is not None:
         cols = keyed_columns(pset_to)
@@ -398,7 +423,8 @@ def transfer_pool(pool: GenePool, names_from: list[str], pset_to) -> GenePool:
                 if name in at:
                     ka[:, :, j] = keyed.alpha[:, :, at[name]]
             keyed = replace(keyed, alpha=ka, columns=tuple(cols))
-    return replace(pool, alpha=alpha, alive=alive, active=pool.active & alive, spec=pset_to.spec(), keyed=keyed)
+    return replace(pool, alpha=alpha, alive=alive, active=pool.active & alive, spec=pset_to.spec(), keyed=keyed,
+                   predict=predict)
 
 
 def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: int = 4,

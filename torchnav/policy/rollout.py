@@ -103,7 +103,14 @@ class Rollout:
         else:
             c = self.cond(obs, p.keyed, codes)
         weight, action, _, active = joint(p)
-        actions, info = fuse(self.fusion, c, weight, action, active)
+        extra = {}
+        if self.fusion == "prediction" and p.predict is not None:  # each gene's payoff prediction here
+            P, R = c.shape[:2]
+            b = self.pset(obs).to(p.predict.dtype).view(P, R, -1)
+            lead = obs.inputs["prior"].action if "prior" in obs.inputs else obs.naive  # ties: pi_L, else pi_0
+            extra = {"prediction": p.predict[..., 0][:, None, :] + torch.einsum("prk,pgk->prg", b, p.predict[..., 1:]),
+                     "default": lead.to(obs.naive.device, torch.int64).view(P, R)}
+        actions, info = fuse(self.fusion, c, weight, action, active, **extra)
         actions = actions.reshape(-1)
         if self.loop_guard is not None:  # checked here, marked in advance: deciding twice in a state is allowed
             self.fell_back = self.loop_guard.check(self.state).to(actions.device)
@@ -144,15 +151,28 @@ def rollout_pool(world: World, pset, pool: GenePool, fusion: str = "vote", recor
     ``stats`` (a dict, optional) receives ``"deviations" [B] int64``: each robot's steps on which the
     (guarded) pool's action differed from pi_0's (0 = the robot followed pi_0 exactly), and
     ``"fallbacks" [B] int64``: its steps at a repeated state, where the guard took pi_0's action (0
-    without the guard).
+    without the guard). With the learned family (``pset.family("prior")``) also ``"left_pi_L" [B] int64``,
+    the steps on which the action differed from the learned planner's, and with its portfolio
+    ``"left_for" [B, P] int64``, how many of those took plan ``k``'s action.
     """
     ro = Rollout(world, pset, pool, fusion, dense, guard=guard)
     traj = [torch.cat([ro.state.pos, ro.state.heading[:, None]], 1)] if record else None
     dev = torch.zeros(world.batch_size, dtype=torch.int64, device=world.device)
     fell = torch.zeros_like(dev)
+    left = torch.zeros_like(dev) if pset.family("prior") is not None else None
+    left_for = None
     while not bool(ro.state.done.all()):
         obs, _, actions, _ = ro.decide()
-        dev += ((actions != obs.naive.to(actions.device)) & ~ro.state.done.to(actions.device)).to(dev.device)
+        running = ~ro.state.done.to(actions.device)
+        dev += ((actions != obs.naive.to(actions.device)) & running).to(dev.device)
+        if left is not None:
+            view = obs.inputs["prior"]
+            off = (actions != view.action.to(actions.device)) & running
+            left += off.to(dev.device)
+            if getattr(view, "plans", None) is not None:
+                plans = view.plans.to(actions.device)
+                hit = (off[:, None] & (plans == actions[:, None])).to(dev.dtype)
+                left_for = hit if left_for is None else left_for + hit
         if ro.fell_back is not None:
             fell += ro.fell_back.to(fell.device)
         ro.advance(actions)
@@ -161,6 +181,10 @@ def rollout_pool(world: World, pset, pool: GenePool, fusion: str = "vote", recor
     if stats is not None:
         stats["deviations"] = dev
         stats["fallbacks"] = fell
+        if left is not None:
+            stats["left_pi_L"] = left
+        if left_for is not None:
+            stats["left_for"] = left_for
     return ro.state, (torch.stack(traj) if record else None)
 
 
@@ -181,7 +205,9 @@ def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion:
     ``"trajectory" [T + 1, D, 3]`` with ``record``. Each domain record also has ``"deviations"``, the
     steps on which the pool's action differed from pi_0's, and ``"fallbacks"``, the steps on which the
     loop guard took pi_0's action at a repeated state (``guard``, on by default; see
-    :func:`rollout_pool`), and each pool ``"deviation_rate"``, the deviations' share of all its steps.
+    :func:`rollout_pool`), and each pool ``"deviation_rate"``, the deviations' share of all its steps;
+    with the learned family, ``"left_pi_L"`` (and with a portfolio ``"left_for"``, one count per plan) as
+    :func:`rollout_pool` counts them.
     """
     P, D = pool.shape[0], len(domains)
     shape = common_shape(domains, at_least=(pset.H, pset.W))
@@ -195,6 +221,10 @@ def evaluate_pools(pset, pool: GenePool, domains: list, env_config=None, fusion:
     for r, n, f in zip(res, stats["deviations"].tolist(), stats["fallbacks"].tolist()):
         r["deviations"] = int(n)
         r["fallbacks"] = int(f)
+    for key in ("left_pi_L", "left_for"):
+        if key in stats:
+            for r, v in zip(res, stats[key].tolist()):
+                r[key] = v
     out = []
     for p in range(P):
         r = res[p * D : (p + 1) * D]

@@ -98,6 +98,26 @@ class RunLogger:
             text = describe(pool, names, k=10, p=p, age=age)
             w.add_text(f"genes/{name}", "    " + text.replace("\n", "\n    "), g)
 
+    def log_accuracy(self, m: dict, pool, stats, pool_names) -> None:
+        """The accuracy rule's panels for generation ``m["generation"]``, per pool: the mean prediction
+        error, the fitness, numerosity and error histograms, the mean action-set size, the GA events,
+        subsumptions, children born and covering genes of its passes, and how often the frozen pool left
+        ``pi_L`` on the training floors (``stats``: the :class:`~torchnav.learn.state.GeneStats`)."""
+        g, w = m["generation"], self.writer
+        for p, name in enumerate(pool_names):
+            s = m["pools"][name]
+            acc = s["accuracy"]
+            alive = pool.alive[p]
+            w.add_scalar(f"accuracy/error/{name}", acc["error"], g)
+            w.add_scalar(f"accuracy/set_size/{name}", acc["set_size"], g)
+            w.add_scalar(f"accuracy/numerosity/{name}", acc["numerosity"], g)
+            for key in ("ga", "subsumed", "born", "covered"):
+                w.add_scalar(f"accuracy/{key}/{name}", acc[key], g)
+            w.add_scalar(f"accuracy/left_pi_L/{name}", s["left_pi_L"], g)
+            if bool(alive.any()):
+                for key in ("fitness", "numerosity", "error"):
+                    w.add_histogram(f"accuracy/{key}/{name}", getattr(stats, key)[p][: alive.shape[0]][alive].detach().cpu().float().numpy(), g)
+
     def log_paths(self, domains, results: dict, g: int) -> None:
         """A PNG per pool of its paths on ``domains``: ``results`` maps a pool name to an evaluation
         with trajectories (:func:`torchnav.policy.rollout.evaluate_pools` with ``record=True``)."""

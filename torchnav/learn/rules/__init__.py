@@ -1,4 +1,5 @@
-"""The learning rules, by name: ``[learn] rule = "strength"`` picks :class:`StrengthRule`.
+"""The learning rules, by name: ``[learn] rule = "strength"`` picks :class:`StrengthRule` (the paper's),
+``"accuracy"`` :class:`AccuracyRule` (XCS/XCSF over forked samples).
 
 A new rule is a subclass of :class:`~torchnav.learn.rules.base.LearningRule` in a module of its own
 and one entry in :data:`RULES` (docs/design.md, "Add a learning rule"). Tested in
@@ -9,10 +10,12 @@ from __future__ import annotations
 
 from torchnav.learn.rules.base import LearningRule
 from torchnav.learn.rules.strength import StrengthRule
+from torchnav.learn.rules.accuracy import AccuracyRule
 
 #: name -> rule class (the ``[learn] rule`` of a run file)
 RULES: dict[str, type[LearningRule]] = {
     "strength": StrengthRule,
+    "accuracy": AccuracyRule,
 }
 
 
@@ -21,4 +24,4 @@ def make_rule(cfg) -> LearningRule:
     return RULES[cfg.rule](cfg)
 
 
-__all__ = ["LearningRule", "RULES", "StrengthRule", "make_rule"]
+__all__ = ["AccuracyRule", "LearningRule", "RULES", "StrengthRule", "make_rule"]
