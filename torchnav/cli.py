@@ -223,7 +223,8 @@ def cmd_genes(args) -> int:
             continue
         live, active = int(pool.alive[p].sum()), int(pool.active[p].sum())
         print(f"\n{name}: {live} live genes, {active} active; the {min(args.top, live)} heaviest:")
-        print(describe(pool, pset.names, k=args.top, p=p, terms=args.terms, age=None if stats is None else stats.age))
+        print(describe(pool, pset.names, k=args.top, p=p, terms=args.terms, age=None if stats is None else stats.age,
+                       stats=stats))
     return 0
 
 

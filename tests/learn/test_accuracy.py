@@ -278,3 +278,115 @@ def test_config_pairs_the_rule_with_its_fusion_and_payoffs():
         from_dict({"pools": [{"name": "a", "potential": "forked"}]})
     with pytest.raises(ConfigError, match="learn.accuracy.beta"):
         AccuracyConfig(beta=0)
+
+
+# ------------------------------------------------------------------------------------- end to end
+def tiny_accuracy(tmp_path, **learn):
+    from test_prior_train import SMALL
+
+    return from_dict({
+        "name": "acc", "generations": 2, "predicates": "transfer", "eval_every": 0, "frozen_every": 1, "paths_every": 0,
+        "train_domains": {"n": 3, "seed": 0, "start": 50, **SMALL}, "heldout_domains": {"n": 2, "seed": 1, **SMALL},
+        "prior": {"channels": 4, "every": 5, "epochs": 1, "batch": 8, "domains": {"n": 3, "seed": 0, **SMALL},
+                  "portfolio": ["cautious=3"]},
+        "learn": {"rule": "accuracy", "fusion": "prediction", "cover": False, "capacity": 40, "keep_seeds": False,
+                  "gene_families": ["prior", "naive", "obstacle"], "accuracy": {"every": 7, "batch": 4, **learn}},
+        "pools": [{"name": "forked", "potential": "forked", "seed_prior": True},
+                  {"name": "one-step", "potential": "supervised", "seed_prior": True}],
+    })
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    from torchnav.learn.train import Trainer
+
+    tmp = tmp_path_factory.mktemp("acc")
+    tr = Trainer(tiny_accuracy(tmp), tmp / "run", log=True)
+    tr.train()
+    return tr, tmp / "run"
+
+
+def test_forked_samples_price_every_action_and_the_own_branch_is_the_episode(trained):
+    """The samples' costs: pi_L's own action costs the episode's length, and each branch, run again on its
+    own (its recorded prefix, then the action, then pi_L on the true floor), costs what the sample says."""
+    from torchnav.policy.planner import prior_rollout
+    from torchnav.world.env import make_world
+
+    tr, _ = trained
+    S, fam = tr.samples, tr.pset.family("prior")
+    assert len(S) > 3 and S.x.shape[1] == len(tr.pset.names)
+    assert bool((S.cost < FAILED).all())
+    lengths, _ = prior_rollout(make_world(tr.train_domains, tr.cfg.env), fam.model, **fam.planner_settings)
+    own = S.cost.gather(1, S.lead[:, None])[:, 0]
+    assert own.tolist() == [float(lengths.steps[f]) for f in S.floor.tolist()]
+    # one branch by hand: replay the floor's episode to the sampled step, then another action
+    _, traj = prior_rollout(make_world(tr.train_domains, tr.cfg.env), fam.model, record=True, **fam.planner_settings)
+    from torchnav.policy.planner import recorded_actions
+
+    acts = recorded_actions(traj, lengths.steps)
+    i = int(S.step.argmax())
+    f, t, a = int(S.floor[i]), int(S.step[i]), (int(S.lead[i]) + 1) % 3
+    forced = torch.cat([acts[f, :t], torch.tensor([a])])[None]
+    st_, _ = prior_rollout(make_world([tr.train_domains[f]], tr.cfg.env), fam.model, forced=forced, **fam.planner_settings)
+    assert float(S.cost[i, a]) == float(st_.steps[0])
+
+
+def test_a_trained_accuracy_run_checkpoints_logs_and_reads_back(trained):
+    from torchnav.learn.runs import load_run
+    from torchnav.learn.train import Trainer
+
+    tr, run_dir = trained
+    assert len(tr.history) == 2 and tr.pool.predict is not None
+    m = tr.history[-1]["pools"]["forked"]
+    assert {"left_pi_L", "accuracy", "frozen", "best"} <= set(m) and 0 <= m["left_pi_L"] <= 1
+    assert m["accuracy"]["covered"] >= 0 and m["success_rate"] == 1.0  # the loop guard keeps the policy complete
+    # the pools differ by their payoffs only: their genes' predictions differ
+    assert not torch.equal(tr.pool.predict[0], tr.pool.predict[1])
+    back = Trainer.resume(run_dir, log=False)
+    assert torch.equal(back.samples.cost, tr.samples.cost) and torch.equal(back.pool.predict, tr.pool.predict)
+    assert torch.equal(back.gene_stats.niche, tr.gene_stats.niche)
+    run = load_run(run_dir)
+    assert run.pool.predict is not None
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ev = EventAccumulator(str(run_dir), size_guidance={"histograms": 0, "scalars": 0}).Reload()
+    tags = ev.Tags()
+    for key in ("error", "set_size", "ga", "subsumed", "covered", "left_pi_L"):
+        assert f"accuracy/{key}/forked" in tags["scalars"], key
+    assert "accuracy/fitness/forked" in tags["histograms"]
+
+
+def test_the_evaluation_reads_no_unseen_cell_of_a_held_out_floor(trained):
+    """A trained accuracy pool on a held-out floor, and on that floor with a cell its robot never saw
+    changed: the same path (the policy reads the predicates, which read the robot's memory)."""
+    from torchnav.policy.rollout import Rollout, evaluate_pools
+    from torchnav.world.domain import make_domain
+    from torchnav.world.env import make_world
+
+    tr, _ = trained
+    pool = replace(tr.pool, **{k: getattr(tr.pool, k)[:1] for k in tr.pool.tensors()})
+    dom = tr.heldout_domains[0]
+    ro = Rollout(make_world([dom], tr.cfg.env), tr.pset, pool, "prediction", guard=True)
+    while not bool(ro.state.done.all()):
+        ro.advance(ro.decide()[2])
+    unseen = (ro.state.memory[0] == 0).nonzero()
+    H, W = dom.occupied.shape
+    cells = [(int(r), int(c)) for r, c in unseen.tolist() if r < H and c < W]
+    assert cells
+    occ = dom.occupied.copy()
+    r, c = cells[len(cells) // 2]
+    occ[r, c] = not occ[r, c]
+    other = make_domain(occ, dom.start, dom.goal, name=dom.name + "-edited", start_heading=dom.start_heading)
+    a, b = (evaluate_pools(tr.pset, pool, [d], tr.cfg.env, "prediction", record=True) for d in (dom, other))
+    assert a[0]["domains"][0]["length"] == b[0]["domains"][0]["length"]
+    assert torch.equal(a[0]["trajectory"], b[0]["trajectory"])
+
+
+def test_genes_prints_an_accurate_rule_with_its_statistics(trained):
+    from torchnav.policy.genes import describe
+
+    tr, _ = trained
+    text = describe(tr.pool, tr.pset.names, k=3, p=0, stats=tr.gene_stats)
+    assert "predicts" in text and "fitness" in text and "numerosity" in text and "experience" in text
+    order = (tr.gene_stats.fitness[0] * tr.gene_stats.numerosity[0])[tr.pool.alive[0]]
+    assert len(text.splitlines()) == min(3, len(order))

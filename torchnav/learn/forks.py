@@ -1,5 +1,5 @@
 """Samples for the accuracy rule: states of the learned planner's episodes on the training floors, each
-with what every action costs given what follows it (docs/model.md, section 6d).
+with what every action costs given what follows it (docs/model.md, section 6e).
 
 :func:`collect` drives the training floors with ``pi_L`` as a gene pool (:func:`~torchnav.policy.genes.prior_pool`,
 under the loop guard, every predicate family observed: the portfolio's plans and the robot's own past
@@ -84,13 +84,17 @@ class Samples:
 
 
 def collect(domains: list, pset, env, every: int, generator: torch.Generator, device="cpu", shape=None,
-            chunk: int = 384, pool=None, fusion: str = "prediction") -> Samples:
+            chunk: int = 384, pool=None, fusion: str = "prediction", follow: float = 1.0,
+            horizon: int | None = None) -> Samples:
     """The samples of ``domains`` (see the module doc): ``pset`` the run's predicate set (with its trained
     ``prior`` family), ``env`` the :class:`~torchnav.world.env.EnvConfig`, one state every ``every`` steps;
     the forks run ``chunk`` branches at a time. ``pool`` (one pool, optional): the episodes are this
     pool's (under ``fusion`` and the loop guard) instead of ``pi_L``'s, so the states are the ones the
     pool visits (a DAgger round); every action's branch is then run (the episode's own action is followed
-    by ``pi_L`` in its branch, not by the pool), and ``lead`` is ``pi_L``'s action at the state."""
+    by ``pi_L`` in its branch, not by the pool), and ``lead`` is ``pi_L``'s action at the state. With
+    ``follow < 1`` the episodes take the pool's action with that probability at each step and ``pi_L``'s
+    otherwise (DAgger's mixture, drawn from ``generator``). ``horizon``: sample only steps before it (and
+    drive a pool's episodes no further)."""
     fam = pset.family("prior")
     if fam is None:
         raise ConfigError("predicates", "forked samples need the learned planner (a predicate set with the prior family)")
@@ -104,8 +108,11 @@ def collect(domains: list, pset, env, every: int, generator: torch.Generator, de
     want = None
     acts, rows = [], {}
     t = 0
-    while not bool(ro.state.done.all()):
+    while not bool(ro.state.done.all()) and (horizon is None or t < horizon):
         obs, _, a, _ = ro.decide()
+        if not own_pool and follow < 1:
+            mine = (torch.rand(B, generator=generator) < follow).to(a.device)
+            a = torch.where(mine, a, obs.inputs["prior"].action.to(a.device, a.dtype))
         if want is None:  # the episodes' lengths are not known yet: sample every step, keep the chosen ones
             want = torch.randint(0, every, (B,), generator=generator)
         live = (~ro.state.done).nonzero().flatten()

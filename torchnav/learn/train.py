@@ -502,7 +502,7 @@ class Trainer:
         if self.logger is None:
             return
         self.logger.log_generation(metrics, self.pool, self.pset.names, [s.name for s in self.cfg.pools],
-                                   [d.name for d in self.train_domains], age=self.gene_stats.age)
+                                   [d.name for d in self.train_domains], age=self.gene_stats.age, stats=self.gene_stats)
         if self._paths_due():
             self.logger.log_paths(self.train_domains[:3], paths or self.evaluate(self.train_domains[:3], record=True),
                                   self.generation)

@@ -428,13 +428,18 @@ def transfer_pool(pool: GenePool, names_from: list[str], pset_to) -> GenePool:
 
 
 def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: int = 4,
-             age: torch.Tensor | None = None) -> str:
+             age: torch.Tensor | None = None, stats=None) -> str:
     """The top ``k`` live genes of pool ``p`` by weight, one line each::
 
         IF 0.62 naive[forward] + 0.21 obstacle[ahead] - 0.17 vision[3,4] THEN forward   (w = 3.41, age 1,200, active)
 
     ``age [P, G]`` (optional): the genes' ages (a learner's statistics,
-    :class:`torchnav.learn.state.GeneStats`), printed where given.
+    :class:`torchnav.learn.state.GeneStats`), printed where given. A pool with payoff predictions (the
+    accuracy rule's, ``pool.predict``) given its ``stats`` (:class:`~torchnav.learn.state.GeneStats`) is
+    ordered by fitness x numerosity, and each rule says what it predicts::
+
+        IF 0.50 prior[left] + 0.50 deadend[ahead] THEN left   predicts -3.2 steps (+ 1.5 prior[left] ...)
+            against pi_L's action (error 0.8, fitness 0.41, numerosity 3, experience 212)
     Coefficients are ``alpha / ||alpha||_1`` (they sum to 1 in absolute value), largest ``|alpha|``
     first; at most ``terms`` are printed and the rest are counted.
     """
@@ -442,7 +447,8 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
     idx = torch.nonzero(alive).flatten()
     if len(idx) == 0:
         return "(no live genes)"
-    w = pool.weight[p, idx]
+    accurate = stats is not None and pool.predict is not None
+    w = (stats.fitness[p, idx] * stats.numerosity[p, idx]) if accurate else pool.weight[p, idx]
     order = idx[torch.argsort(w, descending=True, stable=True)][:k]
     lines = []
     for g in order.tolist():
@@ -458,6 +464,12 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
         more = len(nz) - terms
         cond = "".join(parts) + (f" + ... ({more} more)" if more > 0 else "")
         zone = "active" if bool(pool.active[p, g]) else "incubating"
+        if accurate:
+            lines.append(f"IF {cond} THEN {ACTIONS[int(pool.action[p, g])]}   predicts {_prediction(pool.predict[p, g], names)} "
+                         f"steps against pi_L's action (error {float(stats.error[p, g]):.2f}, fitness "
+                         f"{float(stats.fitness[p, g]):.3f}, numerosity {int(stats.numerosity[p, g])}, experience "
+                         f"{int(stats.experience[p, g]):,}, {zone})")
+            continue
         aged = "" if age is None else f"age {int(age[p, g]):,}, "
         lines.append(f"IF {cond} THEN {ACTIONS[int(pool.action[p, g])]}   (w = {float(pool.weight[p, g]):.2f}, {aged}{zone})")
     if pool.keyed is not None:
@@ -468,6 +480,16 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
             lines.append(f"+ {int(cov.sum())} keyed covering genes ({acts}; w {float(kg.weight[p][cov].min()):.2f}"
                          f"..{float(kg.weight[p][cov].max()):.2f})")
     return "\n".join(lines)
+
+
+def _prediction(predict: torch.Tensor, names: list[str], terms: int = 2) -> str:
+    """A gene's prediction ``predict [1 + n]`` in words: the constant, then its largest coefficients."""
+    nz = torch.nonzero(predict[1:]).flatten()
+    nz = nz[torch.argsort(predict[1:][nz].abs(), descending=True, stable=True)]
+    out = f"{float(predict[0]):+.1f}"
+    for i in nz[:terms].tolist():
+        out += f" {float(predict[1 + i]):+.1f} {names[i]}"
+    return out + (" ..." if len(nz) > terms else "")
 
 
 __all__ = [

@@ -57,7 +57,7 @@ class RunLogger:
             self.writer.add_hparams(hp, {"hparam/final_mean_cost": 0.0}, run_name="hparams")
         atomic_write_json(d, self.run_dir / "config.json")
 
-    def log_generation(self, m: dict, pool, names, pool_names, domain_names, age=None) -> None:
+    def log_generation(self, m: dict, pool, names, pool_names, domain_names, age=None, stats=None) -> None:
         """Generation ``m["generation"]``'s scalars and histograms of ``pool``, and each pool's top genes as
         text (with their ages where ``age [P, S]``, the learner's statistics, is given)."""
         g = m["generation"]
@@ -95,7 +95,7 @@ class RunLogger:
             for key in ("covering_genes", "covered", "cover_skipped", "cover_looped", "cover_accepted", "cover_rejected"):
                 if key in s:
                     w.add_scalar(f"keyed/{key}/{name}", s[key], g)
-            text = describe(pool, names, k=10, p=p, age=age)
+            text = describe(pool, names, k=10, p=p, age=age, stats=stats)
             w.add_text(f"genes/{name}", "    " + text.replace("\n", "\n    "), g)
 
     def log_accuracy(self, m: dict, pool, stats, pool_names) -> None:

@@ -1,4 +1,4 @@
-"""The accuracy rule: an XCS/XCSF-style classifier system over fuzzy genes (docs/model.md, section 6d),
+"""The accuracy rule: an XCS/XCSF-style classifier system over fuzzy genes (docs/model.md, section 6e),
 ``[learn] rule = "accuracy"`` with its settings in ``[learn.accuracy]`` (:class:`AccuracyConfig`).
 
 It learns in *single-step* mode from samples (:class:`~torchnav.learn.forks.Samples`): states of a
