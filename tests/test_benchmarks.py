@@ -34,6 +34,12 @@ TINY = {
                        "--params", "corridor_width=2", "--plan", "trust=skill,skill_cells=50"],
     "fork_headroom.py": None,  # needs a run with a prior: a tiny one, trained in the test
     "step_profile.py": ["--set", "train_domains.n=2", "--set", "train_domains.height=30", "--set", "train_domains.width=30"],
+    "lcs_ablation.py": ["--config", "accuracy", "--variants", "full,ga off,two planners",
+                        *[x for o in ("generations=1", "train_domains.n=2", "heldout_domains.n=2", "prior.domains.n=2",
+                                      "prior.epochs=1", "prior.channels=4", "learn.accuracy.every=15",
+                                      *[f"{t}.{k}=30" for t in ("train_domains", "heldout_domains", "prior.domains")
+                                        for k in ("height", "width")])
+                          for x in ("--set", o)]],
 }
 
 

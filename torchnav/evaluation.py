@@ -384,7 +384,8 @@ def _eval_run(run, source, domains, heldout, fusion, env, device, planner, basel
 
         alone_pool = prior_pool(pset, run.pool.shape[1], run.pool.device)
         if run.pool.predict is not None:  # beside an accuracy pool: pi_L's genes predict 0, the only action matched
-            alone_pool = replace(alone_pool, predict=run.pool.predict[:1] * 0)
+            alone_pool = replace(alone_pool, predict=run.pool.predict[:1] * 0,
+                                 doubt=None if run.pool.doubt is None else run.pool.doubt[:1] * 0)
         both = cat_pools([run.pool, alone_pool])
         *res, last = _pool_evals(pset, both, domains, env, fusion, device, progress)
         alone = Evaluation("learned planner", "planner", last, env, generation=run.generation, price=planner_price(fam))

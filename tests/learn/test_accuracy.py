@@ -159,6 +159,22 @@ def test_prediction_ties_go_to_the_default_action():
         fuse("prediction", c, weight, action, active)
 
 
+def test_doubts_keep_the_default_action_unless_the_saving_exceeds_them():
+    """Forward is the default (pi_L's); left predicts a saving of 3 steps. With doubts 1 (left) and 1
+    (forward) the saving must exceed 2: left is taken; with doubts 2 and 2 (4 > 3) forward stays."""
+    c = torch.ones(1, 1, 2)
+    weight, active, action = torch.ones(1, 2), torch.ones(1, 2, dtype=torch.bool), torch.tensor([[0, 1]])
+    pred = torch.tensor([[[0.0, -3.0]]])
+    default = torch.tensor([[0]])
+    assert int(fuse_prediction(c, weight, action, active, pred, default)[0]) == 1
+    acts, pa = fuse_prediction(c, weight, action, active, pred, default, torch.tensor([[1.0, 1.0]]))
+    assert int(acts) == 1 and pa[0, 0].tolist()[:2] == [-1.0, -2.0]
+    assert int(fuse_prediction(c, weight, action, active, pred, default, torch.tensor([[2.0, 2.0]]))[0]) == 0
+    pool, _ = hand_pool([[1.0, 0.0]], [0])
+    with pytest.raises(ConfigError, match="doubt"):
+        check_pool(replace(pool, doubt=-torch.ones(1, 1)))
+
+
 def test_more_general_is_measured_on_states():
     x = torch.tensor([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0]])
     alpha = torch.tensor([[1.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
@@ -290,7 +306,8 @@ def tiny_accuracy(tmp_path, **learn):
         "prior": {"channels": 4, "every": 5, "epochs": 1, "batch": 8, "domains": {"n": 3, "seed": 0, **SMALL},
                   "portfolio": ["cautious=3"]},
         "learn": {"rule": "accuracy", "fusion": "prediction", "cover": False, "capacity": 40, "keep_seeds": False,
-                  "gene_families": ["prior", "naive", "obstacle"], "accuracy": {"every": 7, "batch": 4, **learn}},
+                  "gene_families": ["prior", "naive", "obstacle"],
+                  "accuracy": {"every": 7, "batch": 4, "rounds": 1, "confidence": 1.0, **learn}},
         "pools": [{"name": "forked", "potential": "forked", "seed_prior": True},
                   {"name": "one-step", "potential": "supervised", "seed_prior": True}],
     })
@@ -313,7 +330,9 @@ def test_forked_samples_price_every_action_and_the_own_branch_is_the_episode(tra
     from torchnav.world.env import make_world
 
     tr, _ = trained
-    S, fam = tr.samples, tr.pset.family("prior")
+    fam = tr.pset.family("prior")
+    first = tr.history[0]["pools"]["forked"]["samples"]
+    S = replace(tr.samples[0], **{k: getattr(tr.samples[0], k)[:first] for k in tr.samples[0].__dataclass_fields__})
     assert len(S) > 3 and S.x.shape[1] == len(tr.pset.names)
     assert bool((S.cost < FAILED).all())
     lengths, _ = prior_rollout(make_world(tr.train_domains, tr.cfg.env), fam.model, **fam.planner_settings)
@@ -342,8 +361,14 @@ def test_a_trained_accuracy_run_checkpoints_logs_and_reads_back(trained):
     assert m["accuracy"]["covered"] >= 0 and m["success_rate"] == 1.0  # the loop guard keeps the policy complete
     # the pools differ by their payoffs only: their genes' predictions differ
     assert not torch.equal(tr.pool.predict[0], tr.pool.predict[1])
+    # generation 1 was a DAgger round: each pool added samples of its own episodes (its own states)
+    h0, h1 = (tr.history[k]["pools"] for k in (0, 1))
+    assert h0["forked"]["samples"] == h0["one-step"]["samples"]  # pi_L's, shared
+    assert all(h1[name]["samples"] > h0[name]["samples"] for name in ("forked", "one-step"))
+    assert tr.pool.doubt is not None and torch.equal(tr.pool.doubt[tr.pool.alive], tr.gene_stats.error[tr.pool.alive])
     back = Trainer.resume(run_dir, log=False)
-    assert torch.equal(back.samples.cost, tr.samples.cost) and torch.equal(back.pool.predict, tr.pool.predict)
+    assert all(torch.equal(a.cost, b.cost) for a, b in zip(back.samples, tr.samples))
+    assert torch.equal(back.pool.predict, tr.pool.predict) and torch.equal(back.pool.doubt, tr.pool.doubt)
     assert torch.equal(back.gene_stats.niche, tr.gene_stats.niche)
     run = load_run(run_dir)
     assert run.pool.predict is not None

@@ -79,6 +79,11 @@ class Samples:
                 raise ConfigError(f"samples.{f.name}", f"expected {N} rows, got {getattr(out, f.name).shape[0]}", source=source)
         return out
 
+    @classmethod
+    def cat(cls, parts: list["Samples"]) -> "Samples":
+        """The samples of ``parts``, one after another (``floor`` and ``step`` as they were)."""
+        return cls(**{f.name: torch.cat([getattr(p, f.name) for p in parts]) for f in fields(cls)})
+
     def to(self, device) -> "Samples":
         return Samples(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
 

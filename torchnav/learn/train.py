@@ -167,7 +167,7 @@ class Trainer:
             "best_len": self.best_len.clone(),
             "prior": None if self.pset.family("prior") is None else self.pset.family("prior").state_dict(),
             "prior_ready": self.prior_ready,
-            "samples": None if self.samples is None else self.samples.state_dict(),
+            "samples": None if self.samples is None else [S.state_dict() for S in self.samples],
         }
 
     def save_checkpoint(self) -> Path:
@@ -204,7 +204,7 @@ class Trainer:
             load_prior_weights(tr.pset, ck["prior"], source)
             tr.prior_ready = bool(ck.get("prior_ready", True))
         if ck.get("samples") is not None:
-            tr.samples = Samples.from_state_dict(ck["samples"], source)
+            tr.samples = [Samples.from_state_dict(sd, source) for sd in ck["samples"]]
         return tr
 
     # -------------------------------------------------------------------------------- learned prior
@@ -296,41 +296,58 @@ class Trainer:
         return metrics
 
     def collect_samples(self) -> None:
-        """The accuracy rule's samples (:func:`torchnav.learn.forks.collect` on the training floors, one state
-        every ``learn.accuracy.every`` steps), once; checkpointed with the run."""
-        if self.samples is not None:
+        """The accuracy rule's samples, one :class:`~torchnav.learn.forks.Samples` per pool: at the start,
+        ``pi_L``'s (:func:`torchnav.learn.forks.collect` on the training floors, one state every
+        ``learn.accuracy.every`` steps, shared by every pool); in generations 1 to ``learn.accuracy.rounds``
+        each pool adds those of its own episodes (a DAgger round). Checkpointed with the run."""
+        acc, g, P = self.rule.acc, self.generation, len(self.cfg.pools)
+        if self.samples is not None and not 1 <= g <= acc.rounds:
             return
         t0 = time.perf_counter()
-        acc = self.rule.acc
-        self.samples = collect(self.train_domains, self.pset, self.cfg.env, acc.every, self.generator, self.device,
-                               self.shape)
+        if self.samples is None:
+            first = collect(self.train_domains, self.pset, self.cfg.env, acc.every, self.generator, self.device,
+                            self.shape)
+            self.samples = [first] * P
+        else:
+            pool = self.pool
+            for p in range(P):
+                one = replace(pool, **{k: getattr(pool, k)[p : p + 1] for k in pool.tensors()})
+                new = collect(self.train_domains, self.pset, self.cfg.env, acc.every, self.generator, self.device,
+                              self.shape, pool=one, follow=acc.follow, horizon=acc.horizon)
+                self.samples[p] = Samples.cat([self.samples[p], new])
         if self.logger is not None:
-            self.logger.writer.add_scalar("accuracy/samples", len(self.samples), 0)
-            self.logger.writer.add_scalar("accuracy/collect_seconds", time.perf_counter() - t0, 0)
+            for spec, S in zip(self.cfg.pools, self.samples):
+                self.logger.writer.add_scalar(f"accuracy/samples/{spec.name}", len(S), g)
+            self.logger.writer.add_scalar("accuracy/collect_seconds", time.perf_counter() - t0, g)
 
     def train_sampled_generation(self) -> dict:
-        """A generation of a rule that learns from samples (the accuracy rule): its passes over the forked
-        samples (collected first), then the pools frozen on the training floors (the generation's costs;
-        the best pool kept, as for every rule), the held-out floors when due, logging and the checkpoint."""
+        """A generation of a rule that learns from samples (the accuracy rule): its samples (collected first,
+        and again in a DAgger round), its passes over them, then the pools frozen on the training floors
+        (the generation's costs; the best pool kept, as for every rule), the held-out floors when due,
+        logging and the checkpoint."""
         cfg, g = self.cfg, self.generation
-        self.collect_samples()
         t0 = time.perf_counter()
-        acc, S = self.rule.acc, self.samples
-        x = S.x.to(self.device)
-        y = torch.stack([S.payoff(spec.potential, acc.clip) for spec in cfg.pools]).to(self.device)  # [P, N, 3]
-        counts = {}
+        self.collect_samples()
+        collect_s = time.perf_counter() - t0
+        acc = self.rule.acc
+        xs = [S.x.to(self.device) for S in self.samples]
+        ys = [S.payoff(spec.potential, acc.clip).to(self.device) for S, spec in zip(self.samples, cfg.pools)]
+        counts = [{} for _ in cfg.pools]
+        clock = g * acc.passes * max(len(S) for S in self.samples)
         for k in range(acc.passes):
-            self.learner, c = self.rule.learn(self.learner, x, y, self.generator, clock=(g * acc.passes + k) * len(S),
-                                              allowed=self.allowed)
-            counts = {key: counts.get(key, 0) + v for key, v in c.items()}
-        counts["set_size"] = counts.get("set_size", 0.0) / acc.passes
-        learn_s = time.perf_counter() - t0
+            self.learner, cs = self.rule.learn_each(self.learner, xs, ys, self.generator, clock=clock, allowed=self.allowed)
+            clock += max(len(S) for S in self.samples)
+            counts = [{key: tot.get(key, 0) + v for key, v in c.items()} for tot, c in zip(counts, cs)]
+        for c in counts:
+            c["set_size"] = c.get("set_size", 0.0) / acc.passes
+        learn_s = time.perf_counter() - t0 - collect_s
         D = len(self.train_domains)
         held = bool(cfg.eval_every) and bool(self.heldout_domains) and (g + 1) % cfg.eval_every == 0
         doms = self.train_domains + (self.heldout_domains if held else [])
         res = evaluate_pools(self.pset, self.pool, doms, cfg.env, cfg.learn.fusion, self.device)
         metrics = {"generation": g, "robot_steps": 0, "robot_steps_per_s": 0.0, "seconds": time.perf_counter() - t0,
-                   "learn_seconds": learn_s, "samples": len(S), "pools": {}}
+                   "collect_seconds": collect_s, "learn_seconds": learn_s,
+                   "samples": sum(len(S) for S in self.samples), "pools": {}}
         st = self.gene_stats
         for p, spec in enumerate(cfg.pools):
             rs = res[p]["domains"]
@@ -342,7 +359,8 @@ class Trainer:
                 "deviations": sum(r["deviations"] for r in rs[:D]),
                 "deviation_rate": sum(r["deviations"] for r in rs[:D]) / max(1, sum(r["length"] for r in rs[:D])),
                 "left_pi_L": sum(r["left_pi_L"] for r in rs[:D]) / max(1, sum(r["length"] for r in rs[:D])),
-                "accuracy": {**{k: v for k, v in counts.items()},
+                "samples": len(self.samples[p]),
+                "accuracy": {**counts[p],
                              "error": float(st.error[p][alive].mean()) if bool(alive.any()) else 0.0,
                              "numerosity": int(st.numerosity[p][alive].sum())},
             }

@@ -69,13 +69,21 @@ def prediction_array(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor
 
 
 def fuse_prediction(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor, active: torch.Tensor,
-                    prediction: torch.Tensor, default: torch.Tensor):
+                    prediction: torch.Tensor, default: torch.Tensor, doubt: torch.Tensor | None = None):
     """The prediction array's best action: the lowest predicted payoff (payoffs are costs), ties to the
     ``default [P, R]`` action (then to the lowest action); where no gene matches at all, the default.
     ``prediction [P, R, G]`` each gene's prediction at the robot's state. The rollout's default is the
     learned planner's action where the predicate set has it (the accuracy rule's payoffs are measured
-    beside it: a tie is no evidence against it), else pi_0's. Returns ``(actions [P, R], array [P, R, A])``."""
+    beside it: a tie is no evidence against it), else pi_0's. ``doubt [P, G]`` (optional, >= 0): each
+    gene's doubt, averaged per action as the array is (:func:`prediction_array`); another action then
+    counts its value plus its doubt, the default its value minus its own (a saving must exceed both).
+    Returns ``(actions [P, R], array [P, R, A])`` (the array with the doubts applied)."""
     pa = prediction_array(c, weight, action, active, prediction)
+    if doubt is not None:
+        da = prediction_array(c, weight, action, active, doubt[:, None, :].expand_as(prediction))
+        da = torch.where(torch.isinf(da), torch.zeros_like(da), da)
+        own = torch.nn.functional.one_hot(default.to(pa.device), A).to(torch.bool)
+        pa = torch.where(own, pa - da, pa + da)
     best = pa.min(-1, keepdim=True).values
     tied = pa == best
     default = default.to(pa.device)
@@ -86,8 +94,9 @@ def fuse_prediction(c: torch.Tensor, weight: torch.Tensor, action: torch.Tensor,
 
 FUSIONS = {"max": fuse_max, "vote": fuse_vote, "prediction": fuse_prediction}
 
-#: what a fusion rule reads beyond ``(c, weight, action, active)``
+#: what a fusion rule reads beyond ``(c, weight, action, active)``, and what it may read
 NEEDS = {"max": (), "vote": (), "prediction": ("prediction", "default")}
+OPTIONAL = {"max": (), "vote": (), "prediction": ("doubt",)}
 
 
 def fuse(name: str, c, weight, action, active, **extra):
@@ -98,4 +107,5 @@ def fuse(name: str, c, weight, action, active, **extra):
     missing = [k for k in NEEDS[name] if extra.get(k) is None]
     if missing:
         raise ConfigError("fusion", f"{name!r} needs {', '.join(missing)} (a pool with payoff predictions)")
-    return FUSIONS[name](c, weight, action, active, **{k: extra[k] for k in NEEDS[name]})
+    return FUSIONS[name](c, weight, action, active, **{k: extra[k] for k in NEEDS[name] + OPTIONAL[name]
+                                                          if extra.get(k) is not None})

@@ -35,6 +35,9 @@ class GenePool:
         predict: optional ``[P, G, 1 + n] float32`` each gene's payoff prediction, a constant then one
             coefficient per predicate (the accuracy rule's, :mod:`torchnav.learn.rules.accuracy`; read by the
             ``"prediction"`` fusion rule); None = none.
+        doubt: optional ``[P, G] float32`` how far each gene's prediction may be off, in steps (the accuracy
+            rule's ``confidence`` times its error): the ``"prediction"`` fusion rule leaves the default
+            action only for a saving beyond the doubts (:func:`~torchnav.policy.fusion.fuse_prediction`).
         keyed: optional :class:`KeyedGenes`, ``K`` more gene slots whose condition has one key term
             (covering genes and their diluters, :mod:`torchnav.learn.covering`); None = none. Wherever genes
             vote, take credit, age and die together, the keyed slots follow the ``G`` dense ones
@@ -49,6 +52,7 @@ class GenePool:
     spec: dict
     keyed: "KeyedGenes | None" = None
     predict: torch.Tensor | None = None
+    doubt: torch.Tensor | None = None
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -185,8 +189,8 @@ def set_pool_slice(dst: GenePool, p: int, src: GenePool) -> GenePool:
         out[p] = b[p]
         return out
 
-    if (dst.predict is None) != (src.predict is None):
-        raise ConfigError("predict", "one pool has payoff predictions and the other none")
+    if dst.tensors() != src.tensors():
+        raise ConfigError("predict", "one pool has payoff predictions (or doubts) and the other none")
     kw = {name: put(getattr(dst, name), getattr(src, name)) for name in dst.tensors()}
     keyed = dst.keyed
     if dst.keyed is not None and src.keyed is not None:
@@ -293,8 +297,8 @@ def cat_pools(pools: list[GenePool]) -> GenePool:
         raise ConfigError("pools", "cannot concatenate pools with keyed (covering) genes")
     if any(p.shape[1:] != first.shape[1:] or p.spec != first.spec for p in pools):
         raise ConfigError("pools", "the pools to concatenate need the same slots and predicate set")
-    if any((p.predict is None) != (first.predict is None) for p in pools):
-        raise ConfigError("pools", "cannot concatenate pools with and without payoff predictions")
+    if any(p.tensors() != first.tensors() for p in pools):
+        raise ConfigError("pools", "cannot concatenate pools with and without payoff predictions (or doubts)")
     kw = {name: torch.cat([getattr(p, name) for p in pools]) for name in first.tensors()}
     return replace(first, **kw)
 
@@ -351,17 +355,22 @@ def check_pool(pool: GenePool, n: int | None = None) -> None:
                               f"predicate), got {tuple(pool.predict.shape)}")
         if not bool(torch.isfinite(pool.predict[alive]).all()):
             raise ConfigError("predict", "NaN or infinite prediction in a live gene")
+    if pool.doubt is not None:
+        if pool.predict is None or tuple(pool.doubt.shape) != (P, G):
+            raise ConfigError("doubt", f"expected shape {(P, G)} beside payoff predictions, got {tuple(pool.doubt.shape)}")
+        if not bool(torch.isfinite(pool.doubt[alive]).all()) or bool((pool.doubt[alive] < 0).any()):
+            raise ConfigError("doubt", "a live gene's doubt must be a finite number >= 0")
 
 
 def pool_from_state_dict(sd: dict, source: str = "pool") -> GenePool:
     """Rebuild a pool from :meth:`GenePool.state_dict` output, checking it (errors name ``source``).
     A pool saved without a keyed block (older files) gets none."""
-    missing = [f.name for f in fields(GenePool) if f.name not in ("keyed", "predict") and f.name not in sd]
+    missing = [f.name for f in fields(GenePool) if f.name not in ("keyed", "predict", "doubt") and f.name not in sd]
     if missing:
         raise ConfigError(missing[0], "missing from the saved pool", source=source)
     keyed = keyed_from_state_dict(sd["keyed"], source) if sd.get("keyed") is not None else None
-    pool = GenePool(**{f.name: sd[f.name] for f in fields(GenePool) if f.name not in ("keyed", "predict")}, keyed=keyed,
-                    predict=sd.get("predict"))
+    pool = GenePool(**{f.name: sd[f.name] for f in fields(GenePool) if f.name not in ("keyed", "predict", "doubt")},
+                    keyed=keyed, predict=sd.get("predict"), doubt=sd.get("doubt"))
     try:
         check_pool(pool)
     except ConfigError as e:

@@ -109,7 +109,7 @@ class Rollout:
             b = self.pset(obs).to(p.predict.dtype).view(P, R, -1)
             lead = obs.inputs["prior"].action if "prior" in obs.inputs else obs.naive  # ties: pi_L, else pi_0
             extra = {"prediction": p.predict[..., 0][:, None, :] + torch.einsum("prk,pgk->prg", b, p.predict[..., 1:]),
-                     "default": lead.to(obs.naive.device, torch.int64).view(P, R)}
+                     "default": lead.to(obs.naive.device, torch.int64).view(P, R), "doubt": p.doubt}
         actions, info = fuse(self.fusion, c, weight, action, active, **extra)
         actions = actions.reshape(-1)
         if self.loop_guard is not None:  # checked here, marked in advance: deciding twice in a state is allowed

@@ -107,11 +107,22 @@ class AccuracyConfig:
     """A covering gene's initial prediction (its first update replaces it: experience 1)."""
     f_init: float = setting(0.01, ge=0)
     """A covering gene's initial fitness."""
+    confidence: float = setting(0.0, ge=0, finite=True)
+    """A gene's doubt is this many times its error (``GenePool.doubt``): the prediction array leaves
+    ``pi_L``'s action only for a predicted saving beyond the doubts of both (0: XCS's plain array)."""
     min_experience: int = setting(10, ge=0)
     """A gene acts (is in the active zone the prediction array reads) once it has been updated this often;
     younger genes learn and breed but do not act."""
     batch: int = setting(32, ge=1)
     """Samples per update (mini-batch)."""
+    rounds: int = setting(0, ge=0)
+    """DAgger rounds: generations 1 to ``rounds`` each first add samples from each pool's own episodes
+    (:func:`torchnav.learn.forks.collect` with ``pool``), so that a pool learns what its actions cost in the
+    states it leads the robot into, not only in ``pi_L``'s."""
+    follow: float = setting(0.5, ge=0, le=1)
+    """(rounds) the probability that a round's episodes take the pool's action at a step (else ``pi_L``'s)."""
+    horizon: int = setting(800, ge=1)
+    """(rounds) a round's episodes are sampled, and driven, for at most this many steps."""
     passes: int = setting(1, ge=1)
     """Passes over the samples per generation."""
     every: int = setting(50, ge=1)
@@ -501,6 +512,7 @@ class AccuracyRule(LearningRule):
         pool, stats = learner.pool, learner.stats
         if pool.predict is None:
             pool = replace(pool, predict=torch.zeros(*pool.shape[:2], 1 + pool.shape[2], device=pool.device))
+        pool = replace(pool, doubt=None)  # set again from the errors at the end of the pass
         N = x.shape[0]
         order = torch.randperm(N, generator=generator) if order is None else order
         counts = {"covered": 0, "ga": 0, "subsumed": 0, "born": 0, "set_size": 0.0}
@@ -521,7 +533,28 @@ class AccuracyRule(LearningRule):
             for key in ("ga", "subsumed", "born"):
                 counts[key] += c[key]
         counts["set_size"] = sum(sizes) / max(1, len(sizes))
-        pool = replace(pool, weight=torch.where(pool.alive, stats.fitness, 0.0))
+        pool = replace(pool, weight=torch.where(pool.alive, stats.fitness, 0.0),
+                       doubt=torch.where(pool.alive, cfg.confidence * stats.error, 0.0) if cfg.confidence else None)
+        return self.zones(learner.replace(pool=pool, stats=stats), None), counts
+
+
+    def learn_each(self, learner: LearnerState, xs: list, ys: list, generator: torch.Generator, clock: int = 0,
+                   allowed: torch.Tensor | None = None):
+        """:meth:`learn` for each pool on its own samples: ``xs[p] [N_p, n]``, ``ys[p] [N_p, 3]``. Returns
+        ``(learner, [counts per pool])``."""
+        pool, stats = learner.pool, learner.stats
+        if pool.predict is None:
+            pool = replace(pool, predict=torch.zeros(*pool.shape[:2], 1 + pool.shape[2], device=pool.device))
+        pool = replace(pool, doubt=None)
+        counts = []
+        for p in range(pool.shape[0]):
+            sp, ss = _slice(pool, stats, p)
+            one, c = self.learn(LearnerState(sp, ss), xs[p], ys[p][None], generator, clock, allowed)
+            pool, stats = _put_slice(pool, stats, p, replace(one.pool, doubt=None), one.stats)
+            counts.append(c)
+        cfg = self.acc
+        pool = replace(pool, weight=torch.where(pool.alive, stats.fitness, 0.0),
+                       doubt=torch.where(pool.alive, cfg.confidence * stats.error, 0.0) if cfg.confidence else None)
         return self.zones(learner.replace(pool=pool, stats=stats), None), counts
 
 
@@ -534,8 +567,7 @@ def cover_one(pool, stats, p, x, t, cfg, generator, allowed):
 
 def _slice(pool: GenePool, stats: GeneStats, p: int):
     sl = slice(p, p + 1)
-    sp = replace(pool, alpha=pool.alpha[sl], action=pool.action[sl], weight=pool.weight[sl], alive=pool.alive[sl],
-                 active=pool.active[sl], predict=pool.predict[sl])
+    sp = replace(pool, **{k: getattr(pool, k)[sl] for k in pool.tensors()})
     ss = GeneStats(**{k: getattr(stats, k)[sl] for k in stats.__dataclass_fields__ if k != "G"}, G=stats.G)
     return sp, ss
 
@@ -547,7 +579,7 @@ def _put_slice(pool, stats, p, sp, ss):
         return out
 
     pool = replace(pool, **{k: put(getattr(pool, k), getattr(sp, k))
-                            for k in ("alpha", "action", "weight", "alive", "active", "predict")})
+                            for k in pool.tensors()})
     stats = replace(stats, **{k: put(getattr(stats, k), getattr(ss, k)) for k in stats.__dataclass_fields__ if k != "G"})
     return pool, stats
 
