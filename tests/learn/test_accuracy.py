@@ -379,6 +379,8 @@ def test_a_trained_accuracy_run_checkpoints_logs_and_reads_back(trained):
     for key in ("error", "set_size", "ga", "subsumed", "covered", "left_pi_L"):
         assert f"accuracy/{key}/forked" in tags["scalars"], key
     assert "accuracy/fitness/forked" in tags["histograms"]
+    assert "accuracy/left_for/forked/cautious=3" in tags["scalars"]
+    assert set(m["left_for"]) == {"cautious=3"} and 0 <= m["left_for"]["cautious=3"] <= m["left_pi_L"]
 
 
 def test_the_evaluation_reads_no_unseen_cell_of_a_held_out_floor(trained):

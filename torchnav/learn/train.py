@@ -359,6 +359,7 @@ class Trainer:
                 "deviations": sum(r["deviations"] for r in rs[:D]),
                 "deviation_rate": sum(r["deviations"] for r in rs[:D]) / max(1, sum(r["length"] for r in rs[:D])),
                 "left_pi_L": sum(r["left_pi_L"] for r in rs[:D]) / max(1, sum(r["length"] for r in rs[:D])),
+                "left_for": self._left_for(rs[:D]),
                 "samples": len(self.samples[p]),
                 "accuracy": {**counts[p],
                              "error": float(st.error[p][alive].mean()) if bool(alive.any()) else 0.0,
@@ -379,6 +380,14 @@ class Trainer:
         if self.logger is not None:
             self.logger.flush()
         return metrics
+
+    def _left_for(self, records: list) -> dict:
+        """``{plan: share of steps}``: how often the pool left ``pi_L`` for each portfolio plan's action."""
+        plans = self.pset.family("prior").portfolio
+        steps = max(1, sum(r["length"] for r in records))
+        if not plans or not records or "left_for" not in records[0]:
+            return {}
+        return {plan: sum(r["left_for"][k] for r in records) / steps for k, plan in enumerate(plans)}
 
     def run_episodes(self) -> Generation:
         """The generation's learning episodes: all domains as one batch, or one after another."""

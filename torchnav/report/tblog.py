@@ -102,7 +102,7 @@ class RunLogger:
         """The accuracy rule's panels for generation ``m["generation"]``, per pool: the mean prediction
         error, the fitness, numerosity and error histograms, the mean action-set size, the GA events,
         subsumptions, children born and covering genes of its passes, and how often the frozen pool left
-        ``pi_L`` on the training floors (``stats``: the :class:`~torchnav.learn.state.GeneStats`)."""
+        ``pi_L`` on the training floors, in all and for each portfolio plan's action (``stats``: the :class:`~torchnav.learn.state.GeneStats`)."""
         g, w = m["generation"], self.writer
         for p, name in enumerate(pool_names):
             s = m["pools"][name]
@@ -114,6 +114,8 @@ class RunLogger:
             for key in ("ga", "subsumed", "born", "covered"):
                 w.add_scalar(f"accuracy/{key}/{name}", acc[key], g)
             w.add_scalar(f"accuracy/left_pi_L/{name}", s["left_pi_L"], g)
+            for plan, share in s.get("left_for", {}).items():
+                w.add_scalar(f"accuracy/left_for/{name}/{plan}", share, g)
             if bool(alive.any()):
                 for key in ("fitness", "numerosity", "error"):
                     w.add_histogram(f"accuracy/{key}/{name}", getattr(stats, key)[p][: alive.shape[0]][alive].detach().cpu().float().numpy(), g)
