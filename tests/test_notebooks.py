@@ -22,6 +22,7 @@ REDUCED = {
     "02_policy.ipynb": "N_MAPS = 2\nSEED = 0",
     "03_training.ipynb": None,  # filled in per test (a run name of its own)
     "04_transfer.ipynb": None,  # filled in per test
+    "05_accuracy.ipynb": None,  # filled in per test
 }
 
 
@@ -48,6 +49,11 @@ def parameters(name: str, run_name: str = "nb") -> str:
                      "prior.channels=4", "frozen_every=1", "paths_every=0"]
         overrides += [f"{t}.{k}=40" for t in ("train_domains", "heldout_domains", "prior.domains") for k in ("height", "width")]
         return f"CONFIG = 'transfer'\nOVERRIDES = {json.dumps(overrides)}\nRUNS = None\nRUN_NAME = {run_name!r}\nN_HELDOUT = 2"
+    if name == "05_accuracy.ipynb":  # a tiny accuracy run: 30 x 30 floors, a 2-floor prior of width 4, 1 generation
+        overrides = ["generations=1", "train_domains.n=2", "heldout_domains.n=1", "prior.domains.n=2", "prior.epochs=1",
+                     "prior.channels=4", "learn.accuracy.every=15", "learn.accuracy.rounds=0"]
+        overrides += [f"{t}.{k}=30" for t in ("train_domains", "heldout_domains", "prior.domains") for k in ("height", "width")]
+        return f"CONFIG = 'accuracy'\nOVERRIDES = {json.dumps(overrides)}\nRUNS = None\nRUN_NAME = {run_name!r}\nFLOOR = 0"
     if name == "03_training.ipynb":
         overrides = ["generations=1", "train_domains.n=2", "heldout_domains.n=1", "eval_every=1", "paths_every=1"]
         overrides += [f"{t}.{k}=40" for t in ("train_domains", "heldout_domains") for k in ("height", "width")]
@@ -182,3 +188,12 @@ def test_the_transfer_notebook_trains_once_then_loads_the_clones_run(clone_run):
     # the price the notebook's text says the shipped planner uses
     assert "the planner: price 'absolute' with trust 'skill', lam = 10" in again
     assert ck.stat().st_mtime_ns == stamp
+
+
+@pytest.mark.slow
+def test_the_accuracy_notebook_shows_where_the_rules_left_pi_L(clone_run):
+    nb = execute(reduced("05_accuracy.ipynb", clone_run), NOTEBOOKS)
+    assert figure_cells_without_png(nb) == []
+    out = printed(nb)
+    assert "left pi_L at" in out and "predicts" in out and "fitness" in out
+    assert (REPO / "runs" / clone_run / "checkpoint.pt").exists()

@@ -243,7 +243,7 @@ def test_covering_builds_a_general_condition():
     n = 8
     pool, stats = hand_pool([[1.0] + [0.0] * (n - 1)], [0], G=8)
     x = torch.tensor([[1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 0.2]])
-    p2, s2, added = cover(pool, stats, x, None, 0, AccuracyConfig(cover_terms=2), torch.Generator().manual_seed(1))
+    p2, s2, added = cover(pool, stats, x, 0, AccuracyConfig(cover_terms=2), torch.Generator().manual_seed(1))
     assert added == 2  # left and right had no matching gene; forward had one
     new = p2.alive[0] & ~pool.alive[0]
     assert sorted(p2.action[0][new].tolist()) == [1, 2]
@@ -257,7 +257,7 @@ def test_covering_builds_a_general_condition():
         assert float(match_degree(p2.alpha[:, g : g + 1], p2.alive[:, g : g + 1], other)[0, 0, 0]) > 0
     assert float(s2.fitness[0][new][0]) == pytest.approx(0.01)
     # every action now matches the state: covering again adds nothing
-    assert cover(p2, s2, x, None, 0, AccuracyConfig(), torch.Generator().manual_seed(1))[2] == 0
+    assert cover(p2, s2, x, 0, AccuracyConfig(), torch.Generator().manual_seed(1))[2] == 0
 
 
 def test_samples_payoffs_by_hand():

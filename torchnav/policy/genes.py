@@ -447,8 +447,9 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
     accuracy rule's, ``pool.predict``) given its ``stats`` (:class:`~torchnav.learn.state.GeneStats`) is
     ordered by fitness x numerosity, and each rule says what it predicts::
 
-        IF 0.50 prior[left] + 0.50 deadend[ahead] THEN left   predicts -3.2 steps (+ 1.5 prior[left] ...)
-            against pi_L's action (error 0.8, fitness 0.41, numerosity 3, experience 212)
+        IF 0.50 naive[left] - 0.50 prior.plan[cautious=3][right] THEN right   predicts 0.2 + 0.2 naive[left]
+            - 0.2 prior.plan[cautious=3][right] steps against pi_L's action (error 0.63, fitness 0.543,
+            numerosity 1, experience 8, active)
     Coefficients are ``alpha / ||alpha||_1`` (they sum to 1 in absolute value), largest ``|alpha|``
     first; at most ``terms`` are printed and the rest are counted.
     """
@@ -492,13 +493,14 @@ def describe(pool: GenePool, names: list[str], k: int = 10, p: int = 0, terms: i
 
 
 def _prediction(predict: torch.Tensor, names: list[str], terms: int = 2) -> str:
-    """A gene's prediction ``predict [1 + n]`` in words: the constant, then its largest coefficients."""
+    """A gene's prediction ``predict [1 + n]`` in words: the constant, then its ``terms`` largest coefficients."""
     nz = torch.nonzero(predict[1:]).flatten()
     nz = nz[torch.argsort(predict[1:][nz].abs(), descending=True, stable=True)]
-    out = f"{float(predict[0]):+.1f}"
+    out = f"{float(predict[0]):.1f}"
     for i in nz[:terms].tolist():
-        out += f" {float(predict[1 + i]):+.1f} {names[i]}"
-    return out + (" ..." if len(nz) > terms else "")
+        v = float(predict[1 + i])
+        out += f" {'-' if v < 0 else '+'} {abs(v):.1f} {names[i]}"
+    return out + (" + ..." if len(nz) > terms else "")
 
 
 __all__ = [

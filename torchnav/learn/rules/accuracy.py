@@ -179,8 +179,8 @@ def gene_payoff(y: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
 def update(pool: GenePool, stats: GeneStats, x: torch.Tensor, y: torch.Tensor, cfg: AccuracyConfig,
            linear: bool | None = None) -> tuple[GenePool, GeneStats, dict]:
     """One update on a mini-batch (see the module doc): states ``x [N, n]``, payoffs ``y [N, 3]`` or each
-    pool's own ``[P, N, 3]`` (steps, lower is better). Returns ``(pool, stats, info)``: the pool's ``predict`` and vote weight (= fitness)
-    and the statistics ``prediction`` (the gene's mean prediction over the states it matched), ``error``,
+    pool's own ``[P, N, 3]`` (steps, lower is better). Returns ``(pool, stats, info)``: the pool's
+    ``predict`` and vote weight (= fitness) and the statistics ``prediction`` (the gene's mean prediction over the states it matched), ``error``,
     ``fitness``, ``experience``, ``niche`` (action-set size estimate); ``info`` has ``matched [P, N, G]
     bool`` and ``set_size [P, N, 3]`` (numerosity of each action set)."""
     linear = (cfg.prediction == "linear") if linear is None else linear
@@ -321,9 +321,9 @@ def insert(pool: GenePool, stats: GeneStats, p: int, alpha: torch.Tensor, action
     return pool, stats, "inserted"
 
 
-def cover(pool: GenePool, stats: GeneStats, x: torch.Tensor, y: torch.Tensor, t: int, cfg: AccuracyConfig,
+def cover(pool: GenePool, stats: GeneStats, x: torch.Tensor, t: int, cfg: AccuracyConfig,
           generator: torch.Generator, allowed: torch.Tensor | None = None) -> tuple[GenePool, GeneStats, int]:
-    """Covering: for each state of ``x [N, n]`` and action that no live gene of pool ``p`` matches there, a
+    """Covering: for each pool, state of ``x [N, n]`` and action that no live gene of the pool matches there, a
     gene of that action with ``cover_terms`` terms ``sign(x_i)`` on predicates drawn at random among those
     with ``|x_i| >= cover_min`` (the largest ``|x_i|`` where none reaches it; ``allowed [n] bool``: the
     predicates it may use), prediction ``p_init``, fitness ``f_init``. States in order; a state covered
@@ -561,7 +561,7 @@ class AccuracyRule(LearningRule):
 def cover_one(pool, stats, p, x, t, cfg, generator, allowed):
     """:func:`cover` for pool ``p`` alone."""
     sub = _slice(pool, stats, p)
-    sp, ss, added = cover(*sub, x, None, t, cfg, generator, allowed)
+    sp, ss, added = cover(*sub, x, t, cfg, generator, allowed)
     return _put_slice(pool, stats, p, sp, ss) + (added,)
 
 
