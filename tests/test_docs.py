@@ -220,7 +220,7 @@ def test_the_predicate_family_example_computes_what_its_docstring_says(monkeypat
 # ------------------------------------------------------------------------------------- the pages' text
 def test_the_pages_have_their_size():
     assert len(README.read_text().splitlines()) <= 200
-    assert len(RESULTS.read_text().splitlines()) <= 460  # 450 before the accuracy rule's section
+    assert len(RESULTS.read_text().splitlines()) <= 465  # 450 before the accuracy rule's section
 
 
 def test_no_dated_timings_in_the_readme_or_the_results():

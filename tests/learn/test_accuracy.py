@@ -292,6 +292,15 @@ def test_config_pairs_the_rule_with_its_fusion_and_payoffs():
         LearnConfig(fusion="prediction", cover=None)
     with pytest.raises(ConfigError, match="pools.potential"):
         from_dict({"pools": [{"name": "a", "potential": "forked"}]})
+    acc = {"predicates": "transfer", "prior": {}, "learn": {"rule": "accuracy", "fusion": "prediction", "cover": False},
+           "pools": [{"name": "a", "potential": "forked"}]}
+    assert from_dict(acc).learn.rule == "accuracy"
+    with pytest.raises(ConfigError, match="elitist"):
+        from_dict({**acc, "elitist": True})
+    with pytest.raises(ConfigError, match="pools.potential"):
+        from_dict({**acc, "pools": [{"name": "a", "potential": "retrospective"}]})
+    with pytest.raises(ConfigError, match="learn.rule"):
+        from_dict({**acc, "mode": "sequential"})
     with pytest.raises(ConfigError, match="learn.accuracy.beta"):
         AccuracyConfig(beta=0)
 

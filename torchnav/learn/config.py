@@ -319,6 +319,9 @@ class TrainConfig:
             if self.learn.rule != "accuracy" and p.potential == "forked":
                 raise ConfigError("pools.potential", f"pool {p.name!r}: 'forked' is the accuracy rule's payoff "
                                   "(learn.rule = 'accuracy')")
+        if self.learn.rule == "accuracy" and self.elitist:
+            raise ConfigError("elitist", "the accuracy rule keeps its best frozen pool (--best) but does not go back "
+                              "to it: set elitist = false")
         if self.learn.rule == "accuracy" and (self.prior is None or self.mode != "batch"):
             raise ConfigError("learn.rule", "the accuracy rule forks the learned planner: it needs a [prior] table "
                               "(predicates = 'transfer') and mode = 'batch'")

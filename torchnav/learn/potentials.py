@@ -24,6 +24,7 @@ from typing import ClassVar
 
 import torch
 
+from torchnav.errors import ConfigError
 from torchnav.learn.credit import StepBuffer, action_delta_cost, field_at, field_at3
 
 
@@ -135,8 +136,6 @@ class Forked(Potential):
     name, true_field = "forked", True
 
     def settle(self, ep, learner, p, step, succ, share, taken):
-        from torchnav.errors import ConfigError
-
         raise ConfigError("pools.potential", "'forked' is measured on samples by the accuracy rule "
                           "(rule = 'accuracy'), not in a learning episode")
 

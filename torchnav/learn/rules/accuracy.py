@@ -65,6 +65,9 @@ class AccuracyConfig:
     """Learning rate of the prediction (constant), error, action-set size and fitness."""
     eta: float = setting(0.2, gt=0, le=1)
     """Learning rate of a linear prediction (normalised LMS)."""
+    inputs: str = setting("terms", choices=("terms", "all"))
+    """A linear prediction's inputs: the predicates of the gene's own condition (``"terms"``) or every
+    predicate (``"all"``, XCSF's usual form)."""
     eps0: float = setting(1.0, gt=0)
     """Error below which a gene is accurate (steps)."""
     alpha: float = setting(0.1, gt=0, le=1)
@@ -203,7 +206,8 @@ def update(pool: GenePool, stats: GeneStats, x: torch.Tensor, y: torch.Tensor, c
     resid = m * (yg - pred)  # [P, N, G]
     if linear:
         xt = torch.cat([torch.ones(x.shape[0], 1, dtype=x.dtype, device=x.device), x], 1).to(torch.float32)  # [N, 1 + n]
-        terms = torch.cat([torch.ones_like(alpha[..., :1], dtype=torch.bool), alpha != 0], -1)  # [P, G, 1 + n]
+        own = (alpha != 0) if cfg.inputs == "terms" else torch.ones_like(alpha, dtype=torch.bool)
+        terms = torch.cat([torch.ones_like(alpha[..., :1], dtype=torch.bool), own], -1)  # [P, G, 1 + n]
         norm = torch.einsum("nk,pgk->png", xt * xt, terms.to(torch.float32))  # |x~|^2 over the gene's terms
         step = torch.einsum("png,nk->pgk", resid / norm, xt) * terms.to(torch.float32)
         eta = torch.maximum(torch.full_like(M, cfg.eta), 1.0 / exp.clamp(min=1).to(torch.float32))
@@ -433,7 +437,8 @@ def _breed(pool, stats, p, s, reference, t, cfg, generator, allowed):
             cpred, cerr, cfit = (pred[pa] + pred[pb]) / 2, float(err[pa] + err[pb]) / 2, float(fitv[pa] + fitv[pb]) / 2
         else:
             cpred, cerr, cfit = pred[parent].clone(), float(err[parent]), float(fitv[parent])
-        cpred = cpred * torch.cat([torch.ones(1, dtype=torch.bool), child != 0]).to(cpred.dtype)  # no weight off its terms
+        if cfg.inputs == "terms":  # no weight off its terms
+            cpred = cpred * torch.cat([torch.ones(1, dtype=torch.bool), child != 0]).to(cpred.dtype)
         if cfg.subsume and act == int(pool.action[p, parent]):
             host = None
             for q in (pa, pb):
