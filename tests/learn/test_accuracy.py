@@ -426,3 +426,22 @@ def test_genes_prints_an_accurate_rule_with_its_statistics(trained):
     assert "predicts" in text and "fitness" in text and "numerosity" in text and "experience" in text
     order = (tr.gene_stats.fitness[0] * tr.gene_stats.numerosity[0])[tr.pool.alive[0]]
     assert len(text.splitlines()) == min(3, len(order))
+
+
+def test_an_accuracy_pool_arrives_on_every_floor_an_edited_one_included(trained):
+    """Completeness: the trained pools (prediction array, loop guard) reach the goal on the held-out floors
+    and on a floor whose pi_0 path was blocked at its middle (the guard's fallback is pi_0)."""
+    from conftest import edited_on_path
+    from torchnav.policy.rollout import evaluate_pools
+    from torchnav.world.env import make_world
+    from torchnav.world.planning import naive_rollout
+
+    tr, _ = trained
+    dom = tr.heldout_domains[0]
+    _, traj = naive_rollout(make_world([dom], tr.cfg.env), record=True)
+    edited = edited_on_path(dom, traj[:, 0])
+    # every action: a pool that always leaves pi_L where it can (its predictions shifted against pi_L's action)
+    eager = replace(tr.pool, predict=tr.pool.predict - 100.0 * (tr.pool.action != 0)[..., None].float())
+    for pool in (tr.pool, eager):
+        res = evaluate_pools(tr.pset, pool, tr.heldout_domains + [edited], tr.cfg.env, "prediction")
+        assert all(r["summary"]["success_rate"] == 1.0 for r in res)

@@ -275,7 +275,7 @@ class Trainer:
         covering genes), its metrics, the genetic operators, the frozen evaluations due, logging and the
         checkpoint. Returns the generation's metrics (also appended to :attr:`history`)."""
         self.fit_prior()
-        if not getattr(self.rule, "learns_in_episodes", True):
+        if not self.rule.learns_in_episodes:
             return self.train_sampled_generation()
         start = self.evaluate_start() if self.cfg.elitist and self.best_pool is None else None
         t0 = time.perf_counter()

@@ -469,8 +469,7 @@ class AccuracyRule(LearningRule):
     learning episodes: the trainer collects them (:mod:`torchnav.learn.forks`) and hands them over."""
 
     name = "accuracy"
-    #: it learns from samples (:meth:`learn`), not from the steps of a learning episode
-    learns_in_episodes = False
+    learns_in_episodes = False  # it learns from samples (:meth:`learn_each`), not in learning episodes
 
     def __init__(self, cfg):
         super().__init__(cfg)

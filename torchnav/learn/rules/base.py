@@ -34,6 +34,9 @@ class LearningRule:
     ``keep [P, G] bool`` (or None) marks the seed genes that never die (``LearnConfig.keep_seeds``)."""
 
     name: ClassVar[str] = ""
+    #: False for a rule that learns from samples (``learn_each``, the accuracy rule's) rather than in
+    #: learning episodes; the trainer dispatches on it
+    learns_in_episodes: ClassVar[bool] = True
 
     def __init__(self, cfg):
         self.cfg = cfg
