@@ -84,9 +84,6 @@ class Samples:
         """The samples of ``parts``, one after another (``floor`` and ``step`` as they were)."""
         return cls(**{f.name: torch.cat([getattr(p, f.name) for p in parts]) for f in fields(cls)})
 
-    def to(self, device) -> "Samples":
-        return Samples(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
-
 
 def collect(domains: list, pset, env, every: int, generator: torch.Generator, device="cpu", shape=None,
             chunk: int = 384, pool=None, fusion: str = "prediction", follow: float = 1.0,

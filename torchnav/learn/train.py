@@ -287,6 +287,10 @@ class Trainer:
         self.learner, _ = evolve(self.learner, self.cfg.learn, self.generator, self.allowed, self.rule)
         paths = self.evaluate_frozen(metrics)
         self.log(metrics, paths)
+        return self._end_generation(metrics)
+
+    def _end_generation(self, metrics: dict) -> dict:
+        """The generation done: counted, in the history, checkpointed and the events flushed."""
         self.generation += 1
         self.history.append(metrics)
         if self.run_dir is not None:
@@ -373,13 +377,7 @@ class Trainer:
         if self.logger is not None:
             self.log(metrics, None)
             self.logger.log_accuracy(metrics, self.pool, st, [s.name for s in cfg.pools])
-        self.generation += 1
-        self.history.append(metrics)
-        if self.run_dir is not None:
-            self.save_checkpoint()
-        if self.logger is not None:
-            self.logger.flush()
-        return metrics
+        return self._end_generation(metrics)
 
     def _left_for(self, records: list) -> dict:
         """``{plan: share of steps}``: how often the pool left ``pi_L`` for each portfolio plan's action."""

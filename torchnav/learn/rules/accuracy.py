@@ -51,7 +51,6 @@ from torchnav.learn.state import GeneStats, LearnerState
 from torchnav.policy.genes import GenePool, sample_alpha
 
 A = 3
-PAYOFFS = ("forked", "supervised")
 
 
 @dataclass(frozen=True)
@@ -179,14 +178,14 @@ def gene_payoff(y: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
 
 
 # ------------------------------------------------------------------------------------------ update
-def update(pool: GenePool, stats: GeneStats, x: torch.Tensor, y: torch.Tensor, cfg: AccuracyConfig,
-           linear: bool | None = None) -> tuple[GenePool, GeneStats, dict]:
+def update(pool: GenePool, stats: GeneStats, x: torch.Tensor, y: torch.Tensor,
+           cfg: AccuracyConfig) -> tuple[GenePool, GeneStats, dict]:
     """One update on a mini-batch (see the module doc): states ``x [N, n]``, payoffs ``y [N, 3]`` or each
     pool's own ``[P, N, 3]`` (steps, lower is better). Returns ``(pool, stats, info)``: the pool's
     ``predict`` and vote weight (= fitness) and the statistics ``prediction`` (the gene's mean prediction over the states it matched), ``error``,
     ``fitness``, ``experience``, ``niche`` (action-set size estimate); ``info`` has ``matched [P, N, G]
     bool`` and ``set_size [P, N, 3]`` (numerosity of each action set)."""
-    linear = (cfg.prediction == "linear") if linear is None else linear
+    linear = cfg.prediction == "linear"
     alpha, action, alive = pool.alpha, pool.action, pool.alive
     m = match_degree(alpha, alive, x)  # [P, N, G]
     hit = m > 0
@@ -521,15 +520,13 @@ class AccuracyRule(LearningRule):
         order = torch.randperm(N, generator=generator) if order is None else order
         counts = {"covered": 0, "ga": 0, "subsumed": 0, "born": 0, "set_size": 0.0}
         sizes = []
-        P = pool.shape[0]
         for k in range(0, N, cfg.batch):
             idx = order[k : k + cfg.batch].to(x.device)
             xb = x[idx]
             t = clock + k + len(idx)
             if cfg.covering:
-                for p in range(P):
-                    pool, stats, c = cover_one(pool, stats, p, xb, t, cfg, generator, allowed)
-                    counts["covered"] += c
+                pool, stats, c = cover(pool, stats, xb, t, cfg, generator, allowed)
+                counts["covered"] += c
             pool, stats, info = update(pool, stats, xb, y[:, idx], cfg)
             sz = info["set_size"]
             sizes.append(float(sz[sz > 0].mean()) if bool((sz > 0).any()) else 0.0)
@@ -562,13 +559,6 @@ class AccuracyRule(LearningRule):
         return self.zones(learner.replace(pool=pool, stats=stats), None), counts
 
 
-def cover_one(pool, stats, p, x, t, cfg, generator, allowed):
-    """:func:`cover` for pool ``p`` alone."""
-    sub = _slice(pool, stats, p)
-    sp, ss, added = cover(*sub, x, t, cfg, generator, allowed)
-    return _put_slice(pool, stats, p, sp, ss) + (added,)
-
-
 def _slice(pool: GenePool, stats: GeneStats, p: int):
     sl = slice(p, p + 1)
     sp = replace(pool, **{k: getattr(pool, k)[sl] for k in pool.tensors()})
@@ -588,5 +578,5 @@ def _put_slice(pool, stats, p, sp, ss):
     return pool, stats
 
 
-__all__ = ["AccuracyConfig", "AccuracyRule", "PAYOFFS", "accuracy", "cover", "delete_one", "gene_payoff", "insert",
+__all__ = ["AccuracyConfig", "AccuracyRule", "accuracy", "cover", "delete_one", "gene_payoff", "insert",
            "match_degree", "more_general", "niche_ga", "predictions", "update"]
